@@ -1,0 +1,208 @@
+"""Typed configuration schemas, registered in Hydra's ConfigStore.
+
+The YAML presets in ``conf/`` fill these schemas; because the root node is a structured config, an override of
+a key that does not exist (``sim.guii=true``) or of the wrong type (``heap=ten``) fails while composing.
+Value checks that a type cannot express (a setup outside 1-4, a negative count, a heap the object set cannot
+fill) live in :func:`validate`, which raises :class:`ConfigError` with a one-line message.
+
+Units: metres, seconds, kilograms, degrees only where a name says ``_deg``. World frame: z up, origin at the
+Panda's base on the table top (z = 0 is the table surface).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+
+
+class ConfigError(ValueError):
+    """A user's configuration mistake; its message is one line naming the bad value and what is valid."""
+
+
+class ObjectSource(str, Enum):
+    builtin = "builtin"
+    urdf_dir = "urdf_dir"
+
+
+class AspKind(str, Enum):
+    heuristic = "heuristic"
+    learned = "learned"
+
+
+class PushKind(str, Enum):
+    fsp = "fsp"
+    learned = "learned"
+
+
+@dataclass
+class CameraConfig:
+    """A RealSense D435-like depth camera looking straight down at the main bin (paper §VI-A).
+
+    ``fov_v_deg`` 63.9 with 640x480 gives fx = fy ~ 385 px, the D435 depth stream's intrinsics.
+    ``position`` is the optical centre in the world frame; ``target`` the point it looks at; ``up`` the world
+    direction that points to the top of the image.
+    """
+
+    width: int = 640
+    height: int = 480
+    fov_v_deg: float = 63.9
+    near: float = 0.1
+    far: float = 2.0
+    position: list[float] = field(default_factory=lambda: [0.5, 0.0, 0.62])
+    target: list[float] = field(default_factory=lambda: [0.5, 0.0, 0.0])
+    up: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
+
+
+@dataclass
+class BinConfig:
+    """An open box on the table: ``inner_size`` is the floor's free area (x, y); walls stand around it."""
+
+    center: list[float] = field(default_factory=lambda: [0.5, 0.0])
+    inner_size: list[float] = field(default_factory=lambda: [0.40, 0.50])
+    wall_height: float = 0.12
+    wall_thickness: float = 0.02
+    floor_thickness: float = 0.02
+
+
+@dataclass
+class RegionConfig:
+    """A marked rectangle on the table (x, y centre and size), drawn in green."""
+
+    center: list[float] = field(default_factory=lambda: [0.35, 0.45])
+    size: list[float] = field(default_factory=lambda: [0.20, 0.20])
+
+
+@dataclass
+class SimConfig:
+    """The physics world and the motion primitives' settings (see ``shared/notes/pybullet.md``)."""
+
+    gui: bool = False
+    time_step: float = 1.0 / 240.0
+    settle_solver_iterations: int = 50
+    action_solver_iterations: int = 20
+    settle_max_seconds: float = 5.0
+    rest_speed: float = 0.01
+    spawn_margin: float = 0.06
+    spawn_height: float = 0.06
+    spawn_layer_height: float = 0.02
+    object_friction: float = 0.8
+    finger_friction: float = 1.0
+    finger_force: float = 20.0
+    # Free-space transit (no contact) and the carry after a proven lift may skip physics (SPEC: Simulation).
+    kinematic_transit: bool = True
+    kinematic_carry: bool = True
+    transit_height: float = 0.32
+    push_speed: float = 0.1
+    push_height: float = 0.015
+    descend_speed: float = 0.1
+    lift_speed: float = 0.25
+    lift_height: float = 0.15
+    transit_speed: float = 0.5
+    approach_clearance: float = 0.01
+    ik_every: int = 8
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    bin: BinConfig = field(default_factory=BinConfig)
+    secondary_bin: BinConfig = field(
+        default_factory=lambda: BinConfig(center=[0.45, -0.45], inner_size=[0.25, 0.25], wall_height=0.08)
+    )
+    drop_region: RegionConfig = field(default_factory=RegionConfig)
+
+
+@dataclass
+class ObjectsConfig:
+    """Which objects fill the heaps: the built-in YCB-like set, or every subfolder of ``root`` with a URDF."""
+
+    source: ObjectSource = ObjectSource.builtin
+    root: Optional[str] = None
+    scale: float = 1.0
+    mass: Optional[float] = None
+
+
+@dataclass
+class SetupConfig:
+    """One of the paper's four setups (Table IV): which action-selection and push policies are plugged in."""
+
+    id: int = 1
+    asp: AspKind = AspKind.heuristic
+    push: PushKind = PushKind.fsp
+
+
+@dataclass
+class EvalConfig:
+    episodes: int = 100
+    workers: int = 0
+    seeds: Optional[list[int]] = None
+    record: int = 0
+
+
+@dataclass
+class BenchConfig:
+    """``mssearch bench``: which suite to run and how many repetitions of each primitive."""
+
+    suite: str = "sim"
+    repeats: int = 10
+    output: str = "bench.json"
+
+
+@dataclass
+class Config:
+    """The root config; ``seed`` picks the scene for ``render`` and seeds everything else."""
+
+    command: str = "render"
+    seed: int = 0
+    heap: int = 10
+    setup: SetupConfig = field(default_factory=SetupConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    objects: ObjectsConfig = field(default_factory=ObjectsConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    bench: BenchConfig = field(default_factory=BenchConfig)
+
+
+def register_configs() -> None:
+    """Register the schemas so that ``conf/config.yaml`` can name ``base_config`` in its defaults."""
+    store = ConfigStore.instance()
+    store.store(name="base_config", node=Config)
+
+
+BENCH_SUITES = ("sim",)
+
+
+def validate(cfg: Any, object_count: Optional[int] = None) -> None:
+    """Check values that the schema's types cannot; raise :class:`ConfigError` with a one-line message.
+
+    ``object_count`` is the size of the object set, when known, to check that a heap can be filled (heaps draw
+    objects without replacement, paper §VI-B).
+    """
+    if cfg.setup.id not in (1, 2, 3, 4):
+        raise ConfigError(f"setup={cfg.setup.id} is not a setup; valid: 1, 2, 3, 4")
+    if cfg.heap < 1:
+        raise ConfigError(f"heap={cfg.heap} must be a positive number of objects")
+    if object_count is not None and cfg.heap > object_count:
+        raise ConfigError(
+            f"heap={cfg.heap} needs {cfg.heap} distinct objects but the object set has {object_count}; "
+            f"valid: 1..{object_count}"
+        )
+    counts = {
+        "eval.episodes": cfg.eval.episodes,
+        "eval.workers": cfg.eval.workers,
+        "eval.record": cfg.eval.record,
+        "bench.repeats": cfg.bench.repeats,
+        "seed": cfg.seed,
+    }
+    for name, value in counts.items():
+        if value < 0:
+            raise ConfigError(f"{name}={value} must not be negative")
+    if cfg.bench.suite not in BENCH_SUITES:
+        raise ConfigError(f"bench.suite={cfg.bench.suite} is not a suite; valid: {', '.join(BENCH_SUITES)}")
+    if cfg.objects.source == ObjectSource.urdf_dir and not cfg.objects.root:
+        raise ConfigError("objects=urdf_dir needs objects.root=PATH, a folder of subfolders holding *.urdf")
+    camera = cfg.sim.camera
+    if camera.width < 16 or camera.height < 16:
+        raise ConfigError(f"sim.camera.width/height={camera.width}x{camera.height} is too small; valid: >= 16")
+    if cfg.sim.time_step <= 0 or cfg.sim.time_step > 1.0 / 100.0:
+        raise ConfigError(f"sim.time_step={cfg.sim.time_step} is outside (0, 0.01]; 1/240 is the default")
+    if cfg.objects.scale <= 0:
+        raise ConfigError(f"objects.scale={cfg.objects.scale} must be positive")

@@ -1,0 +1,377 @@
+"""Motion primitives in physics: a linear push and a top-down parallel-jaw grasp (paper §IV-A, §V-A).
+
+The Panda runs under position control; pushes and grasps act on the objects only through simulated contacts.
+A grasp holds its object by friction alone: no constraint attaches it, and no object in the bin is moved by
+hand. Two shortcuts are allowed by the spec and switched by config (``sim.kinematic_transit``,
+``sim.kinematic_carry``): free-space transit of the arm, checked to touch nothing, is done by setting joint
+states; and after a lift has proved a grasp, arm and object are carried to the destination kinematically, where
+the fingers open in physics. Every motion loop is bounded in simulation steps.
+
+Units: metres, radians, seconds; world frame, z up.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass
+from typing import Sequence
+
+import numpy as np
+
+from mssearch.sim.panda import FINGER_OPEN, HOME_JOINTS, PAD_GAP_OPEN, hand_yaw_for_axis, top_down, wrap_angle
+from mssearch.sim.world import World
+
+PUSH_DISTANCE = 0.10
+# IK solutions farther than this from the requested tool position count as unreachable (m).
+REACH_TOLERANCE = 0.005
+# A contact with a bin pressing harder than this (N) during a motion counts as a bin collision.
+BIN_FORCE = 5.0
+RETREAT_HEIGHT = 0.06
+
+
+@dataclass
+class Outcome:
+    """What a primitive did. ``reason`` is ``ok`` when executed as planned, else why not (or what went wrong):
+    ``unreachable``, ``bin_collision`` (the kinematic pre-check found the path hits a bin), ``blocked`` (the
+    transit pose is not free), ``not_lifted`` (a grasp that closed on nothing it could lift)."""
+
+    primitive: str
+    executed: bool
+    reason: str
+    bin_collision: bool = False
+    grasped: int | None = None
+    lifted: bool = False
+    destination: str | None = None
+    delivered: bool = False
+    sim_steps: int = 0
+    wall_s: float = 0.0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class Motion:
+    """Arm motions on a :class:`World`: kinematic jumps, Cartesian lines in physics, contact scans."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self.panda = world.panda
+        self.config = world.config
+        self.p = world.physics.p
+        self.steps = 0
+        self.bin_contact = False
+
+    # ----------------------------------------------------------------- kinematics and checks
+    def solve(self, position: Sequence[float], yaw: float, seed: Sequence[float] | None = None) -> np.ndarray | None:
+        """Joints for a top-down tool pose, or None when the pose is out of reach."""
+        joints, error = self.panda.inverse_kinematics(position, top_down(yaw), self.panda.joints() if seed is None else seed)
+        return joints if error < REACH_TOLERANCE else None
+
+    def touching(self, bodies: Sequence[int], margin: float = 0.0) -> bool:
+        """Whether the robot is within ``margin`` (m) of any of ``bodies`` in its current joint state."""
+        return any(self.p.getClosestPoints(self.panda.body, body, margin) for body in bodies)
+
+    def others(self, exclude: Sequence[int] = ()) -> list[int]:
+        world = self.world
+        return [world.bin.body, world.secondary_bin.body, *[b for b in world.objects if b not in exclude]]
+
+    def path_hits(self, waypoints: Sequence[Sequence[float]], yaw: float, bodies: Sequence[int]) -> bool | None:
+        """Kinematic check of tool waypoints against ``bodies``: True if any pose touches them, None when a
+        waypoint is out of reach. Restores the arm's joints afterwards."""
+        saved = self.panda.joints()
+        seed = saved
+        try:
+            for waypoint in waypoints:
+                joints = self.solve(waypoint, yaw, seed)
+                if joints is None:
+                    return None
+                seed = joints
+                for joint, value in enumerate(joints):
+                    self.p.resetJointState(self.panda.body, joint, float(value))
+                if self.touching(bodies):
+                    return True
+            return False
+        finally:
+            for joint, value in enumerate(saved):
+                self.p.resetJointState(self.panda.body, joint, float(value))
+
+    # ----------------------------------------------------------------- motions
+    def step(self) -> None:
+        self.world.step()
+        self.steps += 1
+
+    def jump(self, joints: Sequence[float]) -> None:
+        """Kinematic free-space transit: set the joint states (and motor targets) directly."""
+        self.panda.set_joints(joints)
+
+    def go_home(self) -> None:
+        if self.config.kinematic_transit:
+            self.jump(HOME_JOINTS)
+        else:
+            position, _ = self.panda.forward_kinematics(HOME_JOINTS)
+            self.line(position, self.current_yaw(), self.config.transit_speed)
+            self.settle_arm(HOME_JOINTS)
+
+    def current_yaw(self) -> float:
+        _, orientation = self.panda.tool_pose()
+        rotation = np.array(self.p.getMatrixFromQuaternion(orientation.tolist())).reshape(3, 3)
+        # The hand's x axis lies horizontal for a top-down pose; its heading is the hand yaw.
+        return math.atan2(rotation[1, 0], rotation[0, 0])
+
+    def settle_arm(self, joints: Sequence[float], max_steps: int = 120) -> None:
+        self.panda.command_joints(joints)
+        for _ in range(max_steps):
+            self.step()
+            if np.max(np.abs(self.panda.joints() - np.asarray(joints))) < 2e-3:
+                break
+
+    def transit(self, position: Sequence[float], yaw: float) -> bool:
+        """Free-space move to a tool pose at transit height; False when out of reach or not free."""
+        joints = self.solve(position, yaw, HOME_JOINTS)
+        if joints is None:
+            return False
+        if self.config.kinematic_transit:
+            saved = self.panda.joints()
+            self.jump(joints)
+            if self.touching(self.others(), 0.002):
+                self.jump(saved)
+                return False
+            return True
+        start, _ = self.panda.tool_pose()
+        lifted = np.array([*start[:2], max(start[2], position[2])])
+        self.line(lifted, yaw, self.config.transit_speed)
+        self.line(position, yaw, self.config.transit_speed)
+        return True
+
+    def line(self, target: Sequence[float], yaw: float, speed: float, max_extra_steps: int = 60) -> None:
+        """Move the tool along a straight line to ``target`` at ``speed`` (m/s) in physics.
+
+        IK every ``sim.ik_every`` control steps; joint targets are interpolated in between. Bounded: the line's
+        duration in steps plus ``max_extra_steps`` to converge.
+        """
+        start, _ = self.panda.tool_pose()
+        target = np.asarray(target, dtype=float)
+        distance = float(np.linalg.norm(target - start))
+        steps = max(1, int(math.ceil(distance / speed / self.config.time_step)))
+        every = max(1, self.config.ik_every)
+        previous = self.panda.joints()
+        seed = previous
+        bins = (self.world.bin.body, self.world.secondary_bin.body)
+        for block_start in range(0, steps, every):
+            block_end = min(steps, block_start + every)
+            waypoint = start + (target - start) * (block_end / steps)
+            joints, _ = self.panda.inverse_kinematics(waypoint, top_down(yaw), seed)
+            seed = joints
+            for index in range(block_start, block_end):
+                fraction = (index + 1 - block_start) / (block_end - block_start)
+                self.panda.command_joints(previous + (joints - previous) * fraction)
+                self.step()
+            previous = joints
+            self._watch_bins(bins)
+        for _ in range(max_extra_steps):
+            position, _ = self.panda.tool_pose()
+            if np.linalg.norm(position - target) < 1e-3:
+                break
+            self.step()
+
+    def _watch_bins(self, bins: Sequence[int]) -> None:
+        for body in bins:
+            for contact in self.p.getContactPoints(self.panda.body, body):
+                if contact[9] > BIN_FORCE:
+                    self.bin_contact = True
+
+    def scan_down(self, xy: Sequence[float], z_from: float, z_to: float, yaw: float, exclude: Sequence[int] = ()) -> float:
+        """Lower the tool kinematically from ``z_from`` towards ``z_to`` in 1 cm steps while the robot stays
+        ``sim.approach_clearance`` away from everything; returns the lowest free height reached (the rest of the
+        descent then runs in physics)."""
+        bodies = self.others(exclude)
+        z = z_from
+        seed = self.panda.joints()
+        steps = int(math.ceil((z_from - z_to) / 0.01))
+        for index in range(1, steps + 1):
+            candidate = max(z_to, z_from - 0.01 * index)
+            joints = self.solve([xy[0], xy[1], candidate], yaw, seed)
+            if joints is None:
+                break
+            saved = self.panda.joints()
+            self.jump(joints)
+            if self.touching(bodies, self.config.approach_clearance):
+                self.jump(saved)
+                break
+            seed, z = joints, candidate
+        return z
+
+    def descend(self, xy: Sequence[float], z_from: float, z_to: float, yaw: float) -> None:
+        """Descend from ``z_from`` to ``z_to``: the contact-free part kinematically (when transit is), the rest
+        in physics."""
+        if self.config.kinematic_transit:
+            z_from = self.scan_down(xy, z_from, z_to, yaw)
+        if z_from - z_to > 1e-4:
+            self.line([xy[0], xy[1], z_to], yaw, self.config.descend_speed)
+
+    def fingers(self, each: float, max_steps: int = 96) -> None:
+        """Drive both fingers to ``each`` (m from the centre) in physics until they stop; bounded."""
+        self.panda.command_fingers(each, self.config.finger_force)
+        previous = self.panda.finger_opening()
+        for index in range(max_steps):
+            self.step()
+            if index % 8 == 7:
+                opening = self.panda.finger_opening()
+                if abs(opening - previous) < 2e-4:
+                    break
+                previous = opening
+
+
+def _yaw_candidates(yaw: float) -> list[float]:
+    """A parallel-jaw hand is symmetric under a half turn: try both headings (joint 7 is limited to ±2.97)."""
+    return [wrap_angle(yaw), wrap_angle(yaw + math.pi)]
+
+
+def push(world: World, start: Sequence[float], direction: float, yaw: float, distance: float = PUSH_DISTANCE) -> Outcome:
+    """Push with closed fingers from tool point ``start`` (world, m) along world angle ``direction`` (rad) for
+    ``distance`` (m). ``yaw`` (rad) is the gripper yaw phi, given as the world angle of the fingers' closing
+    axis (as for :func:`grasp`): ``direction + pi/2`` pushes with the hand's broad side. Not executed when every
+    hand heading's path would hit a bin (kinematic pre-check) or the start is out of reach."""
+    clock = time.perf_counter()
+    motion = Motion(world)
+    config = world.config
+    start = np.asarray(start, dtype=float)
+    heading = np.array([math.cos(direction), math.sin(direction), 0.0])
+    end = start + heading * distance
+    above = np.array([*start[:2], config.transit_height])
+    bins = [world.bin.body, world.secondary_bin.body]
+    path = [start + (end - start) * fraction for fraction in np.linspace(0.0, 1.0, 6)]
+    descent = [np.array([*start[:2], z]) for z in np.linspace(config.transit_height, start[2], 5)]
+    chosen, reason = None, "unreachable"
+    world.panda.set_fingers(0.0)
+    for candidate in _yaw_candidates(hand_yaw_for_axis(yaw)):
+        hits = motion.path_hits(descent + path, candidate, bins)
+        if hits is None:
+            continue
+        if hits:
+            reason = "bin_collision"
+            continue
+        chosen = candidate
+        break
+    if chosen is None:
+        world.panda.set_fingers(FINGER_OPEN)
+        return Outcome("push", False, reason, bin_collision=reason == "bin_collision", wall_s=time.perf_counter() - clock)
+    if not motion.transit(above, chosen):
+        world.panda.set_fingers(FINGER_OPEN)
+        return Outcome("push", False, "blocked", wall_s=time.perf_counter() - clock)
+    motion.descend(start[:2], config.transit_height, float(start[2]), chosen)
+    motion.line(end, chosen, config.push_speed)
+    position, _ = world.panda.tool_pose()
+    motion.line([*position[:2], position[2] + RETREAT_HEIGHT], chosen, config.lift_speed)
+    motion.go_home()
+    world.panda.set_fingers(FINGER_OPEN)
+    return Outcome(
+        "push", True, "ok", bin_collision=motion.bin_contact, sim_steps=motion.steps, wall_s=time.perf_counter() - clock
+    )
+
+
+def grasp(world: World, centre: Sequence[float], axis_angle: float, width: float, depth: float) -> Outcome:
+    """Top-down parallel-jaw grasp: open to ``width`` (m, pad gap), approach over ``centre`` (a world point on
+    the object's top surface, m), lower the pads' centre to ``depth`` (m) below it, close with
+    ``sim.finger_force`` along world angle ``axis_angle`` (rad), lift. A lifted object is carried to the drop
+    region if it is the world's target, into the secondary bin otherwise, and released there."""
+    clock = time.perf_counter()
+    motion = Motion(world)
+    config = world.config
+    centre = np.asarray(centre, dtype=float)
+    grasp_point = centre - np.array([0.0, 0.0, depth])
+    above = np.array([*centre[:2], config.transit_height])
+    each = min(FINGER_OPEN, (min(width, PAD_GAP_OPEN) + (0.08 - PAD_GAP_OPEN)) / 2.0)
+    bins = [world.bin.body, world.secondary_bin.body]
+    descent = [np.array([*centre[:2], z]) for z in np.linspace(config.transit_height, grasp_point[2], 6)]
+    lift_point = grasp_point + np.array([0.0, 0.0, config.lift_height])
+    chosen, reason = None, "unreachable"
+    world.panda.set_fingers(each)
+    for candidate in _yaw_candidates(hand_yaw_for_axis(axis_angle)):
+        hits = motion.path_hits(descent + [lift_point], candidate, bins)
+        if hits is None:
+            continue
+        if hits:
+            reason = "bin_collision"
+            continue
+        chosen = candidate
+        break
+    if chosen is None:
+        world.panda.set_fingers(FINGER_OPEN)
+        return Outcome("grasp", False, reason, bin_collision=reason == "bin_collision", wall_s=time.perf_counter() - clock)
+    if not motion.transit(above, chosen):
+        world.panda.set_fingers(FINGER_OPEN)
+        return Outcome("grasp", False, "blocked", wall_s=time.perf_counter() - clock)
+    heights = {body: world.pose(body)[0][2] for body in world.objects}
+    motion.descend(centre[:2], config.transit_height, float(grasp_point[2]), chosen)
+    motion.fingers(0.0)
+    motion.line(lift_point, chosen, config.lift_speed)
+    held = _held_object(world)
+    lifted = held is not None and world.pose(held)[0][2] - heights[held] > 0.5 * config.lift_height
+    outcome = Outcome("grasp", True, "ok", bin_collision=motion.bin_contact, grasped=held, lifted=lifted)
+    if lifted:
+        assert held is not None
+        outcome.destination = "drop_region" if held == world.target else "secondary_bin"
+        _carry(world, motion, held, outcome.destination, chosen)
+        outcome.delivered = (
+            world.in_drop_region(held) if outcome.destination == "drop_region" else world.in_secondary_bin(held)
+        )
+    else:
+        outcome.reason = "not_lifted"
+        motion.fingers(FINGER_OPEN, max_steps=48)
+    motion.go_home()
+    world.panda.set_fingers(FINGER_OPEN)
+    outcome.sim_steps = motion.steps
+    outcome.wall_s = time.perf_counter() - clock
+    return outcome
+
+
+def _held_object(world: World) -> int | None:
+    """The object touching both fingers, if any."""
+    p = world.physics.p
+    for body in world.objects:
+        left = p.getContactPoints(world.panda.body, body, 9)
+        right = p.getContactPoints(world.panda.body, body, 10)
+        if left and right:
+            return body
+    return None
+
+
+def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float) -> None:
+    """Bring the held object over its destination and open the fingers there (the drop runs in physics)."""
+    config = world.config
+    if destination == "drop_region":
+        target_xy = (world.drop_region.low + world.drop_region.high) / 2.0
+        release_height = 0.12
+    else:
+        target_xy = (world.secondary_bin.inner.low + world.secondary_bin.inner.high) / 2.0
+        release_height = world.secondary_bin.wall_top + 0.12
+    tool_position, _ = world.panda.tool_pose()
+    object_position, object_orientation = world.pose(body)
+    release = np.array([*target_xy, release_height + (tool_position[2] - object_position[2])])
+    if config.kinematic_carry:
+        joints = motion.solve(release, yaw, HOME_JOINTS)
+        if joints is not None:
+            # Keep the object's pose relative to the tool while the arm jumps: the lift already proved the grasp.
+            p = world.physics.p
+            tool_inverse = p.invertTransform(tool_position.tolist(), world.panda.tool_pose()[1].tolist())
+            relative = p.multiplyTransforms(*tool_inverse, object_position.tolist(), object_orientation.tolist())
+            motion.jump(joints)
+            new_tool, new_orientation = world.panda.tool_pose()
+            position, orientation = p.multiplyTransforms(new_tool.tolist(), new_orientation.tolist(), *relative)
+            p.resetBasePositionAndOrientation(body, position, orientation)
+            p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0])
+            motion.settle_arm(joints, max_steps=12)
+    else:
+        high = np.array([*tool_position[:2], config.transit_height + 0.05])
+        motion.line(high, yaw, config.transit_speed)
+        motion.line([*target_xy, high[2]], yaw, config.transit_speed)
+        motion.line(release, yaw, config.transit_speed)
+    motion.fingers(FINGER_OPEN, max_steps=48)
+    position, _ = world.panda.tool_pose()
+    motion.line([*position[:2], position[2] + RETREAT_HEIGHT], yaw, config.lift_speed, max_extra_steps=0)
+    for _ in range(int(0.4 / config.time_step)):
+        motion.step()
+        if np.linalg.norm(world.physics.p.getBaseVelocity(body)[0]) < config.rest_speed and world.pose(body)[0][2] < release[2] - 0.05:
+            break

@@ -1,0 +1,340 @@
+"""The physics world: table, main and secondary bins, drop region, Panda, camera, and the heaps (paper §VI-A/B).
+
+World frame: z up, z = 0 the table top, the Panda's base at the origin, the main bin in front of it (+x).
+A :class:`World` owns one PyBullet client (plus the Panda's IK twin) for its whole life; each trial rebuilds the
+scene with ``resetSimulation``, which keeps memory flat across episodes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from mssearch.config import BinConfig, SimConfig
+from mssearch.sim.camera import Camera, Frame
+from mssearch.sim.client import Physics
+from mssearch.sim.objects import ObjectKind, ObjectSet, UrdfKind
+from mssearch.sim.panda import Panda
+
+BIN_COLOR = (0.55, 0.55, 0.6, 1.0)
+DROP_COLOR = (0.1, 0.8, 0.2, 1.0)
+TABLE_SIZE = (1.6, 2.0, 0.05)
+# Objects farther than this from the origin, or with a non-finite pose, have left the world (a sim fault).
+WORLD_RADIUS = 5.0
+
+
+@dataclass
+class ObjectState:
+    """An object of the heap: body id, kind name, pose (world, m, xyzw)."""
+
+    body: int
+    name: str
+    position: list[float]
+    orientation: list[float]
+
+
+@dataclass
+class Trial:
+    """A settled heap (paper §VI-B): the target's body id, every object, and what the settle did."""
+
+    seed: int
+    heap: int
+    target: int
+    target_name: str
+    objects: list[ObjectState]
+    outside_bin: list[str]
+    settle_steps: int
+    settled: bool
+    build_seconds: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Box2D:
+    """An axis-aligned rectangle on the table (x/y min and max, m)."""
+
+    low: np.ndarray
+    high: np.ndarray
+
+    def contains(self, point: Sequence[float], tolerance: float = 0.0) -> bool:
+        return bool(np.all(np.asarray(point[:2]) >= self.low - tolerance) and np.all(np.asarray(point[:2]) <= self.high + tolerance))
+
+
+@dataclass
+class Bin:
+    """A built bin: its fixed body, inner floor rectangle and heights (m)."""
+
+    body: int
+    inner: Box2D
+    outer: Box2D
+    floor_top: float
+    wall_top: float
+    config: BinConfig = field(repr=False)
+
+
+def build_bin(physics: Physics, config: BinConfig) -> Bin:
+    """An open box from five boxes: floor and walls at least 1 cm thick (thinner floors let objects tunnel)."""
+    cx, cy = config.center
+    sx, sy = config.inner_size
+    wall, floor, height = config.wall_thickness, config.floor_thickness, config.wall_height
+    boxes = [
+        ((cx, cy, floor / 2), (sx + 2 * wall, sy + 2 * wall, floor)),
+        ((cx + (sx + wall) / 2, cy, floor + height / 2), (wall, sy + 2 * wall, height)),
+        ((cx - (sx + wall) / 2, cy, floor + height / 2), (wall, sy + 2 * wall, height)),
+        ((cx, cy + (sy + wall) / 2, floor + height / 2), (sx, wall, height)),
+        ((cx, cy - (sy + wall) / 2, floor + height / 2), (sx, wall, height)),
+    ]
+    body = physics.static_boxes(boxes, BIN_COLOR)
+    centre = np.array([cx, cy])
+    half = np.array([sx, sy]) / 2
+    return Bin(
+        body,
+        Box2D(centre - half, centre + half),
+        Box2D(centre - half - wall, centre + half + wall),
+        floor,
+        floor + height,
+        config,
+    )
+
+
+class World:
+    """One simulated work cell. Build it once per worker; call :meth:`new_trial` for each episode."""
+
+    def __init__(self, config: SimConfig, object_set: ObjectSet, object_scale: float = 1.0,
+                 object_mass: float | None = None) -> None:
+        self.config = config
+        self.object_set = object_set
+        self.object_scale = object_scale
+        self.object_mass = object_mass
+        self.physics = Physics(gui=config.gui, time_step=config.time_step)
+        self.twin = Physics(gui=False, time_step=config.time_step)
+        self.camera = Camera(config.camera)
+        self.objects: dict[int, str] = {}
+        self.target: int = -1
+        self.sim_steps = 0
+        self._build()
+
+    # ----------------------------------------------------------------- building
+    def _build(self) -> None:
+        """Reset the client and build the static scene and the robot."""
+        physics = self.physics
+        physics.reset()
+        p = physics.p
+        self.table = physics.static_boxes([((0.3, 0.0, -TABLE_SIZE[2] / 2), TABLE_SIZE)], (0.8, 0.75, 0.65, 1.0))
+        self.bin = build_bin(physics, self.config.bin)
+        self.secondary_bin = build_bin(physics, self.config.secondary_bin)
+        region = self.config.drop_region
+        self.drop_region = Box2D(
+            np.asarray(region.center) - np.asarray(region.size) / 2, np.asarray(region.center) + np.asarray(region.size) / 2
+        )
+        physics.visual_box((*region.center, 0.0005), (*region.size, 0.001), DROP_COLOR)
+        for body in (self.table, self.bin.body, self.secondary_bin.body):
+            p.changeDynamics(body, -1, lateralFriction=0.6)
+        self.panda = Panda(physics, self.twin)
+        for finger in (9, 10):
+            p.changeDynamics(self.panda.body, finger, lateralFriction=self.config.finger_friction)
+        self._panda_colors = {
+            shape[1]: shape[7] for shape in p.getVisualShapeData(self.panda.body)
+        }
+        self.objects = {}
+        self.target = -1
+
+    def close(self) -> None:
+        self.physics.close()
+        self.twin.close()
+
+    # ----------------------------------------------------------------- trials
+    def new_trial(self, seed: int, heap: int) -> Trial:
+        """Build the heap of ``seed`` (paper §VI-B): a random target, random others up to ``heap`` (without
+        replacement), placed collision-free at increasing heights above the bin, dropped together, settled for
+        at most ``sim.settle_max_seconds`` (stopping early once every object is at rest)."""
+        if heap > len(self.object_set):
+            raise ValueError(f"heap={heap} exceeds the object set's {len(self.object_set)} kinds")
+        start = time.perf_counter()
+        self._build()
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(heap,)))
+        chosen = rng.choice(len(self.object_set), size=heap, replace=False)
+        kinds = [self.object_set.kinds[int(index)] for index in chosen]
+        self.physics.set_solver_iterations(self.config.settle_solver_iterations)
+        for order, kind in enumerate(kinds):
+            body = self._place(kind, order, rng)
+            self.objects[body] = kind.name
+        self.target = next(iter(self.objects))
+        steps, settled = self.settle(self.config.settle_max_seconds)
+        # 20 solver iterations during actions change no outcome and are 30-40% faster (shared/notes/pybullet.md).
+        self.physics.set_solver_iterations(self.config.action_solver_iterations)
+        return Trial(
+            seed=seed,
+            heap=heap,
+            target=self.target,
+            target_name=self.objects[self.target],
+            objects=self.object_states(),
+            outside_bin=[self.objects[body] for body in self.objects if not self.in_bin(body)],
+            settle_steps=steps,
+            settled=settled,
+            build_seconds=time.perf_counter() - start,
+        )
+
+    def arrange(self, placements: Sequence[tuple[ObjectKind | UrdfKind, Sequence[float], Sequence[float]]],
+                target: int = 0) -> Trial:
+        """A hand-made scene: spawn each ``(kind, position, orientation)`` (world, m, xyzw) and settle it; the
+        ``target``-th placement becomes the target. For tests and scripted experiments."""
+        start = time.perf_counter()
+        self._build()
+        self.physics.set_solver_iterations(self.config.settle_solver_iterations)
+        bodies = []
+        for kind, position, orientation in placements:
+            body = kind.spawn(self.physics, position, orientation, self.object_scale)
+            self._set_dynamics(body)
+            self.objects[body] = kind.name
+            bodies.append(body)
+        self.target = bodies[target]
+        steps, settled = self.settle(self.config.settle_max_seconds)
+        self.physics.set_solver_iterations(self.config.action_solver_iterations)
+        return Trial(-1, len(bodies), self.target, self.objects[self.target], self.object_states(),
+                     [self.objects[b] for b in bodies if not self.in_bin(b)], steps, settled,
+                     time.perf_counter() - start)
+
+    def _set_dynamics(self, body: int) -> None:
+        # A little rolling and spinning friction lets balls and fruit come to rest instead of rolling forever.
+        self.physics.p.changeDynamics(body, -1, lateralFriction=self.config.object_friction, rollingFriction=0.002,
+                                      spinningFriction=0.002)
+        if self.object_mass is not None:
+            self.physics.p.changeDynamics(body, -1, mass=self.object_mass)
+
+    def _place(self, kind: ObjectKind | UrdfKind, order: int, rng: np.random.Generator) -> int:
+        """Spawn ``kind`` above the bin, free of the objects already placed; higher for later objects."""
+        config = self.config
+        margin = config.spawn_margin
+        low, high = self.bin.inner.low + margin, self.bin.inner.high - margin
+        height = self.bin.floor_top + config.spawn_height + order * config.spawn_layer_height
+        p = self.physics.p
+        body = -1
+        for attempt in range(60):
+            position = [*rng.uniform(low, high), height + (attempt // 15) * config.spawn_layer_height]
+            orientation = _random_quaternion(rng)
+            if body < 0:
+                body = kind.spawn(self.physics, position, orientation, self.object_scale)
+                self._set_dynamics(body)
+            else:
+                p.resetBasePositionAndOrientation(body, position, orientation)
+            if not any(p.getClosestPoints(body, other, 0.005) for other in self.objects):
+                break
+        return body
+
+    def settle(self, max_seconds: float) -> tuple[int, bool]:
+        """Step until every object is at rest (linear speed < ``sim.rest_speed`` m/s, angular speed times 5 cm
+        below it) or ``max_seconds`` of simulated time pass; returns (steps, at rest)."""
+        max_steps = int(round(max_seconds / self.config.time_step))
+        check_every = max(1, int(round(0.1 / self.config.time_step)))
+        for step in range(1, max_steps + 1):
+            self.physics.step()
+            if step % check_every == 0 and self.at_rest():
+                self.sim_steps += step
+                return step, True
+        self.sim_steps += max_steps
+        return max_steps, self.at_rest()
+
+    def step(self) -> None:
+        """One physics step (``sim.time_step`` seconds), counted in ``sim_steps``."""
+        self.physics.step()
+        self.sim_steps += 1
+
+    def at_rest(self) -> bool:
+        p = self.physics.p
+        for body in self.objects:
+            linear, angular = p.getBaseVelocity(body)
+            if np.linalg.norm(linear) > self.config.rest_speed or np.linalg.norm(angular) * 0.05 > self.config.rest_speed:
+                return False
+        return True
+
+    # ----------------------------------------------------------------- queries
+    def pose(self, body: int) -> tuple[np.ndarray, np.ndarray]:
+        position, orientation = self.physics.p.getBasePositionAndOrientation(body)
+        return np.array(position), np.array(orientation)
+
+    def object_states(self) -> list[ObjectState]:
+        states = []
+        for body, name in self.objects.items():
+            position, orientation = self.pose(body)
+            states.append(ObjectState(body, name, position.tolist(), orientation.tolist()))
+        return states
+
+    def aabb(self, body: int) -> tuple[np.ndarray, np.ndarray]:
+        low, high = self.physics.p.getAABB(body, -1)
+        return np.array(low), np.array(high)
+
+    def in_bin(self, body: int) -> bool:
+        """The object's centre lies over the main bin's floor and not below it."""
+        position, _ = self.pose(body)
+        return self.bin.inner.contains(position, tolerance=0.01) and position[2] > self.bin.floor_top - 0.02
+
+    def in_secondary_bin(self, body: int) -> bool:
+        position, _ = self.pose(body)
+        return self.secondary_bin.inner.contains(position, tolerance=0.01) and position[2] > -0.02
+
+    def in_drop_region(self, body: int) -> bool:
+        """The object's centre lies over the drop region and it rests low on the table (not carried)."""
+        position, _ = self.pose(body)
+        return self.drop_region.contains(position) and -0.02 < position[2] < 0.15
+
+    def target_in_drop_region(self) -> bool:
+        return self.in_drop_region(self.target)
+
+    def target_left_bin(self) -> bool:
+        """The target is neither in the main bin nor in the drop region (paper §VI-B's failure)."""
+        return not self.in_bin(self.target) and not self.in_drop_region(self.target)
+
+    def objects_in_bin(self) -> list[int]:
+        return [body for body in self.objects if self.in_bin(body)]
+
+    def faults(self) -> list[str]:
+        """Objects with a non-finite pose or far out of the world (recorded, not crashed on)."""
+        faults = []
+        for body, name in self.objects.items():
+            position, orientation = self.pose(body)
+            if not (np.all(np.isfinite(position)) and np.all(np.isfinite(orientation))):
+                faults.append(f"{name}: non-finite pose")
+            elif np.linalg.norm(position) > WORLD_RADIUS or position[2] < -1.0:
+                faults.append(f"{name}: left the world")
+        return faults
+
+    # ----------------------------------------------------------------- perception
+    def render(self, hide_robot: bool = True) -> Frame:
+        """Render the camera; with ``hide_robot`` the Panda is transparent (it is not part of the observation
+        and its triangles cost ~20 ms)."""
+        p = self.physics.p
+        if hide_robot and not self.physics.gui:
+            for link in self._panda_colors:
+                p.changeVisualShape(self.panda.body, link, rgbaColor=[0, 0, 0, 0])
+        frame = self.camera.render(self.physics)
+        if hide_robot and not self.physics.gui:
+            for link, color in self._panda_colors.items():
+                p.changeVisualShape(self.panda.body, link, rgbaColor=list(color))
+        return frame
+
+    def visible_masks(self, frame: Frame) -> dict[int, np.ndarray]:
+        """Boolean visible mask per object still in the scene (``segmentation == body``)."""
+        return {body: frame.segmentation == body for body in self.objects}
+
+    def visible_areas(self, frame: Frame) -> dict[int, int]:
+        """Visible pixels per object id."""
+        counts = np.bincount(frame.segmentation[frame.segmentation >= 0].ravel())
+        return {body: int(counts[body]) if body < len(counts) else 0 for body in self.objects}
+
+
+def _random_quaternion(rng: np.random.Generator) -> list[float]:
+    """A uniformly random rotation (xyzw), Shoemake's method."""
+    u1, u2, u3 = rng.uniform(size=3)
+    return [
+        math.sqrt(1 - u1) * math.sin(2 * math.pi * u2),
+        math.sqrt(1 - u1) * math.cos(2 * math.pi * u2),
+        math.sqrt(u1) * math.sin(2 * math.pi * u3),
+        math.sqrt(u1) * math.cos(2 * math.pi * u3),
+    ]
