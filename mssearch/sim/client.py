@@ -6,13 +6,39 @@ Everything that touches physics receives a :class:`Physics`; its ``p`` attribute
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import math
+import os
+import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, Iterator, Sequence
 
-import pybullet
-import pybullet_data
-from pybullet_utils.bullet_client import BulletClient
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Silence the C-level prints of PyBullet ('pybullet build time', 'argv[0]=') that would clutter the CLI."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:
+        yield
+        return
+    with open(os.devnull, "w") as devnull:
+        os.dup2(devnull.fileno(), 1)
+        try:
+            yield
+        finally:
+            # C stdio buffers the prints when stdout is not a terminal: flush them into /dev/null first.
+            ctypes.CDLL(None).fflush(None)
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
+with _quiet_stdout():
+    import pybullet
+    import pybullet_data
+    from pybullet_utils.bullet_client import BulletClient
 
 if TYPE_CHECKING:
     from mssearch.sim.objects import ObjectKind
@@ -30,7 +56,8 @@ class Physics:
     """A PyBullet client (DIRECT, or GUI when ``gui``) with helpers to build static and compound bodies."""
 
     def __init__(self, gui: bool = False, time_step: float = 1.0 / 240.0) -> None:
-        self.p = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        with _quiet_stdout():
+            self.p = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
         self.gui = gui
         self.time_step = time_step
         self.p.setAdditionalSearchPath(str(DATA_PATH))

@@ -145,6 +145,16 @@ class World:
         self.objects = {}
         self.target = -1
 
+    def check_objects(self) -> None:
+        """Load every URDF kind once so that a model that does not load fails now, naming its file."""
+        urdfs = [kind for kind in self.object_set.kinds if isinstance(kind, UrdfKind)]
+        if not urdfs:
+            return
+        for kind in urdfs:
+            body = kind.spawn(self.physics, (0.0, 0.0, -2.0), (0.0, 0.0, 0.0, 1.0), self.object_scale)
+            self.physics.p.removeBody(body)
+        self._build()
+
     def close(self) -> None:
         self.physics.close()
         self.twin.close()

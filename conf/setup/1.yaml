@@ -1,0 +1,4 @@
+# Setup 1 (paper Table IV): the original Mechanical Search pipeline.
+id: 1
+asp: heuristic
+push: fsp

@@ -1,0 +1,229 @@
+"""The ``mssearch`` command line: argv -> Hydra overrides -> checked config -> a plain command function.
+
+``--setup N`` / ``--heap N`` become the overrides ``setup=N`` / ``heap=N``; everything else is a Hydra override.
+Before Hydra runs, the overrides are composed once per sweep point and checked, so a user's mistake prints
+one line naming the bad value and exits 2 instead of a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import re
+import sys
+from typing import Any, Callable, Sequence
+
+from hydra import compose, initialize_config_module
+from hydra.core.global_hydra import GlobalHydra
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.errors import HydraException, MissingConfigException
+from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from mssearch.config import ConfigError, register_configs, validate
+
+CONFIG_MODULE = "mssearch.conf"
+USAGE_ERROR = 2
+NOT_IMPLEMENTED = 3
+
+COMMON_OVERRIDES = """\
+common overrides:
+  seed=S                 scene / run seed (default 0)
+  heap=N                 objects per heap (default 10)
+  sim.gui=true           open PyBullet's GUI (default: DIRECT, headless)
+  sim=all_physics        no kinematic transit or carry (everything in physics)
+  sim.camera.width=320 sim.camera.height=240
+  objects=urdf_dir objects.root=PATH   load every PATH/NAME/*.urdf instead of the built-in YCB-like set
+  hydra.run.dir=DIR      where outputs go (default outputs/<command>/<date>/<time>)
+"""
+
+COMMANDS_HELP = {
+    "train": ("train a learned policy: 'push' (SAC, paper §IV) or 'asp' (DQN, paper §V)", ""),
+    "eval": (
+        "run rollouts of one setup and heap size and write the paper's tables",
+        "  --setup N / --heap N    the setup (1-4, paper Table IV) and heap size\n  eval.episodes=100 eval.workers=2\n",
+    ),
+    "report": ("merge episode records below PATH... into one report", ""),
+    "render": (
+        "build and settle the heap of a seed; write RGB, depth, segmentation and scene.json",
+        "  seed=S heap=N           which heap to build\n",
+    ),
+    "bench": (
+        "print and save benchmark figures (suite 'sim': heaps, rendering, physics, primitives)",
+        "  bench.repeats=10        primitives measured per mode\n",
+    ),
+}
+
+
+class UsageError(Exception):
+    """A user's mistake on the command line; printed as one line, exit 2."""
+
+
+def _one_line(error: BaseException) -> str:
+    """The informative lines of a Hydra/OmegaConf error (and of its cause) joined into one line."""
+    text = str(error) + ("\n" + str(error.__cause__) if error.__cause__ is not None else "")
+    lines = [line.strip() for line in text.splitlines()]
+    skip = ("full_key:", "object_type", "reference_type", "To append", "Set the environment", "Available options")
+    kept = [line for line in lines if line and not line.startswith(skip)]
+    return "; ".join(kept[:2]) if kept else type(error).__name__
+
+
+def quote_setup(override: str) -> str:
+    """``setup=1`` -> ``setup='1'`` (also in sweeps: ``setup=1,2`` -> ``setup='1','2'``).
+
+    Hydra parses ``1`` as an int, and a config-group override must be a string; the setup presets are named by
+    their paper number (``conf/setup/1.yaml``), so the CLI quotes the values for the user.
+    """
+    key, separator, value = override.partition("=")
+    if key != "setup" or not separator or not value:
+        return override
+    values = [item.strip().strip("'\"") for item in value.split(",")]
+    return "setup=" + ",".join(f"'{item}'" for item in values)
+
+
+def _expand(overrides: Sequence[str]) -> list[list[str]]:
+    """Every combination of a multirun's sweep overrides (``a=1,2 b=x,y`` -> four override lists)."""
+    parsed = OverridesParser.create().parse_overrides(list(overrides))
+    choices = []
+    for override in parsed:
+        if override.is_sweep_override():
+            key = override.get_key_element()
+            choices.append([f"{key}={value}" for value in override.sweep_string_iterator()])
+        else:
+            choices.append([override.input_line])
+    return [list(combination) for combination in itertools.product(*choices)]
+
+
+def compose_config(overrides: Sequence[str]) -> Any:
+    """Compose the root config with ``overrides`` (no run dir, no logging); raise :class:`UsageError`."""
+    register_configs()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_module(config_module=CONFIG_MODULE, version_base="1.3"):
+            return compose(config_name="config", overrides=list(overrides))
+    except MissingConfigException as error:
+        found = re.search(r"Could not find '([^']+)/([^'/]+)'", str(error))
+        if found is None:
+            raise UsageError(_one_line(error)) from None
+        options = ", ".join(error.options or [])
+        raise UsageError(f"{found[1]}={found[2]} is not an option; valid: {options}") from None
+    except (HydraException, OmegaConfBaseException, ValueError) as error:
+        raise UsageError(_one_line(error)) from None
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def check_config(cfg: Any) -> None:
+    """Value checks, the object set included (a folder without URDFs fails here)."""
+    from mssearch.sim.factory import object_set_for
+    from mssearch.sim.objects import ObjectSetError
+
+    try:
+        if cfg.objects.source.value == "urdf_dir" and OmegaConf.is_missing(cfg.objects, "root"):
+            raise ConfigError("objects=urdf_dir needs objects.root=PATH, a folder of subfolders holding *.urdf")
+        object_set = object_set_for(cfg)
+        validate(cfg, object_count=len(object_set))
+    except (ConfigError, ObjectSetError) as error:
+        raise UsageError(str(error)) from None
+
+
+def run_hydra(command: str, task: Callable[[Any], Any], overrides: Sequence[str], multirun: bool) -> None:
+    """Run ``task`` through Hydra's own entry point, so that run dirs, sweeps and launchers all apply."""
+    import hydra
+
+    register_configs()
+
+    @hydra.main(config_path=f"pkg://{CONFIG_MODULE}", config_name="config", version_base="1.3")
+    def hydra_task(cfg: Any) -> Any:
+        return task(cfg)
+
+    saved = sys.argv
+    sys.argv = [f"mssearch {command}", *(["--multirun"] if multirun else []), *overrides]
+    try:
+        hydra_task()
+    finally:
+        sys.argv = saved
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mssearch",
+        description="Mechanical Search experiment runner: a simulated Panda retrieves a target from a heap by "
+        "pushing and grasping (Zenkri et al., 'Hierarchical Policy Learning for Mechanical Search').",
+        epilog=COMMON_OVERRIDES + "\nRun 'mssearch COMMAND --help' for a command's own overrides.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (summary, extra) in COMMANDS_HELP.items():
+        sub = commands.add_parser(
+            name, help=summary, description=summary, epilog=(extra and f"{name} overrides:\n{extra}\n") + COMMON_OVERRIDES,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        if name == "train":
+            sub.add_argument("policy", choices=["push", "asp"], help="which policy to train")
+        if name == "report":
+            sub.add_argument("paths", nargs="*", metavar="PATH", help="run or sweep folders to merge")
+        if name == "bench":
+            sub.add_argument("suite", nargs="?", default=None, help="which benchmark suite (default: sim)")
+        sub.add_argument("--setup", type=str, help="setup 1-4 (the override setup=N)")
+        sub.add_argument("--heap", type=str, help="heap size (the override heap=N)")
+        sub.add_argument("-m", "--multirun", action="store_true", help="Hydra multirun: sweep a=1,2 b=x,y")
+        sub.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="Hydra overrides")
+    return parser
+
+
+def _tasks() -> dict[str, Callable[[Any], Any]]:
+    from mssearch.bench import bench
+    from mssearch.render import render
+
+    return {"render": render, "bench": bench}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mssearch`` console script; returns the exit status."""
+    parser = _parser()
+    args, unknown = parser.parse_known_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return USAGE_ERROR
+    bad_flags = [item for item in unknown if item.startswith("-")]
+    if bad_flags:
+        print(f"mssearch {args.command}: unknown option {bad_flags[0]}; see 'mssearch {args.command} --help'", file=sys.stderr)
+        return USAGE_ERROR
+    overrides = [*args.overrides, *unknown]
+    suite = getattr(args, "suite", None)
+    if suite and "=" in suite:
+        overrides.insert(0, suite)
+        args.suite = None
+    if args.setup is not None:
+        overrides.append(f"setup={args.setup}")
+    if args.heap is not None:
+        overrides.append(f"heap={args.heap}")
+    if getattr(args, "suite", None):
+        overrides.append(f"bench.suite={args.suite}")
+    overrides = [quote_setup(override) for override in overrides]
+    name = args.command if args.command != "train" else f"train_{args.policy}"
+    overrides.append(f"command={name}")
+    try:
+        for point in _expand(overrides) if args.multirun else [overrides]:
+            check_config(compose_config(point))
+    except UsageError as error:
+        print(f"mssearch {args.command}: {error}", file=sys.stderr)
+        return USAGE_ERROR
+    except HydraException as error:
+        print(f"mssearch {args.command}: {_one_line(error)}", file=sys.stderr)
+        return USAGE_ERROR
+    tasks = _tasks()
+    if name not in tasks:
+        print(f"mssearch {' '.join(name.split('_'))}: not implemented yet (see the project's open issues)", file=sys.stderr)
+        return NOT_IMPLEMENTED
+    run_hydra(name, tasks[name], overrides, args.multirun)
+    return 0
+
+
+def console() -> None:
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    console()
