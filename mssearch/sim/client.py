@@ -7,17 +7,20 @@ Everything that touches physics receives a :class:`Physics`; its ``p`` attribute
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import math
 import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterator, Sequence
 
+import pybullet
+import pybullet_data
+from pybullet_utils.bullet_client import BulletClient
+
 
 @contextlib.contextmanager
 def _quiet_stdout() -> Iterator[None]:
-    """Silence the C-level prints of PyBullet ('pybullet build time', 'argv[0]=') that would clutter the CLI."""
+    """Silence the C-level 'argv[0]=' that every PyBullet connect prints and that would clutter the CLI."""
     sys.stdout.flush()
     try:
         saved = os.dup(1)
@@ -29,16 +32,10 @@ def _quiet_stdout() -> Iterator[None]:
         try:
             yield
         finally:
-            # C stdio buffers the prints when stdout is not a terminal: flush them into /dev/null first.
-            ctypes.CDLL(None).fflush(None)
             os.dup2(saved, 1)
             os.close(saved)
 
 
-with _quiet_stdout():
-    import pybullet
-    import pybullet_data
-    from pybullet_utils.bullet_client import BulletClient
 
 if TYPE_CHECKING:
     from mssearch.sim.objects import ObjectKind

@@ -232,11 +232,11 @@ def _banana() -> ObjectKind:
     # A curved chain of four capsules, 190 mm long and 36 mm thick, like YCB 011_banana.
     parts = []
     bend = 0.15
-    for angle in (-0.36, -0.12, 0.12, 0.36):
+    for angle in (-0.42, -0.14, 0.14, 0.42):
         position = (bend * math.sin(angle), bend * (1 - math.cos(angle)) - 0.005, 0.0)
         # Capsule axis along the chain's tangent (local x after the yaw), laid flat.
         orientation = _matrix_quaternion(_quaternion_matrix(_about_z(angle)) @ _quaternion_matrix(_about_y(math.pi / 2)))
-        parts.append(Part("capsule", (0.036, 0.0, 0.018), position, orientation))
+        parts.append(Part("capsule", (0.036, 0.0, 0.030), position, orientation))
     return ObjectKind("banana", 0.066, (0.95, 0.85, 0.20, 1.0), tuple(parts))
 
 

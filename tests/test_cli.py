@@ -1,0 +1,83 @@
+"""The command line: help, dispatch, and one-line errors (exit 2, no traceback) for a user's mistakes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mssearch.cli import USAGE_ERROR, main
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["render", "sim.guii=true"], "guii"),
+        (["render", "--setup", "5"], "setup=5"),
+        (["render", "--setup", "0"], "setup=0"),
+        (["render", "heap=40"], "heap=40"),
+        (["render", "--heap", "-3"], "heap=-3"),
+        (["render", "heap=ten"], "ten"),
+        (["render", "eval.episodes=-1"], "eval.episodes=-1"),
+        (["render", "objects=urdf_dir"], "objects.root"),
+        (["render", "objects=urdf_dir", "objects.root=/nonexistent/folder"], "/nonexistent/folder"),
+        (["render", "--frobnicate"], "--frobnicate"),
+        (["render", "-m", "heap=5,50"], "heap=50"),
+        (["bench", "nosuchsuite"], "nosuchsuite"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(argv: list[str], fragment: str, capsys: pytest.CaptureFixture) -> None:
+    assert main(argv) == USAGE_ERROR
+    captured = capsys.readouterr()
+    lines = [line for line in captured.err.splitlines() if line.strip()]
+    assert len(lines) == 1, captured.err
+    assert fragment in lines[0]
+    assert "Traceback" not in captured.err + captured.out
+
+
+def test_folder_without_urdfs_is_named(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    (tmp_path / "empty_object").mkdir()
+    assert main(["render", "objects=urdf_dir", f"objects.root={tmp_path}"]) == USAGE_ERROR
+    err = capsys.readouterr().err.strip()
+    assert str(tmp_path) in err and "urdf" in err.lower() and "\n" not in err
+
+
+@pytest.mark.parametrize("argv", [["train", "push"], ["train", "asp"], ["eval", "--setup", "1"], ["report", "x"]])
+def test_later_commands_say_not_implemented(argv: list[str], capsys: pytest.CaptureFixture) -> None:
+    assert main(argv) != 0
+    assert "not implemented yet" in capsys.readouterr().err
+
+
+def test_help_lists_commands_and_overrides(capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as exit_code:
+        main(["--help"])
+    assert exit_code.value.code == 0
+    text = capsys.readouterr().out
+    for word in ("train", "eval", "report", "render", "bench", "sim.gui=true", "objects.root"):
+        assert word in text
+    with pytest.raises(SystemExit):
+        main(["eval", "--help"])
+    assert "--setup" in capsys.readouterr().out
+
+
+def test_render_writes_images_and_scene(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert main(["render", "seed=4", "heap=6", "sim.camera.width=160", "sim.camera.height=120",
+                 f"hydra.run.dir={out}"]) == 0
+    scene = json.loads((out / "scene.json").read_text())
+    assert scene["seed"] == 4 and len(scene["objects"]) == 6
+    assert scene["target_name"] in {item["name"] for item in scene["objects"]}
+    for name in ("rgb.png", "depth.png", "segmentation.png", "depth.npy"):
+        assert (out / name).stat().st_size > 0
+    assert (out / ".hydra" / "config.yaml").exists()
+
+
+def test_console_script_error_has_no_traceback(tmp_path: Path) -> None:
+    script = Path(sys.executable).parent / "mssearch"
+    result = subprocess.run([str(script), "render", "--setup", "9"], cwd=tmp_path, capture_output=True, text=True)
+    assert result.returncode == USAGE_ERROR
+    assert "Traceback" not in result.stderr and result.stderr.strip().count("\n") == 0
+    assert "setup=9" in result.stderr

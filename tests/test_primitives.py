@@ -1,0 +1,97 @@
+"""Pushes and grasps in physics: friction grasps that lift and deliver, pushes that move objects."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mssearch.sim import primitives
+from mssearch.sim.oracle import ground_truth_grasp
+from mssearch.sim.objects import builtin_kinds
+from mssearch.sim.world import World
+
+KINDS = {kind.name: kind for kind in builtin_kinds()}
+
+
+def _yaw(angle: float) -> list[float]:
+    return [0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2)]
+
+
+def test_ground_truth_grasps_lift_and_deliver_every_kind_that_fits(world: World) -> None:
+    """Each kind alone in the bin; even-numbered kinds are the target (-> drop region), the others go to the
+    secondary bin while a golf ball in a corner is the target."""
+    rng = np.random.default_rng(3)
+    fitting = delivered = 0
+    for index, kind in enumerate(KINDS.values()):
+        placements = [(kind, [0.5, 0.0, 0.12], _yaw(rng.uniform(-math.pi, math.pi)))]
+        is_target = index % 2 == 0
+        if not is_target:
+            placements.append((KINDS["golf_ball"], [0.35, 0.2, 0.05], _yaw(0.0)))
+        world.arrange(placements, target=0 if is_target else 1)
+        body = next(b for b, name in world.objects.items() if name == kind.name and (is_target or b != world.target))
+        plan = ground_truth_grasp(world, body, kind)
+        if plan is None:
+            continue
+        fitting += 1
+        outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
+        assert outcome.executed and outcome.primitive == "grasp"
+        if outcome.lifted:
+            assert outcome.grasped == body
+            assert outcome.destination == ("drop_region" if is_target else "secondary_bin")
+            placed = world.in_drop_region(body) if is_target else world.in_secondary_bin(body)
+            assert placed == outcome.delivered
+        delivered += outcome.delivered
+        assert outcome.sim_steps > 0 and outcome.wall_s > 0
+    assert fitting >= 15
+    assert delivered / fitting >= 0.9
+
+
+def test_grasp_holds_by_friction_only(world: World) -> None:
+    world.arrange([(KINDS["sugar_box"], [0.5, 0.0, 0.12], _yaw(0.3))])
+    p = world.physics.p
+    constraints_before = p.getNumConstraints()
+    plan = ground_truth_grasp(world, world.target, KINDS["sugar_box"])
+    assert plan is not None
+    outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
+    assert outcome.lifted and outcome.delivered
+    assert p.getNumConstraints() == constraints_before == 0
+
+
+def test_grasp_of_empty_space_lifts_nothing(world: World) -> None:
+    world.arrange([(KINDS["sugar_box"], [0.6, 0.15, 0.12], _yaw(0.0))])
+    outcome = primitives.grasp(world, [0.42, -0.1, world.bin.floor_top + 0.03], 0.0, 0.07, 0.015)
+    assert outcome.executed and not outcome.lifted and outcome.reason == "not_lifted" and outcome.grasped is None
+    assert world.in_bin(world.target)
+
+
+@pytest.mark.parametrize("direction", [0.0, math.pi / 2, -2.4])
+def test_push_moves_an_isolated_object_along_its_direction(world: World, direction: float) -> None:
+    world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0))])
+    before, _ = world.pose(world.target)
+    heading = np.array([math.cos(direction), math.sin(direction), 0.0])
+    start = before - 0.07 * heading
+    start[2] = world.bin.floor_top + 0.03
+    outcome = primitives.push(world, start, direction, direction + math.pi / 2)
+    assert outcome.executed and outcome.reason == "ok" and not outcome.bin_collision
+    world.settle(1.0)
+    after, _ = world.pose(world.target)
+    assert float((after - before) @ heading) >= 0.03
+
+
+def test_push_into_a_wall_is_refused_by_the_precheck(world: World) -> None:
+    world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0))])
+    wall_x = world.bin.inner.high[0]
+    start = [wall_x - 0.03, 0.0, world.bin.floor_top + 0.03]
+    outcome = primitives.push(world, start, 0.0, math.pi / 2)
+    assert not outcome.executed and outcome.reason == "bin_collision" and outcome.bin_collision
+    assert outcome.sim_steps == 0
+
+
+def test_primitive_loops_are_bounded(world: World) -> None:
+    """A push that starts inside an object still ends within its step budget."""
+    world.arrange([(KINDS["cracker_box"], [0.5, 0.0, 0.12], _yaw(0.0))])
+    position, _ = world.pose(world.target)
+    outcome = primitives.push(world, [position[0], position[1], world.bin.floor_top + 0.03], 0.0, math.pi / 2)
+    assert outcome.sim_steps < 3000

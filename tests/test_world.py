@@ -1,0 +1,147 @@
+"""The physics world: camera geometry, heaps and their determinism, region queries, the URDF loader."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pybullet_data
+import pytest
+
+from mssearch.config import SimConfig
+from mssearch.sim.objects import ObjectSet, ObjectSetError, builtin_kinds, make_object_set, urdf_kinds
+from mssearch.sim.world import World
+
+KINDS = {kind.name: kind for kind in builtin_kinds()}
+RANDOM_URDFS = Path(pybullet_data.getDataPath()) / "random_urdfs"
+
+
+def test_builtin_set_has_ycb_kinds_with_real_sizes() -> None:
+    assert len(KINDS) >= 20
+    for name in ("cracker_box", "sugar_box", "pudding_box", "gelatin_box", "tomato_soup_can", "potted_meat_can",
+                 "tuna_fish_can", "mustard_bottle", "bleach_cleanser", "apple", "orange", "lemon", "pear", "banana",
+                 "tennis_ball", "baseball", "foam_brick", "wood_block", "mug", "bowl"):
+        assert name in KINDS
+    np.testing.assert_allclose(np.sort(2 * KINDS["cracker_box"].half_extents), [0.060, 0.158, 0.210], atol=1e-6)
+    np.testing.assert_allclose(2 * KINDS["tomato_soup_can"].half_extents, [0.066, 0.066, 0.101], atol=1e-6)
+    assert 0.17 < 2 * KINDS["banana"].half_extents.max() < 0.21
+    assert 0.150 < 2 * KINDS["bowl"].half_extents[0] < 0.17
+
+
+def test_deprojection_matches_ray_casts_within_3mm(world: World) -> None:
+    world.new_trial(seed=11, heap=10)
+    frame = world.render()
+    camera, p = world.camera, world.physics.p
+    rng = np.random.default_rng(0)
+    rows = rng.integers(40, camera.height - 40, size=60)
+    cols = rng.integers(40, camera.width - 40, size=60)
+    errors = []
+    for v, u in zip(rows, cols):
+        point = camera.deproject(u, v, frame.depth[v, u])
+        direction = point - camera.position
+        far = camera.position + direction / np.linalg.norm(direction) * 2.0
+        hit = p.rayTest(camera.position.tolist(), far.tolist())[0]
+        if hit[0] >= 0:
+            errors.append(np.linalg.norm(np.array(hit[3]) - point))
+    assert len(errors) > 50
+    # Depth edges give the largest errors; the median must be sub-millimetre.
+    assert np.median(errors) < 0.001
+    assert np.percentile(errors, 90) < 0.003
+
+
+def test_projection_inverts_deprojection(world: World) -> None:
+    uv = np.array([[10.0, 20.0], [320.0, 239.0], [600.0, 470.0]])
+    points = world.camera.deproject(uv[:, 0], uv[:, 1], np.array([0.4, 0.5, 0.6]))
+    projected, depth = world.camera.project(points)
+    np.testing.assert_allclose(projected, uv, atol=1e-9)
+    np.testing.assert_allclose(depth, [0.4, 0.5, 0.6], atol=1e-9)
+
+
+def test_same_seed_same_heap_other_seed_other_heap(world: World, cfg) -> None:
+    first = world.new_trial(seed=5, heap=10)
+    again = world.new_trial(seed=5, heap=10)
+    fresh = World(cfg.sim, make_object_set("builtin"))
+    try:
+        elsewhere = fresh.new_trial(seed=5, heap=10)
+    finally:
+        fresh.close()
+    other = world.new_trial(seed=6, heap=10)
+    poses = [state.position + state.orientation for state in first.objects]
+    assert poses == [state.position + state.orientation for state in again.objects]
+    assert poses == [state.position + state.orientation for state in elsewhere.objects]
+    assert first.target_name == again.target_name
+    assert [s.name for s in other.objects] != [s.name for s in first.objects] or not np.allclose(
+        poses, [s.position + s.orientation for s in other.objects])
+
+
+def test_heaps_draw_distinct_objects_and_stay_in_the_bin(world: World) -> None:
+    total = outside = 0
+    for seed in range(4):
+        trial = world.new_trial(seed=100 + seed, heap=20)
+        names = [state.name for state in trial.objects]
+        assert len(set(names)) == 20
+        assert trial.target_name in names
+        assert trial.settle_steps <= round(world.config.settle_max_seconds / world.config.time_step)
+        total += len(names)
+        outside += len(trial.outside_bin)
+        assert world.faults() == []
+    assert outside / total <= 0.05
+
+
+def test_visible_masks_match_segmentation(world: World) -> None:
+    world.new_trial(seed=8, heap=10)
+    frame = world.render()
+    masks = world.visible_masks(frame)
+    areas = world.visible_areas(frame)
+    assert set(masks) == set(world.objects)
+    assert all(int(masks[body].sum()) == areas[body] for body in masks)
+    assert sum(areas.values()) > 0.1 * frame.segmentation.size
+
+
+def test_region_queries(world: World) -> None:
+    region_centre = (world.drop_region.low + world.drop_region.high) / 2.0
+    world.arrange([(KINDS["tomato_soup_can"], [*region_centre, 0.06], [0, 0, 0, 1])])
+    assert world.target_in_drop_region() and not world.target_left_bin() and not world.in_bin(world.target)
+    world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], [0, 0, 0, 1])])
+    assert world.in_bin(world.target) and not world.target_in_drop_region() and not world.target_left_bin()
+    world.arrange([(KINDS["tomato_soup_can"], [0.2, -0.5, 0.06], [0, 0, 0, 1])])
+    assert world.target_left_bin() and not world.target_in_drop_region()
+
+
+def test_urdf_folder_loader_builds_heaps_from_random_urdfs() -> None:
+    kinds = urdf_kinds(RANDOM_URDFS)
+    assert len(kinds) == 1000 and kinds[0].name == "000"
+    subset = ObjectSet(kinds[:30])
+    world = World(SimConfig(), subset)
+    try:
+        world.check_objects()
+        trial = world.new_trial(seed=1, heap=12)
+        assert len(trial.objects) == 12 and len(trial.outside_bin) <= 1
+    finally:
+        world.close()
+
+
+def test_urdf_loader_errors_name_the_folder_and_the_file(tmp_path: Path) -> None:
+    with pytest.raises(ObjectSetError, match="no subfolder"):
+        urdf_kinds(tmp_path)
+    with pytest.raises(ObjectSetError, match="not a folder"):
+        urdf_kinds(tmp_path / "missing")
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "broken.urdf").write_text("<robot name='x'><link name='a'><visual><geometry>"
+                                        "<mesh filename='nowhere.obj'/></geometry></visual></link><oops></robot>")
+    world = World(SimConfig(), ObjectSet(urdf_kinds(tmp_path)))
+    try:
+        with pytest.raises(ObjectSetError, match="broken.urdf"):
+            world.check_objects()
+    finally:
+        world.close()
+
+
+def test_random_quaternions_are_unit() -> None:
+    from mssearch.sim.world import _random_quaternion
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        assert math.isclose(float(np.linalg.norm(_random_quaternion(rng))), 1.0, rel_tol=1e-9)
