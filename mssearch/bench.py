@@ -12,9 +12,10 @@ import copy
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -75,8 +76,11 @@ def _measure_primitives(world: World, kind: str, heap: int, repeats: int) -> lis
             clock = time.perf_counter()
             outcome = primitives.push(world, *_push_from_behind(world, body))
         else:
-            plans = ((b, ground_truth_grasp(world, b, kinds[world.objects[b]])) for b in ordered
-                     if isinstance(kinds[world.objects[b]], ObjectKind))
+            plans = (
+                (b, ground_truth_grasp(world, b, kinds[world.objects[b]]))
+                for b in ordered
+                if isinstance(kinds[world.objects[b]], ObjectKind)
+            )
             body, plan = next(((b, plan) for b, plan in plans if plan is not None), (-1, None))
             if plan is None:
                 continue
@@ -95,14 +99,32 @@ def _summarise(name: str, records: list[dict]) -> list[Row]:
         return [Row(f"{name} wall s", float("nan"), "s", "no feasible primitive found")]
     frame = pd.DataFrame(records)
     executed = frame[frame["executed"]]
-    rows = [Row(f"{name} wall s (median, observation included)", float(frame["wall_with_observation_s"].median()), "s",
-                f"n={len(frame)}, executed {len(executed)}/{len(frame)}")]
+    rows = [
+        Row(
+            f"{name} wall s (median, observation included)",
+            float(frame["wall_with_observation_s"].median()),
+            "s",
+            f"n={len(frame)}, executed {len(executed)}/{len(frame)}",
+        )
+    ]
     if name.startswith("push"):
-        rows.append(Row(f"{name} object displacement (median)", float(executed["moved_m"].median()) if len(executed) else float("nan"),
-                        "m", f"bin collisions {int(frame['bin_collision'].sum())}"))
+        rows.append(
+            Row(
+                f"{name} object displacement (median)",
+                float(executed["moved_m"].median()) if len(executed) else float("nan"),
+                "m",
+                f"bin collisions {int(frame['bin_collision'].sum())}",
+            )
+        )
     else:
-        rows.append(Row(f"{name} lifted and delivered", float(frame["delivered"].mean()), "share",
-                        f"lifted {int(frame['lifted'].sum())}/{len(frame)}"))
+        rows.append(
+            Row(
+                f"{name} lifted and delivered",
+                float(frame["delivered"].mean()),
+                "share",
+                f"lifted {int(frame['lifted'].sum())}/{len(frame)}",
+            )
+        )
     rows.append(Row(f"{name} sim steps (median)", float(frame["sim_steps"].median()), "steps"))
     return rows
 
@@ -117,8 +139,14 @@ def bench_sim(cfg: Any) -> list[Row]:
             seconds = [world.new_trial(BENCH_SEED + seed, heap).build_seconds for seed in range(5)]
             rows.append(Row(f"heap build + settle, {heap} objects", float(np.median(seconds)), "s", "median of 5"))
         world.new_trial(BENCH_SEED, 20)
-        rows.append(Row("physics step, 20 objects", 1000 * _median_seconds(world.step, 240), "ms",
-                        f"{world.config.action_solver_iterations} solver iterations"))
+        rows.append(
+            Row(
+                "physics step, 20 objects",
+                1000 * _median_seconds(world.step, 240),
+                "ms",
+                f"{world.config.action_solver_iterations} solver iterations",
+            )
+        )
     finally:
         world.close()
     for width, height in ((640, 480), (320, 240)):

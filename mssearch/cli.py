@@ -11,7 +11,8 @@ import argparse
 import itertools
 import re
 import sys
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
@@ -156,7 +157,10 @@ def _parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (summary, extra) in COMMANDS_HELP.items():
         sub = commands.add_parser(
-            name, help=summary, description=summary, epilog=(extra and f"{name} overrides:\n{extra}\n") + COMMON_OVERRIDES,
+            name,
+            help=summary,
+            description=summary,
+            epilog=(extra and f"{name} overrides:\n{extra}\n") + COMMON_OVERRIDES,
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         if name == "train":
@@ -188,7 +192,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return USAGE_ERROR
     bad_flags = [item for item in unknown if item.startswith("-")]
     if bad_flags:
-        print(f"mssearch {args.command}: unknown option {bad_flags[0]}; see 'mssearch {args.command} --help'", file=sys.stderr)
+        print(
+            f"mssearch {args.command}: unknown option {bad_flags[0]}; see 'mssearch {args.command} --help'",
+            file=sys.stderr,
+        )
         return USAGE_ERROR
     overrides = [*args.overrides, *unknown]
     suite = getattr(args, "suite", None)
@@ -215,7 +222,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return USAGE_ERROR
     tasks = _tasks()
     if name not in tasks:
-        print(f"mssearch {' '.join(name.split('_'))}: not implemented yet (see the project's open issues)", file=sys.stderr)
+        print(
+            f"mssearch {' '.join(name.split('_'))}: not implemented yet (see the project's open issues)",
+            file=sys.stderr,
+        )
         return NOT_IMPLEMENTED
     run_hydra(name, tasks[name], overrides, args.multirun)
     return 0

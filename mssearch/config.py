@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any, Optional
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
 
@@ -116,9 +116,9 @@ class ObjectsConfig:
     """Which objects fill the heaps: the built-in YCB-like set, or every subfolder of ``root`` with a URDF."""
 
     source: ObjectSource = ObjectSource.builtin
-    root: Optional[str] = None
+    root: str | None = None
     scale: float = 1.0
-    mass: Optional[float] = None
+    mass: float | None = None
 
 
 @dataclass
@@ -134,7 +134,7 @@ class SetupConfig:
 class EvalConfig:
     episodes: int = 100
     workers: int = 0
-    seeds: Optional[list[int]] = None
+    seeds: list[int] | None = None
     record: int = 0
 
 
@@ -170,7 +170,7 @@ def register_configs() -> None:
 BENCH_SUITES = ("sim",)
 
 
-def validate(cfg: Any, object_count: Optional[int] = None) -> None:
+def validate(cfg: Any, object_count: int | None = None) -> None:
     """Check values that the schema's types cannot; raise :class:`ConfigError` with a one-line message.
 
     ``object_count`` is the size of the object set, when known, to check that a heap can be filled (heaps draw

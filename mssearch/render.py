@@ -56,13 +56,18 @@ def render(cfg: Any) -> Path:
         scene = {
             **trial.to_dict(),
             "visible_pixels": {world.objects[body]: area for body, area in areas.items()},
-            "camera": {"intrinsics": world.camera.intrinsics.tolist(), "width": world.camera.width,
-                       "height": world.camera.height},
+            "camera": {
+                "intrinsics": world.camera.intrinsics.tolist(),
+                "width": world.camera.width,
+                "height": world.camera.height,
+            },
             "files": files,
         }
         atomic_write_text(folder / "scene.json", json.dumps(scene, indent=2))
-        print(f"target {trial.target_name}; {len(trial.objects)} objects, {len(trial.outside_bin)} outside the bin; "
-              f"settled in {trial.settle_steps} steps; wrote {folder}")
+        print(
+            f"target {trial.target_name}; {len(trial.objects)} objects, {len(trial.outside_bin)} outside the bin; "
+            f"settled in {trial.settle_steps} steps; wrote {folder}"
+        )
         if cfg.sim.gui:
             print("The PyBullet window shows the scene; close it to exit.")
             while world.physics.p.isConnected():

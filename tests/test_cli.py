@@ -65,8 +65,10 @@ def test_help_lists_commands_and_overrides(capsys: pytest.CaptureFixture) -> Non
 
 def test_render_writes_images_and_scene(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    assert main(["render", "seed=4", "heap=6", "sim.camera.width=160", "sim.camera.height=120",
-                 f"hydra.run.dir={out}"]) == 0
+    assert (
+        main(["render", "seed=4", "heap=6", "sim.camera.width=160", "sim.camera.height=120", f"hydra.run.dir={out}"])
+        == 0
+    )
     scene = json.loads((out / "scene.json").read_text())
     assert scene["seed"] == 4 and len(scene["objects"]) == 6
     assert scene["target_name"] in {item["name"] for item in scene["objects"]}

@@ -12,8 +12,12 @@ from tests.conftest import REPO
 
 @pytest.mark.parametrize(
     "setup, asp, push",
-    [("1", AspKind.heuristic, PushKind.fsp), ("2", AspKind.heuristic, PushKind.learned),
-     ("3", AspKind.learned, PushKind.fsp), ("4", AspKind.learned, PushKind.learned)],
+    [
+        ("1", AspKind.heuristic, PushKind.fsp),
+        ("2", AspKind.heuristic, PushKind.learned),
+        ("3", AspKind.learned, PushKind.fsp),
+        ("4", AspKind.learned, PushKind.learned),
+    ],
 )
 def test_every_setup_composes_with_its_components(setup: str, asp: AspKind, push: PushKind) -> None:
     cfg = compose_config([quote_setup(f"setup={setup}")])
@@ -45,8 +49,13 @@ def test_presets_change_what_they_say() -> None:
 
 @pytest.mark.parametrize(
     "override, fragment",
-    [("sim.guii=true", "guii"), ("heap=ten", "ten"), ("setup='7'", "setup=7"), ("objects=nope", "objects=nope"),
-     ("sim.camera.width=wide", "wide")],
+    [
+        ("sim.guii=true", "guii"),
+        ("heap=ten", "ten"),
+        ("setup='7'", "setup=7"),
+        ("objects=nope", "objects=nope"),
+        ("sim.camera.width=wide", "wide"),
+    ],
 )
 def test_bad_overrides_fail_while_composing(override: str, fragment: str) -> None:
     with pytest.raises(UsageError) as error:
@@ -57,8 +66,14 @@ def test_bad_overrides_fail_while_composing(override: str, fragment: str) -> Non
 
 @pytest.mark.parametrize(
     "override, fragment",
-    [("heap=0", "heap=0"), ("heap=30", "heap=30"), ("eval.episodes=-1", "eval.episodes=-1"),
-     ("eval.workers=-2", "eval.workers=-2"), ("sim.time_step=0.5", "sim.time_step"), ("bench.suite=fast", "fast")],
+    [
+        ("heap=0", "heap=0"),
+        ("heap=30", "heap=30"),
+        ("eval.episodes=-1", "eval.episodes=-1"),
+        ("eval.workers=-2", "eval.workers=-2"),
+        ("sim.time_step=0.5", "sim.time_step"),
+        ("bench.suite=fast", "fast"),
+    ],
 )
 def test_validation_rejects_bad_values(override: str, fragment: str) -> None:
     cfg = compose_config([override])

@@ -18,8 +18,9 @@ SCRIPT = Path(sys.executable).parent / "mssearch"
 
 @pytest.mark.slow
 def test_render_from_another_working_directory(tmp_path: Path) -> None:
-    result = subprocess.run([str(SCRIPT), "render", "seed=2", "heap=20"], cwd=tmp_path, capture_output=True,
-                            text=True, timeout=600)
+    result = subprocess.run(
+        [str(SCRIPT), "render", "seed=2", "heap=20"], cwd=tmp_path, capture_output=True, text=True, timeout=600
+    )
     assert result.returncode == 0, result.stderr
     scenes = list((tmp_path / "outputs" / "render").glob("*/*/scene.json"))
     assert len(scenes) == 1
@@ -29,12 +30,21 @@ def test_render_from_another_working_directory(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_bench_sim_prints_and_writes_every_figure(tmp_path: Path) -> None:
-    result = subprocess.run([str(SCRIPT), "bench", "sim", "bench.repeats=2", f"hydra.run.dir={tmp_path}"],
-                            capture_output=True, text=True, timeout=900)
+    result = subprocess.run(
+        [str(SCRIPT), "bench", "sim", "bench.repeats=2", f"hydra.run.dir={tmp_path}"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert result.returncode == 0, result.stderr
     rows = {row["metric"]: row for row in json.loads((tmp_path / "bench.json").read_text())}
-    for metric in ("heap build + settle, 10 objects", "heap build + settle, 20 objects", "render 640x480",
-                   "render 320x240", "physics step, 20 objects"):
+    for metric in (
+        "heap build + settle, 10 objects",
+        "heap build + settle, 20 objects",
+        "render 640x480",
+        "render 320x240",
+        "physics step, 20 objects",
+    ):
         assert rows[metric]["value"] > 0 and metric in result.stdout
     assert any(metric.startswith("push all-physics") for metric in rows)
     assert any(metric.startswith("grasp, 20 objects") for metric in rows)
@@ -42,9 +52,21 @@ def test_bench_sim_prints_and_writes_every_figure(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_multirun_sweeps_render_jobs(tmp_path: Path) -> None:
-    result = subprocess.run([str(SCRIPT), "render", "-m", "seed=1,2", "heap=4", "sim.camera.width=160",
-                             "sim.camera.height=120", f"hydra.sweep.dir={tmp_path}"],
-                            capture_output=True, text=True, timeout=600)
+    result = subprocess.run(
+        [
+            str(SCRIPT),
+            "render",
+            "-m",
+            "seed=1,2",
+            "heap=4",
+            "sim.camera.width=160",
+            "sim.camera.height=120",
+            f"hydra.sweep.dir={tmp_path}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert result.returncode == 0, result.stderr
     assert len(list(tmp_path.glob("*/scene.json"))) == 2
 
@@ -52,27 +74,45 @@ def test_multirun_sweeps_render_jobs(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_wheel_ships_configs_and_runs_in_another_virtualenv(tmp_path: Path) -> None:
     wheels = tmp_path / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(REPO)],
-                   check=True, capture_output=True, timeout=600)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(REPO)],
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
     wheel = next(wheels.glob("mssearch-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
-    for config in ("mssearch/conf/config.yaml", "mssearch/conf/setup/4.yaml", "mssearch/conf/sim/default.yaml",
-                   "mssearch/conf/objects/urdf_dir.yaml"):
+    for config in (
+        "mssearch/conf/config.yaml",
+        "mssearch/conf/setup/4.yaml",
+        "mssearch/conf/sim/default.yaml",
+        "mssearch/conf/objects/urdf_dir.yaml",
+    ):
         assert config in names
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
     # The dependencies come from this environment (no second multi-GB install); mssearch itself from the wheel.
     site = next((venv / "lib").glob("python3*/site-packages"))
     (site / "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "-q", "--no-deps", "--no-index", str(wheel)],
-                   check=True, capture_output=True, timeout=600)
+    subprocess.run(
+        [str(venv / "bin" / "python"), "-m", "pip", "install", "-q", "--no-deps", "--no-index", str(wheel)],
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     result = subprocess.run(
-        [str(venv / "bin" / "python"), "-c",
-         "import mssearch.cli, sys; print(mssearch.cli.__file__); "
-         "sys.exit(mssearch.cli.main(['render', 'heap=3', 'sim.camera.width=160', 'sim.camera.height=120']))"],
-        cwd=elsewhere, capture_output=True, text=True, timeout=600,
+        [
+            str(venv / "bin" / "python"),
+            "-c",
+            "import mssearch.cli, sys; print(mssearch.cli.__file__); "
+            "sys.exit(mssearch.cli.main(['render', 'heap=3', 'sim.camera.width=160', 'sim.camera.height=120']))",
+        ],
+        cwd=elsewhere,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert result.returncode == 0, result.stderr
     assert str(venv) in result.stdout

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from mssearch.sim import primitives
-from mssearch.sim.oracle import ground_truth_grasp
 from mssearch.sim.objects import builtin_kinds
+from mssearch.sim.oracle import ground_truth_grasp
 from mssearch.sim.world import World
 
 KINDS = {kind.name: kind for kind in builtin_kinds()}

@@ -19,9 +19,28 @@ RANDOM_URDFS = Path(pybullet_data.getDataPath()) / "random_urdfs"
 
 def test_builtin_set_has_ycb_kinds_with_real_sizes() -> None:
     assert len(KINDS) >= 20
-    for name in ("cracker_box", "sugar_box", "pudding_box", "gelatin_box", "tomato_soup_can", "potted_meat_can",
-                 "tuna_fish_can", "mustard_bottle", "bleach_cleanser", "apple", "orange", "lemon", "pear", "banana",
-                 "tennis_ball", "baseball", "foam_brick", "wood_block", "mug", "bowl"):
+    for name in (
+        "cracker_box",
+        "sugar_box",
+        "pudding_box",
+        "gelatin_box",
+        "tomato_soup_can",
+        "potted_meat_can",
+        "tuna_fish_can",
+        "mustard_bottle",
+        "bleach_cleanser",
+        "apple",
+        "orange",
+        "lemon",
+        "pear",
+        "banana",
+        "tennis_ball",
+        "baseball",
+        "foam_brick",
+        "wood_block",
+        "mug",
+        "bowl",
+    ):
         assert name in KINDS
     np.testing.assert_allclose(np.sort(2 * KINDS["cracker_box"].half_extents), [0.060, 0.158, 0.210], atol=1e-6)
     np.testing.assert_allclose(2 * KINDS["tomato_soup_can"].half_extents, [0.066, 0.066, 0.101], atol=1e-6)
@@ -72,7 +91,8 @@ def test_same_seed_same_heap_other_seed_other_heap(world: World, cfg) -> None:
     assert poses == [state.position + state.orientation for state in elsewhere.objects]
     assert first.target_name == again.target_name
     assert [s.name for s in other.objects] != [s.name for s in first.objects] or not np.allclose(
-        poses, [s.position + s.orientation for s in other.objects])
+        poses, [s.position + s.orientation for s in other.objects]
+    )
 
 
 def test_heaps_draw_distinct_objects_and_stay_in_the_bin(world: World) -> None:
@@ -129,8 +149,10 @@ def test_urdf_loader_errors_name_the_folder_and_the_file(tmp_path: Path) -> None
         urdf_kinds(tmp_path / "missing")
     broken = tmp_path / "broken"
     broken.mkdir()
-    (broken / "broken.urdf").write_text("<robot name='x'><link name='a'><visual><geometry>"
-                                        "<mesh filename='nowhere.obj'/></geometry></visual></link><oops></robot>")
+    (broken / "broken.urdf").write_text(
+        "<robot name='x'><link name='a'><visual><geometry>"
+        "<mesh filename='nowhere.obj'/></geometry></visual></link><oops></robot>"
+    )
     world = World(SimConfig(), ObjectSet(urdf_kinds(tmp_path)))
     try:
         with pytest.raises(ObjectSetError, match="broken.urdf"):

@@ -1,0 +1,1 @@
+"""The physics world; the only package that imports pybullet."""

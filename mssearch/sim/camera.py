@@ -82,8 +82,8 @@ class Camera:
         camera_points = np.stack([(u - self.cx) / self.fx * depth, (v - self.cy) / self.fy * depth, depth], axis=-1)
         return camera_points @ self.rotation.T + self.position
 
-    def project(self, points: np.ndarray) -> np.ndarray:
-        """Pixel coordinates (..., 2) as (u, v) and depth (..., ) of world points (..., 3); returns (uv, depth)."""
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates (..., 2) as (u, v), and z-depth (...) in metres, of world points (..., 3)."""
         camera_points = (np.asarray(points, float) - self.position) @ self.rotation
         depth = camera_points[..., 2]
         u = self.fx * camera_points[..., 0] / depth + self.cx

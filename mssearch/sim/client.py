@@ -10,8 +10,9 @@ import contextlib
 import math
 import os
 import sys
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator, Sequence
+from typing import TYPE_CHECKING
 
 import pybullet
 import pybullet_data
@@ -34,7 +35,6 @@ def _quiet_stdout() -> Iterator[None]:
         finally:
             os.dup2(saved, 1)
             os.close(saved)
-
 
 
 if TYPE_CHECKING:
@@ -98,7 +98,9 @@ class Physics:
         visual = self.p.createVisualShape(pybullet.GEOM_BOX, halfExtents=[s / 2.0 for s in size], rgbaColor=list(color))
         return self.p.createMultiBody(0.0, -1, visual, list(centre))
 
-    def create_compound(self, kind: ObjectKind, position: Sequence[float], orientation: Sequence[float], scale: float) -> int:
+    def create_compound(
+        self, kind: ObjectKind, position: Sequence[float], orientation: Sequence[float], scale: float
+    ) -> int:
         """A dynamic single-link body from a built-in kind's convex parts, scaled by ``scale``.
 
         Primitive parts become one compound shape; an ellipsoid (a kind's only part) becomes a convex mesh.
@@ -128,8 +130,9 @@ class Physics:
         self.p.changeVisualShape(body, -1, rgbaColor=list(kind.color))
         return body
 
-    def load_urdf_object(self, path: Path, position: Sequence[float], orientation: Sequence[float], scale: float,
-                         mass: float | None) -> int:
+    def load_urdf_object(
+        self, path: Path, position: Sequence[float], orientation: Sequence[float], scale: float, mass: float | None
+    ) -> int:
         """Load an object URDF; a file that does not load raises ``ObjectSetError`` naming it."""
         from mssearch.sim.objects import ObjectSetError
 

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from typing import Any
 
+from mssearch.config import ObjectSource
 from mssearch.sim.objects import ObjectSet, make_object_set
 from mssearch.sim.world import World
 
 
 def object_set_for(cfg: Any) -> ObjectSet:
     """The object set of ``cfg.objects`` (raises ``ObjectSetError`` with one line for a bad folder)."""
-    return make_object_set(str(cfg.objects.source.value if hasattr(cfg.objects.source, "value") else cfg.objects.source),
-                           cfg.objects.root)
+    return make_object_set(ObjectSource(cfg.objects.source).value, cfg.objects.root)
 
 
 def make_world(cfg: Any, object_set: ObjectSet | None = None) -> World:

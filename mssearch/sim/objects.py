@@ -11,9 +11,10 @@ pybullet itself.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -49,7 +50,9 @@ class ObjectKind:
     color: tuple[float, float, float, float]
     parts: tuple[Part, ...]
 
-    def spawn(self, physics: Physics, position: Sequence[float], orientation: Sequence[float], scale: float = 1.0) -> int:
+    def spawn(
+        self, physics: Physics, position: Sequence[float], orientation: Sequence[float], scale: float = 1.0
+    ) -> int:
         """Create the body at ``position`` (world, m) with ``orientation`` (xyzw); return its body id."""
         return physics.create_compound(self, position, orientation, scale)
 
@@ -82,7 +85,9 @@ class UrdfKind:
     mass: float | None = None
     color: tuple[float, float, float, float] | None = None
 
-    def spawn(self, physics: Physics, position: Sequence[float], orientation: Sequence[float], scale: float = 1.0) -> int:
+    def spawn(
+        self, physics: Physics, position: Sequence[float], orientation: Sequence[float], scale: float = 1.0
+    ) -> int:
         """Load the URDF at ``position``/``orientation`` (world, m, xyzw); return its body id."""
         return physics.load_urdf_object(self.path, position, orientation, scale, self.mass)
 
@@ -153,11 +158,15 @@ def ellipsoid_mesh(size: Sequence[float], rings: int = 8, segments: int = 12) ->
     return vertices, indices
 
 
-def _box(name: str, size: tuple[float, float, float], mass: float, color: tuple[float, float, float, float]) -> ObjectKind:
+def _box(
+    name: str, size: tuple[float, float, float], mass: float, color: tuple[float, float, float, float]
+) -> ObjectKind:
     return ObjectKind(name, mass, color, (Part("box", size),))
 
 
-def _can(name: str, diameter: float, height: float, mass: float, color: tuple[float, float, float, float]) -> ObjectKind:
+def _can(
+    name: str, diameter: float, height: float, mass: float, color: tuple[float, float, float, float]
+) -> ObjectKind:
     return ObjectKind(name, mass, color, (Part("cylinder", (diameter, 0.0, height)),))
 
 
@@ -165,7 +174,9 @@ def _ball(name: str, diameter: float, mass: float, color: tuple[float, float, fl
     return ObjectKind(name, mass, color, (Part("sphere", (diameter, 0.0, 0.0)),))
 
 
-def _fruit(name: str, size: tuple[float, float, float], mass: float, color: tuple[float, float, float, float]) -> ObjectKind:
+def _fruit(
+    name: str, size: tuple[float, float, float], mass: float, color: tuple[float, float, float, float]
+) -> ObjectKind:
     return ObjectKind(name, mass, color, (Part("ellipsoid", size),))
 
 
@@ -197,9 +208,15 @@ def _ring(diameter_bottom: float, diameter_top: float, height: float, wall: floa
 def _matrix_quaternion(matrix: np.ndarray) -> tuple[float, float, float, float]:
     """Unit quaternion (x, y, z, w) of a rotation matrix."""
     w = math.sqrt(max(0.0, 1.0 + matrix[0, 0] + matrix[1, 1] + matrix[2, 2])) / 2.0
-    x = math.copysign(math.sqrt(max(0.0, 1.0 + matrix[0, 0] - matrix[1, 1] - matrix[2, 2])) / 2.0, matrix[2, 1] - matrix[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1.0 - matrix[0, 0] + matrix[1, 1] - matrix[2, 2])) / 2.0, matrix[0, 2] - matrix[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1.0 - matrix[0, 0] - matrix[1, 1] + matrix[2, 2])) / 2.0, matrix[1, 0] - matrix[0, 1])
+    x = math.copysign(
+        math.sqrt(max(0.0, 1.0 + matrix[0, 0] - matrix[1, 1] - matrix[2, 2])) / 2.0, matrix[2, 1] - matrix[1, 2]
+    )
+    y = math.copysign(
+        math.sqrt(max(0.0, 1.0 - matrix[0, 0] + matrix[1, 1] - matrix[2, 2])) / 2.0, matrix[0, 2] - matrix[2, 0]
+    )
+    z = math.copysign(
+        math.sqrt(max(0.0, 1.0 - matrix[0, 0] - matrix[1, 1] + matrix[2, 2])) / 2.0, matrix[1, 0] - matrix[0, 1]
+    )
     return (x, y, z, w)
 
 
@@ -218,8 +235,14 @@ def _bowl() -> ObjectKind:
     return ObjectKind("bowl", 0.147, (0.85, 0.20, 0.20, 1.0), tuple(parts))
 
 
-def _bottle(name: str, body: tuple[float, float, float], cap_diameter: float, cap_height: float, mass: float,
-            color: tuple[float, float, float, float]) -> ObjectKind:
+def _bottle(
+    name: str,
+    body: tuple[float, float, float],
+    cap_diameter: float,
+    cap_height: float,
+    mass: float,
+    color: tuple[float, float, float, float],
+) -> ObjectKind:
     total = body[2] + cap_height
     parts = (
         Part("box", body, (0.0, 0.0, -total / 2 + body[2] / 2)),
@@ -235,7 +258,9 @@ def _banana() -> ObjectKind:
     for angle in (-0.42, -0.14, 0.14, 0.42):
         position = (bend * math.sin(angle), bend * (1 - math.cos(angle)) - 0.005, 0.0)
         # Capsule axis along the chain's tangent (local x after the yaw), laid flat.
-        orientation = _matrix_quaternion(_quaternion_matrix(_about_z(angle)) @ _quaternion_matrix(_about_y(math.pi / 2)))
+        orientation = _matrix_quaternion(
+            _quaternion_matrix(_about_z(angle)) @ _quaternion_matrix(_about_y(math.pi / 2))
+        )
         parts.append(Part("capsule", (0.036, 0.0, 0.030), position, orientation))
     return ObjectKind("banana", 0.066, (0.95, 0.85, 0.20, 1.0), tuple(parts))
 

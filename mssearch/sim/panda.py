@@ -9,7 +9,7 @@ world is never disturbed by IK queries (``shared/notes/pybullet.md``).
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -109,11 +109,14 @@ class Panda:
     def command_fingers(self, each: float, force: float = 20.0) -> None:
         p = self.physics.p
         for joint in FINGER_JOINTS:
-            p.setJointMotorControl2(self.body, joint, p.POSITION_CONTROL, targetPosition=each, force=force, maxVelocity=0.2)
+            p.setJointMotorControl2(
+                self.body, joint, p.POSITION_CONTROL, targetPosition=each, force=force, maxVelocity=0.2
+            )
 
     # ----------------------------------------------------------------- kinematics
-    def inverse_kinematics(self, position: Sequence[float], orientation: Sequence[float],
-                           seed: Sequence[float] | None = None) -> tuple[np.ndarray, float]:
+    def inverse_kinematics(
+        self, position: Sequence[float], orientation: Sequence[float], seed: Sequence[float] | None = None
+    ) -> tuple[np.ndarray, float]:
         """Joint angles that put the tool at ``position`` (m) / ``orientation`` (xyzw), and the residual (m).
 
         Null-space IK (rest pose = ``seed``) first, then plain IK refined from that answer up to 4 times: the
@@ -126,9 +129,16 @@ class Panda:
         ranges = self.upper - self.lower
         solution = np.array(
             twin.calculateInverseKinematics(
-                self.twin_body, TOOL_LINK, list(position), list(orientation),
-                lowerLimits=self.lower.tolist(), upperLimits=self.upper.tolist(), jointRanges=ranges.tolist(),
-                restPoses=seed.tolist(), maxNumIterations=100, residualThreshold=1e-5,
+                self.twin_body,
+                TOOL_LINK,
+                list(position),
+                list(orientation),
+                lowerLimits=self.lower.tolist(),
+                upperLimits=self.upper.tolist(),
+                jointRanges=ranges.tolist(),
+                restPoses=seed.tolist(),
+                maxNumIterations=100,
+                residualThreshold=1e-5,
             )[:7]
         )
         error = math.inf
@@ -142,7 +152,11 @@ class Panda:
                 break
             solution = np.array(
                 twin.calculateInverseKinematics(
-                    self.twin_body, TOOL_LINK, list(position), list(orientation), maxNumIterations=100,
+                    self.twin_body,
+                    TOOL_LINK,
+                    list(position),
+                    list(orientation),
+                    maxNumIterations=100,
                     residualThreshold=1e-5,
                 )[:7]
             )

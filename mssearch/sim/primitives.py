@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -65,7 +65,9 @@ class Motion:
     # ----------------------------------------------------------------- kinematics and checks
     def solve(self, position: Sequence[float], yaw: float, seed: Sequence[float] | None = None) -> np.ndarray | None:
         """Joints for a top-down tool pose, or None when the pose is out of reach."""
-        joints, error = self.panda.inverse_kinematics(position, top_down(yaw), self.panda.joints() if seed is None else seed)
+        joints, error = self.panda.inverse_kinematics(
+            position, top_down(yaw), self.panda.joints() if seed is None else seed
+        )
         return joints if error < REACH_TOLERANCE else None
 
     def touching(self, bodies: Sequence[int], margin: float = 0.0) -> bool:
@@ -181,7 +183,9 @@ class Motion:
                 if contact[9] > BIN_FORCE:
                     self.bin_contact = True
 
-    def scan_down(self, xy: Sequence[float], z_from: float, z_to: float, yaw: float, exclude: Sequence[int] = ()) -> float:
+    def scan_down(
+        self, xy: Sequence[float], z_from: float, z_to: float, yaw: float, exclude: Sequence[int] = ()
+    ) -> float:
         """Lower the tool kinematically from ``z_from`` towards ``z_to`` in 1 cm steps while the robot stays
         ``sim.approach_clearance`` away from everything; returns the lowest free height reached (the rest of the
         descent then runs in physics)."""
@@ -228,7 +232,9 @@ def _yaw_candidates(yaw: float) -> list[float]:
     return [wrap_angle(yaw), wrap_angle(yaw + math.pi)]
 
 
-def push(world: World, start: Sequence[float], direction: float, yaw: float, distance: float = PUSH_DISTANCE) -> Outcome:
+def push(
+    world: World, start: Sequence[float], direction: float, yaw: float, distance: float = PUSH_DISTANCE
+) -> Outcome:
     """Push with closed fingers from tool point ``start`` (world, m) along world angle ``direction`` (rad) for
     ``distance`` (m). ``yaw`` (rad) is the gripper yaw phi, given as the world angle of the fingers' closing
     axis (as for :func:`grasp`): ``direction + pi/2`` pushes with the hand's broad side. Not executed when every
@@ -256,7 +262,9 @@ def push(world: World, start: Sequence[float], direction: float, yaw: float, dis
         break
     if chosen is None:
         world.panda.set_fingers(FINGER_OPEN)
-        return Outcome("push", False, reason, bin_collision=reason == "bin_collision", wall_s=time.perf_counter() - clock)
+        return Outcome(
+            "push", False, reason, bin_collision=reason == "bin_collision", wall_s=time.perf_counter() - clock
+        )
     if not motion.transit(above, chosen):
         world.panda.set_fingers(FINGER_OPEN)
         return Outcome("push", False, "blocked", wall_s=time.perf_counter() - clock)
@@ -299,7 +307,9 @@ def grasp(world: World, centre: Sequence[float], axis_angle: float, width: float
         break
     if chosen is None:
         world.panda.set_fingers(FINGER_OPEN)
-        return Outcome("grasp", False, reason, bin_collision=reason == "bin_collision", wall_s=time.perf_counter() - clock)
+        return Outcome(
+            "grasp", False, reason, bin_collision=reason == "bin_collision", wall_s=time.perf_counter() - clock
+        )
     if not motion.transit(above, chosen):
         world.panda.set_fingers(FINGER_OPEN)
         return Outcome("grasp", False, "blocked", wall_s=time.perf_counter() - clock)
@@ -373,5 +383,8 @@ def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float
     motion.line([*position[:2], position[2] + RETREAT_HEIGHT], yaw, config.lift_speed, max_extra_steps=0)
     for _ in range(int(0.4 / config.time_step)):
         motion.step()
-        if np.linalg.norm(world.physics.p.getBaseVelocity(body)[0]) < config.rest_speed and world.pose(body)[0][2] < release[2] - 0.05:
+        if (
+            np.linalg.norm(world.physics.p.getBaseVelocity(body)[0]) < config.rest_speed
+            and world.pose(body)[0][2] < release[2] - 0.05
+        ):
             break

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -63,7 +63,10 @@ class Box2D:
     high: np.ndarray
 
     def contains(self, point: Sequence[float], tolerance: float = 0.0) -> bool:
-        return bool(np.all(np.asarray(point[:2]) >= self.low - tolerance) and np.all(np.asarray(point[:2]) <= self.high + tolerance))
+        return bool(
+            np.all(np.asarray(point[:2]) >= self.low - tolerance)
+            and np.all(np.asarray(point[:2]) <= self.high + tolerance)
+        )
 
 
 @dataclass
@@ -106,8 +109,9 @@ def build_bin(physics: Physics, config: BinConfig) -> Bin:
 class World:
     """One simulated work cell. Build it once per worker; call :meth:`new_trial` for each episode."""
 
-    def __init__(self, config: SimConfig, object_set: ObjectSet, object_scale: float = 1.0,
-                 object_mass: float | None = None) -> None:
+    def __init__(
+        self, config: SimConfig, object_set: ObjectSet, object_scale: float = 1.0, object_mass: float | None = None
+    ) -> None:
         self.config = config
         self.object_set = object_set
         self.object_scale = object_scale
@@ -131,7 +135,8 @@ class World:
         self.secondary_bin = build_bin(physics, self.config.secondary_bin)
         region = self.config.drop_region
         self.drop_region = Box2D(
-            np.asarray(region.center) - np.asarray(region.size) / 2, np.asarray(region.center) + np.asarray(region.size) / 2
+            np.asarray(region.center) - np.asarray(region.size) / 2,
+            np.asarray(region.center) + np.asarray(region.size) / 2,
         )
         physics.visual_box((*region.center, 0.0005), (*region.size, 0.001), DROP_COLOR)
         for body in (self.table, self.bin.body, self.secondary_bin.body):
@@ -139,9 +144,7 @@ class World:
         self.panda = Panda(physics, self.twin)
         for finger in (9, 10):
             p.changeDynamics(self.panda.body, finger, lateralFriction=self.config.finger_friction)
-        self._panda_colors = {
-            shape[1]: shape[7] for shape in p.getVisualShapeData(self.panda.body)
-        }
+        self._panda_colors = {shape[1]: shape[7] for shape in p.getVisualShapeData(self.panda.body)}
         self.objects = {}
         self.target = -1
 
@@ -191,8 +194,9 @@ class World:
             build_seconds=time.perf_counter() - start,
         )
 
-    def arrange(self, placements: Sequence[tuple[ObjectKind | UrdfKind, Sequence[float], Sequence[float]]],
-                target: int = 0) -> Trial:
+    def arrange(
+        self, placements: Sequence[tuple[ObjectKind | UrdfKind, Sequence[float], Sequence[float]]], target: int = 0
+    ) -> Trial:
         """A hand-made scene: spawn each ``(kind, position, orientation)`` (world, m, xyzw) and settle it; the
         ``target``-th placement becomes the target. For tests and scripted experiments."""
         start = time.perf_counter()
@@ -207,14 +211,23 @@ class World:
         self.target = bodies[target]
         steps, settled = self.settle(self.config.settle_max_seconds)
         self.physics.set_solver_iterations(self.config.action_solver_iterations)
-        return Trial(-1, len(bodies), self.target, self.objects[self.target], self.object_states(),
-                     [self.objects[b] for b in bodies if not self.in_bin(b)], steps, settled,
-                     time.perf_counter() - start)
+        return Trial(
+            -1,
+            len(bodies),
+            self.target,
+            self.objects[self.target],
+            self.object_states(),
+            [self.objects[b] for b in bodies if not self.in_bin(b)],
+            steps,
+            settled,
+            time.perf_counter() - start,
+        )
 
     def _set_dynamics(self, body: int) -> None:
         # A little rolling and spinning friction lets balls and fruit come to rest instead of rolling forever.
-        self.physics.p.changeDynamics(body, -1, lateralFriction=self.config.object_friction, rollingFriction=0.002,
-                                      spinningFriction=0.002)
+        self.physics.p.changeDynamics(
+            body, -1, lateralFriction=self.config.object_friction, rollingFriction=0.002, spinningFriction=0.002
+        )
         if self.object_mass is not None:
             self.physics.p.changeDynamics(body, -1, mass=self.object_mass)
 
@@ -260,7 +273,10 @@ class World:
         p = self.physics.p
         for body in self.objects:
             linear, angular = p.getBaseVelocity(body)
-            if np.linalg.norm(linear) > self.config.rest_speed or np.linalg.norm(angular) * 0.05 > self.config.rest_speed:
+            if (
+                np.linalg.norm(linear) > self.config.rest_speed
+                or np.linalg.norm(angular) * 0.05 > self.config.rest_speed
+            ):
                 return False
         return True
 
