@@ -122,6 +122,13 @@ class ObjectsConfig:
 
 
 @dataclass
+class PerceptionConfig:
+    """Stand-ins for the paper's perception: the target is known once this many of its pixels are visible."""
+
+    min_target_pixels: int = 50
+
+
+@dataclass
 class SetupConfig:
     """One of the paper's four setups (Table IV): which action-selection and push policies are plugged in."""
 
@@ -157,6 +164,7 @@ class Config:
     setup: SetupConfig = field(default_factory=SetupConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     objects: ObjectsConfig = field(default_factory=ObjectsConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     bench: BenchConfig = field(default_factory=BenchConfig)
 
@@ -190,6 +198,7 @@ def validate(cfg: Any, object_count: int | None = None) -> None:
         "eval.workers": cfg.eval.workers,
         "eval.record": cfg.eval.record,
         "bench.repeats": cfg.bench.repeats,
+        "perception.min_target_pixels": cfg.perception.min_target_pixels,
         "seed": cfg.seed,
     }
     for name, value in counts.items():

@@ -345,6 +345,14 @@ class World:
                 p.changeVisualShape(self.panda.body, link, rgbaColor=list(color))
         return frame
 
+    def bin_bottom_pixels(self) -> np.ndarray:
+        """Pixels (u, v) of the main bin floor's four inner corners, as the camera sees them (4, 2)."""
+        low, high = self.bin.inner.low, self.bin.inner.high
+        corners = np.array([[low[0], low[1]], [high[0], low[1]], [high[0], high[1]], [low[0], high[1]]], dtype=float)
+        points = np.column_stack([corners, np.full(4, self.bin.floor_top)])
+        uv, _ = self.camera.project(points)
+        return uv
+
     def visible_masks(self, frame: Frame) -> dict[int, np.ndarray]:
         """Boolean visible mask per object still in the scene (``segmentation == body``)."""
         return {body: frame.segmentation == body for body in self.objects}
