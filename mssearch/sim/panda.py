@@ -124,8 +124,7 @@ class Panda:
         """
         twin = self.twin.p
         seed = np.asarray(HOME_JOINTS if seed is None else seed, dtype=float)
-        for joint, value in zip(ARM_JOINTS, seed):
-            twin.resetJointState(self.twin_body, joint, float(value))
+        self._set_twin(seed)
         ranges = self.upper - self.lower
         solution = np.array(
             twin.calculateInverseKinematics(
@@ -144,8 +143,7 @@ class Panda:
         error = math.inf
         for _ in range(5):
             solution = np.clip(solution, self.lower, self.upper)
-            for joint, value in zip(ARM_JOINTS, solution):
-                twin.resetJointState(self.twin_body, joint, float(value))
+            self._set_twin(solution)
             reached = np.array(twin.getLinkState(self.twin_body, TOOL_LINK, computeForwardKinematics=True)[4])
             error = float(np.linalg.norm(reached - np.asarray(position)))
             if error < 1e-4:
@@ -162,10 +160,12 @@ class Panda:
             )
         return solution, error
 
+    def _set_twin(self, joints: Sequence[float]) -> None:
+        for joint, value in zip(ARM_JOINTS, joints):
+            self.twin.p.resetJointState(self.twin_body, joint, float(value))
+
     def forward_kinematics(self, joints: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         """Tool position (m) and orientation (xyzw) for ``joints``, computed on the twin."""
-        twin = self.twin.p
-        for joint, value in zip(ARM_JOINTS, joints):
-            twin.resetJointState(self.twin_body, joint, float(value))
-        state = twin.getLinkState(self.twin_body, TOOL_LINK, computeForwardKinematics=True)
+        self._set_twin(joints)
+        state = self.twin.p.getLinkState(self.twin_body, TOOL_LINK, computeForwardKinematics=True)
         return np.array(state[4]), np.array(state[5])

@@ -232,6 +232,28 @@ def _yaw_candidates(yaw: float) -> list[float]:
     return [wrap_angle(yaw), wrap_angle(yaw + math.pi)]
 
 
+def _choose_heading(motion: Motion, hand_yaw: float, waypoints: list[np.ndarray]) -> tuple[float | None, str]:
+    """The first hand heading (``hand_yaw`` or its half turn) whose tool waypoints reach and miss both bins,
+    checked kinematically; else None and why (``unreachable`` or ``bin_collision``)."""
+    bins = [motion.world.bin.body, motion.world.secondary_bin.body]
+    reason = "unreachable"
+    for candidate in _yaw_candidates(hand_yaw):
+        hits = motion.path_hits(waypoints, candidate, bins)
+        if hits is None:
+            continue
+        if not hits:
+            return candidate, "ok"
+        reason = "bin_collision"
+    return None, reason
+
+
+def _refused(primitive: str, reason: str, clock: float) -> Outcome:
+    """The outcome of a primitive that did not run: nothing was simulated."""
+    return Outcome(
+        primitive, False, reason, bin_collision=reason == "bin_collision", wall_s=time.perf_counter() - clock
+    )
+
+
 def push(
     world: World, start: Sequence[float], direction: float, yaw: float, distance: float = PUSH_DISTANCE
 ) -> Outcome:
@@ -246,28 +268,13 @@ def push(
     heading = np.array([math.cos(direction), math.sin(direction), 0.0])
     end = start + heading * distance
     above = np.array([*start[:2], config.transit_height])
-    bins = [world.bin.body, world.secondary_bin.body]
     path = [start + (end - start) * fraction for fraction in np.linspace(0.0, 1.0, 6)]
     descent = [np.array([*start[:2], z]) for z in np.linspace(config.transit_height, start[2], 5)]
-    chosen, reason = None, "unreachable"
     world.panda.set_fingers(0.0)
-    for candidate in _yaw_candidates(hand_yaw_for_axis(yaw)):
-        hits = motion.path_hits(descent + path, candidate, bins)
-        if hits is None:
-            continue
-        if hits:
-            reason = "bin_collision"
-            continue
-        chosen = candidate
-        break
-    if chosen is None:
+    chosen, reason = _choose_heading(motion, hand_yaw_for_axis(yaw), descent + path)
+    if chosen is None or not motion.transit(above, chosen):
         world.panda.set_fingers(FINGER_OPEN)
-        return Outcome(
-            "push", False, reason, bin_collision=reason == "bin_collision", wall_s=time.perf_counter() - clock
-        )
-    if not motion.transit(above, chosen):
-        world.panda.set_fingers(FINGER_OPEN)
-        return Outcome("push", False, "blocked", wall_s=time.perf_counter() - clock)
+        return _refused("push", reason if chosen is None else "blocked", clock)
     motion.descend(start[:2], config.transit_height, float(start[2]), chosen)
     motion.line(end, chosen, config.push_speed)
     position, _ = world.panda.tool_pose()
@@ -291,28 +298,13 @@ def grasp(world: World, centre: Sequence[float], axis_angle: float, width: float
     grasp_point = centre - np.array([0.0, 0.0, depth])
     above = np.array([*centre[:2], config.transit_height])
     each = min(FINGER_OPEN, (min(width, PAD_GAP_OPEN) + (0.08 - PAD_GAP_OPEN)) / 2.0)
-    bins = [world.bin.body, world.secondary_bin.body]
     descent = [np.array([*centre[:2], z]) for z in np.linspace(config.transit_height, grasp_point[2], 6)]
     lift_point = grasp_point + np.array([0.0, 0.0, config.lift_height])
-    chosen, reason = None, "unreachable"
     world.panda.set_fingers(each)
-    for candidate in _yaw_candidates(hand_yaw_for_axis(axis_angle)):
-        hits = motion.path_hits(descent + [lift_point], candidate, bins)
-        if hits is None:
-            continue
-        if hits:
-            reason = "bin_collision"
-            continue
-        chosen = candidate
-        break
-    if chosen is None:
+    chosen, reason = _choose_heading(motion, hand_yaw_for_axis(axis_angle), [*descent, lift_point])
+    if chosen is None or not motion.transit(above, chosen):
         world.panda.set_fingers(FINGER_OPEN)
-        return Outcome(
-            "grasp", False, reason, bin_collision=reason == "bin_collision", wall_s=time.perf_counter() - clock
-        )
-    if not motion.transit(above, chosen):
-        world.panda.set_fingers(FINGER_OPEN)
-        return Outcome("grasp", False, "blocked", wall_s=time.perf_counter() - clock)
+        return _refused("grasp", reason if chosen is None else "blocked", clock)
     heights = {body: world.pose(body)[0][2] for body in world.objects}
     motion.descend(centre[:2], config.transit_height, float(grasp_point[2]), chosen)
     motion.fingers(0.0)
