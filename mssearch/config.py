@@ -129,6 +129,48 @@ class PerceptionConfig:
 
 
 @dataclass
+class GraspConfig:
+    """The analytic antipodal grasp planner (mssearch/policies/grasp.py); lengths in metres."""
+
+    centres: int = 8
+    angles: int = 10
+    friction: float = 0.8
+    friction_low: float = 0.5
+    perturbations: int = 50
+    robust_candidates: int = 2
+    centre_noise: float = 0.004
+    angle_noise_deg: float = 8.0
+    width_margin: float = 0.006
+    finger_width: float = 0.02
+    finger_thickness: float = 0.012
+    clearance: float = 0.004
+    max_depth: float = 0.03
+    min_depth: float = 0.012
+    edge_sigma_px: float = 1.5
+    seed: int = 0
+
+
+@dataclass
+class FspConfig:
+    """The free space push policy (mssearch/policies/fsp.py); lengths in metres."""
+
+    distance: float = 0.10
+    behind: float = 0.02
+    finger_width: float = 0.02
+    clearance: float = 0.004
+    expected_shift: float = 0.05
+
+
+@dataclass
+class AspConfig:
+    """The heuristic action selection policy's thresholds (Mechanical Search): grasp if q_grasp >= grasp,
+    else push if q_push >= push, else skip."""
+
+    grasp_threshold: float = 0.5
+    push_threshold: float = 0.5
+
+
+@dataclass
 class SetupConfig:
     """One of the paper's four setups (Table IV): which action-selection and push policies are plugged in."""
 
@@ -165,6 +207,9 @@ class Config:
     sim: SimConfig = field(default_factory=SimConfig)
     objects: ObjectsConfig = field(default_factory=ObjectsConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    grasp: GraspConfig = field(default_factory=GraspConfig)
+    fsp: FspConfig = field(default_factory=FspConfig)
+    asp: AspConfig = field(default_factory=AspConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     bench: BenchConfig = field(default_factory=BenchConfig)
 
@@ -199,6 +244,7 @@ def validate(cfg: Any, object_count: int | None = None) -> None:
         "eval.record": cfg.eval.record,
         "bench.repeats": cfg.bench.repeats,
         "perception.min_target_pixels": cfg.perception.min_target_pixels,
+        "eval.max_actions": cfg.eval.max_actions,
         "seed": cfg.seed,
     }
     for name, value in counts.items():

@@ -1,0 +1,241 @@
+"""An analytic Dex-Net-2.0-style grasp planner on the depth image (stands in for GQ-CNN, paper §V-A).
+
+The paper uses a pretrained Dex-Net 2.0 GQ-CNN, which cannot be downloaded here. This planner keeps its
+structure: sample antipodal grasp candidates on the OOI's mask, reject the infeasible ones, and score each by
+robustness under perturbation.
+
+A candidate is a grasp centre on the OOI's mask and an image-plane axis angle. Along the axis, the two contacts
+are where the axis leaves the OOI's mask; their inward surface normals (the gradient of the smoothed mask, i.e.
+of the object's depth edges seen from above) must lie inside the friction cone around the closing direction
+(antipodal). It is feasible when the object's width there fits the Panda's 77.8 mm pad gap minus a margin, the
+pads' centre can go at least ``min_depth`` below the local top while both open fingers descend without touching
+anything (their footprints on the height map stay below the fingertips), the hand's body clears the height map,
+and where the hand would be lower than the bin walls, both its ends stay inside the bin. The robust quality in
+[0, 1] is the share of ``perturbations`` draws (centre, angle, friction coefficient) that stay antipodal, feasible
+and collision-free; the best nominal candidates are scored this way and the most robust one is returned.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from omegaconf import OmegaConf
+
+from mssearch.config import GraspConfig
+from mssearch.perception.scene import SceneObservation
+from mssearch.sim.panda import PAD_GAP_OPEN
+
+# Fingertips are 11 mm below the pads' centre (the grasp target link); the hand body starts 35 mm above it.
+TIP_BELOW_PADS = 0.011
+HAND_ABOVE_PADS = 0.035
+HAND_HALF_SPAN = 0.104
+HAND_HALF_WIDTH = 0.03
+
+
+@dataclass
+class PlannedGrasp:
+    """A grasp for :func:`mssearch.sim.primitives.grasp` (world frame, m, rad), its quality, and for drawing
+    the contact pixels (u, v)."""
+
+    centre: tuple[float, float, float]
+    axis_angle: float
+    width: float
+    depth: float
+    quality: float
+    contacts: tuple[tuple[float, float], tuple[float, float]]
+
+
+@dataclass
+class _Candidate:
+    centre_uv: np.ndarray
+    angle: float
+    contacts: tuple[np.ndarray, np.ndarray]
+    width: float
+    top: float
+    pad_height: float
+    margin: float
+
+
+class AntipodalGraspPlanner:
+    """Plans top-down parallel-jaw grasps from a :class:`SceneObservation`; see the module docstring."""
+
+    def __init__(self, config: GraspConfig) -> None:
+        # A plain dataclass, not an OmegaConf node: attribute access on DictConfig costs ~5 us in the hot loop.
+        self.config = config if isinstance(config, GraspConfig) else OmegaConf.to_object(config)
+        self.max_width = PAD_GAP_OPEN - self.config.width_margin
+
+    def plan(self, scene: SceneObservation, ooi: int) -> PlannedGrasp | None:
+        """The most robust grasp of object ``ooi``, or None when no candidate is feasible (quality -1)."""
+        mask = scene.masks.get(ooi)
+        if mask is None or not mask.any():
+            return None
+        context = _Context(scene, mask, self.config)
+        rng = np.random.default_rng(self.config.seed)
+        nominal = []
+        for centre in context.centres(self.config.centres):
+            for index in range(self.config.angles):
+                angle = math.pi * index / self.config.angles
+                candidate = self._evaluate(context, centre, angle, self.config.friction)
+                if candidate is not None:
+                    nominal.append(candidate)
+        if not nominal:
+            return None
+        nominal.sort(key=lambda c: -c.margin)
+        best, best_quality = None, -1.0
+        for candidate in nominal[: self.config.robust_candidates]:
+            quality = self._robustness(context, candidate, rng)
+            if quality > best_quality:
+                best, best_quality = candidate, quality
+        assert best is not None
+        return self._to_world(scene, best, best_quality)
+
+    def _robustness(self, context: _Context, candidate: _Candidate, rng: np.random.Generator) -> float:
+        config = self.config
+        pixel = context.metres_per_pixel
+        successes = 0
+        for _ in range(config.perturbations):
+            centre = candidate.centre_uv + rng.normal(0.0, config.centre_noise / pixel, size=2)
+            angle = candidate.angle + rng.normal(0.0, math.radians(config.angle_noise_deg))
+            friction = rng.uniform(config.friction_low, config.friction)
+            successes += self._evaluate(context, centre, angle, friction) is not None
+        return successes / config.perturbations
+
+    def _evaluate(self, context: _Context, centre: np.ndarray, angle: float, friction: float) -> _Candidate | None:
+        """The candidate at ``centre`` (u, v) and image angle ``angle`` if antipodal and feasible, else None."""
+        config = self.config
+        direction = np.array([math.cos(angle), math.sin(angle)])
+        pixel = context.metres_per_pixel
+        reach = int(math.ceil(self.max_width / pixel)) + 2
+        steps = np.arange(-reach, reach + 1)
+        inside = context.mask_at(centre[None, :] + steps[:, None] * direction)
+        if not inside[reach]:
+            return None
+        outside = np.flatnonzero(~inside)
+        before, after = outside[outside < reach], outside[outside > reach]
+        if before.size == 0 or after.size == 0:
+            return None
+        low, high = before[-1] - reach + 0.5, after[0] - reach - 0.5
+        width = (high - low) * pixel
+        if width > self.max_width:
+            return None
+        first, second = centre + low * direction, centre + high * direction
+        cone = math.cos(math.atan(friction))
+        normal_first, normal_second = context.inward_normal(first), context.inward_normal(second)
+        if normal_first is None or normal_second is None:
+            return None
+        margin = min(float(normal_first @ direction), float(-(normal_second @ direction)))
+        if margin < cone:
+            return None
+        # The hand centres on the contacts' midpoint: the fingers close symmetrically.
+        middle = (first + second) / 2.0
+        half_width = (high - low) / 2.0
+        top = float(
+            context.heights_at(middle[None, :] + np.arange(-half_width, half_width + 1)[:, None] * direction).max()
+        )
+        opening = min(PAD_GAP_OPEN, width + 2 * config.width_margin)
+        half_open, thickness = opening / 2.0 / pixel, config.finger_thickness / pixel
+        across = np.array([-direction[1], direction[0]])
+        spread = context.finger_spread
+        # Each open finger's path: from just beyond its contact (not the OOI's own edge) to its outer face.
+        along = np.arange(half_width + 1.5, max(half_width + 1.5, half_open + thickness) + 1.0)
+        along = np.concatenate([along, -along])
+        fingers = middle + along[:, None, None] * direction + spread[None, :, None] * across
+        finger_top = float(context.heights_at(fingers.reshape(-1, 2)).max())
+        pad_height = max(
+            top - config.max_depth, finger_top + config.clearance + TIP_BELOW_PADS, context.scene.floor_height + 0.012
+        )
+        if top - pad_height < config.min_depth:
+            return None
+        hand_bottom = pad_height + HAND_ABOVE_PADS
+        span, sides = context.hand_span, context.hand_sides
+        hand = middle + span[:, None, None] * direction + sides[None, :, None] * across
+        if context.heights_at(hand.reshape(-1, 2)).max() > hand_bottom - config.clearance:
+            return None
+        if hand_bottom < context.scene.wall_height + config.clearance:
+            for end in (middle + span[0] * direction, middle + span[-1] * direction):
+                point = context.scene.world_point(end[0], end[1], context.depth_at_centre)
+                if np.any(point[:2] < context.scene.bin_low) or np.any(point[:2] > context.scene.bin_high):
+                    return None
+        return _Candidate(middle, angle, (first, second), width, top, pad_height, margin)
+
+    def _to_world(self, scene: SceneObservation, candidate: _Candidate, quality: float) -> PlannedGrasp:
+        first, second = candidate.contacts
+        depth = float(scene.camera_height - candidate.top)
+        world_first = scene.world_point(first[0], first[1], depth)
+        world_second = scene.world_point(second[0], second[1], depth)
+        middle = (world_first + world_second) / 2.0
+        axis = world_second - world_first
+        return PlannedGrasp(
+            centre=(float(middle[0]), float(middle[1]), candidate.top),
+            axis_angle=math.atan2(axis[1], axis[0]),
+            width=min(PAD_GAP_OPEN, candidate.width + 2 * self.config.width_margin),
+            depth=candidate.top - candidate.pad_height,
+            quality=quality,
+            contacts=((float(first[0]), float(first[1])), (float(second[0]), float(second[1]))),
+        )
+
+
+class _Context:
+    """Per-call precomputation: the OOI's smoothed mask and its gradient, lookups with bounds."""
+
+    def __init__(self, scene: SceneObservation, mask: np.ndarray, config: GraspConfig) -> None:
+        self.scene = scene
+        self.mask = mask
+        self.shape = mask.shape
+        rows, cols = np.nonzero(mask)
+        self.depth_at_centre = float(np.median(scene.depth[rows, cols]))
+        self.metres_per_pixel = scene.metres_per_pixel(self.depth_at_centre)
+        smooth = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), config.edge_sigma_px)
+        self.gradient_u = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3)
+        self.gradient_v = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)
+        self.distance = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
+        # Sample offsets (px) across a finger, along and across the hand: fixed for this call's pixel size.
+        pixel = self.metres_per_pixel
+        self.finger_spread = np.linspace(-config.finger_width / 2.0, config.finger_width / 2.0, 5) / pixel
+        self.hand_span = np.linspace(-HAND_HALF_SPAN, HAND_HALF_SPAN, 25) / pixel
+        self.hand_sides = np.linspace(-HAND_HALF_WIDTH, HAND_HALF_WIDTH, 3) / pixel
+
+    def centres(self, count: int) -> list[np.ndarray]:
+        """Deterministic grasp centres: mask pixels deep inside the mask, spread over it."""
+        rows, cols = np.nonzero(self.distance > 0)
+        order = np.argsort(-self.distance[rows, cols], kind="stable")
+        pool = order[: max(count, len(order) // 3)]
+        picks = pool[np.linspace(0, len(pool) - 1, min(count, len(pool))).astype(int)]
+        return [np.array([float(cols[i]), float(rows[i])]) for i in picks]
+
+    def _index(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cols = np.rint(points[:, 0]).astype(np.intp)
+        rows = np.rint(points[:, 1]).astype(np.intp)
+        valid = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
+        rows[~valid] = 0
+        cols[~valid] = 0
+        return rows, cols, valid
+
+    def mask_at(self, points: np.ndarray) -> np.ndarray:
+        rows, cols, valid = self._index(points)
+        return self.mask[rows, cols] & valid
+
+    def heights_at(self, points: np.ndarray) -> np.ndarray:
+        """Heights (m) at pixel points; outside the image counts as a wall (infinitely high)."""
+        rows, cols, valid = self._index(points)
+        return np.where(valid, self.scene.heights[rows, cols], np.inf)
+
+    def inward_normal(self, point: np.ndarray) -> np.ndarray | None:
+        """Unit gradient of the smoothed mask at ``point`` (u, v): the inward surface normal seen from above."""
+        col, row = int(round(point[0])), int(round(point[1]))
+        if not (0 <= row < self.shape[0] and 0 <= col < self.shape[1]):
+            return None
+        gu, gv = float(self.gradient_u[row, col]), float(self.gradient_v[row, col])
+        norm = math.hypot(gu, gv)
+        return np.array([gu / norm, gv / norm]) if norm > 1e-6 else None
+
+
+def plan_timed(planner: AntipodalGraspPlanner, scene: SceneObservation, ooi: int) -> tuple[PlannedGrasp | None, float]:
+    """The plan and its planning time (ms)."""
+    start = time.perf_counter()
+    plan = planner.plan(scene, ooi)
+    return plan, 1000.0 * (time.perf_counter() - start)
