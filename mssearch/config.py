@@ -181,10 +181,15 @@ class SetupConfig:
 
 @dataclass
 class EvalConfig:
+    """Rollouts (paper §VII): ``workers`` 0 means one per CPU core; ``seeds`` replaces the fixed evaluation
+    seeds; ``record`` = N writes a video and a contact sheet of the first N episodes."""
+
     episodes: int = 100
     workers: int = 0
     seeds: list[int] | None = None
     record: int = 0
+    max_actions: int = 25
+    progress: bool = True
 
 
 @dataclass
