@@ -166,8 +166,11 @@ class AspConfig:
     """The heuristic action selection policy's thresholds (Mechanical Search): grasp if q_grasp >= grasp,
     else push if q_push >= push, else skip."""
 
-    grasp_threshold: float = 0.5
-    push_threshold: float = 0.5
+    # The grasp planner's robust quality is a success share; 0.25 admits grasps that survive a quarter of the
+    # perturbations. The FSP's quality is 0.5 for no predicted free-space gain; 0.3 admits small predicted
+    # losses, since in deep heaps any push that moves the OOI can uncover others.
+    grasp_threshold: float = 0.25
+    push_threshold: float = 0.3
 
 
 @dataclass

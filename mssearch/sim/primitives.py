@@ -310,13 +310,13 @@ def grasp(world: World, centre: Sequence[float], axis_angle: float, width: float
     motion.fingers(0.0)
     motion.line(lift_point, chosen, config.lift_speed)
     held = _held_object(world)
-    lifted = held is not None and world.pose(held)[0][2] - heights[held] > 0.5 * config.lift_height
+    lifted = bool(held is not None and world.pose(held)[0][2] - heights[held] > 0.5 * config.lift_height)
     outcome = Outcome("grasp", True, "ok", bin_collision=motion.bin_contact, grasped=held, lifted=lifted)
     if lifted:
         assert held is not None
         outcome.destination = "drop_region" if held == world.target else "secondary_bin"
         _carry(world, motion, held, outcome.destination, chosen)
-        outcome.delivered = (
+        outcome.delivered = bool(
             world.in_drop_region(held) if outcome.destination == "drop_region" else world.in_secondary_bin(held)
         )
     else:

@@ -1,0 +1,1 @@
+"""Evaluation: rollouts, the worker pool, episode records and reports (paper §VII)."""

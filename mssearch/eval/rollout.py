@@ -1,0 +1,150 @@
+"""One Mechanical Search episode with the paper's stop criteria (paper §VI-B), as a JSON-ready record.
+
+The episode ends with success when the target lies in the drop region; with failure when the target left the
+bin anywhere else (``target_left_bin``), when ``max_actions`` actions were executed without success
+(``max_actions``), or when every visible object was skipped (``no_action``). Only executed pushes and grasps
+count as actions; a skip, or a primitive that its kinematic pre-check refused, moves on to the next object.
+After an executed action the scene is observed again and the ranking starts over.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from mssearch.perception.scene import SceneObservation, observe
+from mssearch.policies.hierarchy import Decision, HierarchicalPolicy
+from mssearch.sim import primitives
+from mssearch.sim.camera import Frame
+from mssearch.sim.world import World
+
+STOP_REASONS = ("success", "target_left_bin", "max_actions", "no_action", "sim_fault")
+
+
+@dataclass
+class Step:
+    """One decision that led to an executed (or refused) primitive, for recording videos."""
+
+    frame: Frame
+    scene: SceneObservation
+    decision: Decision
+    executed: bool
+
+
+@dataclass
+class EpisodeResult:
+    record: dict
+    steps: list[Step] = field(default_factory=list)
+
+
+def run_episode(world: World, policy: HierarchicalPolicy, seed: int, heap: int, setup: int, max_actions: int,
+                min_target_pixels: int, keep_steps: bool = False,
+                on_step: Callable[[Step], None] | None = None) -> EpisodeResult:
+    """Build the heap of ``seed`` and run the hierarchy until a stop criterion; returns the record."""
+    clock = time.perf_counter()
+    steps_before = world.sim_steps
+    trial = world.new_trial(seed, heap)
+    actions: list[dict] = []
+    decisions = refused = 0
+    kept: list[Step] = []
+    stop = None
+    while stop is None:
+        stop = _stop_reason(world, len(actions), max_actions)
+        if stop is not None:
+            break
+        frame = world.render()
+        scene = observe(world, frame, min_target_pixels)
+        acted = False
+        for ooi in policy.ranking(scene):
+            decision = policy.decide(scene, ooi)
+            decisions += 1
+            if decision.action == "skip":
+                continue
+            outcome = _execute(world, decision)
+            step = Step(frame, scene, decision, outcome.executed)
+            if keep_steps:
+                kept.append(step)
+            if on_step is not None:
+                on_step(step)
+            if not outcome.executed:
+                refused += 1
+                continue
+            actions.append(_action_record(world, decision, outcome))
+            acted = True
+            break
+        if not acted:
+            stop = _stop_reason(world, len(actions), max_actions) or "no_action"
+    faults = world.faults()
+    record = {
+        "setup": setup,
+        "heap": heap,
+        "seed": seed,
+        "target": trial.target_name,
+        "success": stop == "success",
+        "stop": stop,
+        "n_actions": len(actions),
+        "n_decisions": decisions,
+        "n_refused": refused,
+        "actions": actions,
+        "outside_bin_at_start": trial.outside_bin,
+        "faults": faults,
+        "sim_steps": world.sim_steps - steps_before,
+        "wall_s": time.perf_counter() - clock,
+    }
+    return EpisodeResult(record, kept)
+
+
+def _stop_reason(world: World, executed: int, max_actions: int) -> str | None:
+    if world.target_in_drop_region():
+        return "success"
+    position, _ = world.pose(world.target)
+    if not np.all(np.isfinite(position)):
+        return "sim_fault"
+    if world.target_left_bin():
+        return "target_left_bin"
+    if executed >= max_actions:
+        return "max_actions"
+    return None
+
+
+def _execute(world: World, decision: Decision) -> primitives.Outcome:
+    if decision.action == "grasp":
+        grasp = decision.grasp
+        assert grasp is not None
+        return primitives.grasp(world, grasp.centre, grasp.axis_angle, grasp.width, grasp.depth)
+    push = decision.push
+    assert push is not None
+    return primitives.push(world, push.start, push.direction, push.yaw, push.distance)
+
+
+def _action_record(world: World, decision: Decision, outcome: primitives.Outcome) -> dict:
+    quality = decision.q_grasp if decision.action == "grasp" else decision.q_push
+    planning = decision.grasp_ms if decision.action == "grasp" else decision.push_ms
+    return {
+        "type": decision.action,
+        "object": world.objects[decision.ooi],
+        "is_target": decision.ooi == world.target,
+        "quality": quality,
+        "q_grasp": decision.q_grasp,
+        "q_push": decision.q_push,
+        "planning_ms": planning,
+        "grasp_planning_ms": decision.grasp_ms,
+        "push_planning_ms": decision.push_ms,
+        "asp_ms": decision.asp_ms,
+        "execution_s": outcome.wall_s,
+        "lifted": outcome.lifted,
+        "delivered": outcome.delivered,
+        "bin_collision": outcome.bin_collision,
+        "sim_steps": outcome.sim_steps,
+    }
+
+
+def timing_free(record: dict[str, Any]) -> dict[str, Any]:
+    """The record without its wall-clock fields: what must be identical across workers and reruns."""
+    timing = {"wall_s", "planning_ms", "grasp_planning_ms", "push_planning_ms", "asp_ms", "execution_s"}
+    cleaned = {key: value for key, value in record.items() if key not in timing}
+    cleaned["actions"] = [{k: v for k, v in action.items() if k not in timing} for action in record["actions"]]
+    return cleaned

@@ -1,0 +1,130 @@
+"""The hierarchical policy of Mechanical Search (paper §III): object ranking pi_1, then for the object of
+interest the action selection policy (ASP) picks skip | grasp | push from the qualities that the grasp and push
+policies report (q in [0, 1], or -1 when a policy finds no action).
+
+ASPs and push policies are plug-ins behind two small protocols; a setup (``conf/setup/N.yaml``) names which
+ones are composed, so setups differ by components, not by branches in the code.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Protocol
+
+from mssearch.config import ConfigError
+from mssearch.perception.scene import SceneObservation
+from mssearch.policies.fsp import FreeSpacePushPolicy, PlannedPush
+from mssearch.policies.grasp import AntipodalGraspPlanner, PlannedGrasp
+
+INFEASIBLE = -1.0
+ACTIONS = ("skip", "grasp", "push")
+
+
+class PushPolicy(Protocol):
+    def plan(self, scene: SceneObservation, ooi: int) -> PlannedPush | None: ...
+
+
+class GraspPolicy(Protocol):
+    def plan(self, scene: SceneObservation, ooi: int) -> PlannedGrasp | None: ...
+
+
+class ActionSelection(Protocol):
+    def select(self, scene: SceneObservation, ooi: int, q_grasp: float, q_push: float) -> str:
+        """One of ``ACTIONS``."""
+        ...
+
+
+def rank_objects(scene: SceneObservation) -> list[int]:
+    """pi_1: the target first when it is known (visible enough), then the other visible objects by visible
+    area, largest first (ties by body id, for determinism)."""
+    areas = scene.perception.areas
+    target = scene.perception.target
+    others = sorted((body for body in areas if body != target), key=lambda body: (-areas[body], body))
+    return ([target] if target is not None else []) + others
+
+
+class HeuristicAsp:
+    """Mechanical Search's rule: grasp if q_grasp >= t_grasp, else push if q_push >= t_push, else skip."""
+
+    def __init__(self, grasp_threshold: float, push_threshold: float) -> None:
+        self.grasp_threshold = grasp_threshold
+        self.push_threshold = push_threshold
+
+    def select(self, scene: SceneObservation, ooi: int, q_grasp: float, q_push: float) -> str:
+        if q_grasp >= self.grasp_threshold:
+            return "grasp"
+        if q_push >= self.push_threshold:
+            return "push"
+        return "skip"
+
+
+@dataclass
+class Decision:
+    """What the hierarchy decided for one OOI, with both plans, their qualities and planning times (ms)."""
+
+    ooi: int
+    action: str
+    q_grasp: float
+    q_push: float
+    grasp: PlannedGrasp | None
+    push: PlannedPush | None
+    grasp_ms: float
+    push_ms: float
+    asp_ms: float
+
+
+@dataclass
+class HierarchicalPolicy:
+    """A ranking, a grasp policy, a push policy and an ASP, composed."""
+
+    grasp_policy: GraspPolicy
+    push_policy: PushPolicy
+    asp: ActionSelection
+    ranking: Callable[[SceneObservation], list[int]] = rank_objects
+
+    def decide(self, scene: SceneObservation, ooi: int) -> Decision:
+        """Plan both primitives for ``ooi`` and let the ASP choose; an infeasible choice becomes skip."""
+        start = time.perf_counter()
+        grasp = self.grasp_policy.plan(scene, ooi)
+        planned = time.perf_counter()
+        push = self.push_policy.plan(scene, ooi)
+        pushed = time.perf_counter()
+        q_grasp = grasp.quality if grasp is not None else INFEASIBLE
+        q_push = push.quality if push is not None else INFEASIBLE
+        action = self.asp.select(scene, ooi, q_grasp, q_push)
+        if (action == "grasp" and grasp is None) or (action == "push" and push is None):
+            action = "skip"
+        done = time.perf_counter()
+        return Decision(ooi, action, q_grasp, q_push, grasp, push, 1000 * (planned - start), 1000 * (pushed - planned),
+                        1000 * (done - pushed))
+
+
+def _learned_missing(kind: str, issue: str) -> Callable[[Any], Any]:
+    def factory(cfg: Any) -> Any:
+        raise ConfigError(
+            f"setup={cfg.setup.id} needs the learned {kind}, which is not implemented yet ({issue}); valid now: setup=1"
+        )
+
+    return factory
+
+
+PUSH_POLICIES: dict[str, Callable[[Any], PushPolicy]] = {
+    "fsp": lambda cfg: FreeSpacePushPolicy(cfg.fsp),
+    "learned": _learned_missing("push policy", "the learned-push issue"),
+}
+ACTION_SELECTIONS: dict[str, Callable[[Any], ActionSelection]] = {
+    "heuristic": lambda cfg: HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold),
+    "learned": _learned_missing("action selection policy", "the learned-ASP issue"),
+}
+
+
+def make_policy(cfg: Any) -> HierarchicalPolicy:
+    """The hierarchy that ``cfg.setup`` names (raises ConfigError for components that do not exist yet)."""
+    asp_name = getattr(cfg.setup.asp, "value", cfg.setup.asp)
+    push_name = getattr(cfg.setup.push, "value", cfg.setup.push)
+    return HierarchicalPolicy(
+        grasp_policy=AntipodalGraspPlanner(cfg.grasp),
+        push_policy=PUSH_POLICIES[push_name](cfg),
+        asp=ACTION_SELECTIONS[asp_name](cfg),
+    )
