@@ -124,6 +124,10 @@ def check_config(cfg: Any) -> None:
             raise ConfigError("objects=urdf_dir needs objects.root=PATH, a folder of subfolders holding *.urdf")
         object_set = object_set_for(cfg)
         validate(cfg, object_count=len(object_set))
+        if cfg.command == "eval":
+            from mssearch.policies.hierarchy import make_policy
+
+            make_policy(cfg)
     except (ConfigError, ObjectSetError) as error:
         raise UsageError(str(error)) from None
 
@@ -178,9 +182,10 @@ def _parser() -> argparse.ArgumentParser:
 
 def _tasks() -> dict[str, Callable[[Any], Any]]:
     from mssearch.bench import bench
+    from mssearch.eval.evaluator import evaluate
     from mssearch.render import render
 
-    return {"render": render, "bench": bench}
+    return {"render": render, "bench": bench, "eval": evaluate}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

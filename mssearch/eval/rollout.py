@@ -10,8 +10,9 @@ After an executed action the scene is observed again and the ranking starts over
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -40,9 +41,17 @@ class EpisodeResult:
     steps: list[Step] = field(default_factory=list)
 
 
-def run_episode(world: World, policy: HierarchicalPolicy, seed: int, heap: int, setup: int, max_actions: int,
-                min_target_pixels: int, keep_steps: bool = False,
-                on_step: Callable[[Step], None] | None = None) -> EpisodeResult:
+def run_episode(
+    world: World,
+    policy: HierarchicalPolicy,
+    seed: int,
+    heap: int,
+    setup: int,
+    max_actions: int,
+    min_target_pixels: int,
+    keep_steps: bool = False,
+    on_step: Callable[[Step], None] | None = None,
+) -> EpisodeResult:
     """Build the heap of ``seed`` and run the hierarchy until a stop criterion; returns the record."""
     clock = time.perf_counter()
     steps_before = world.sim_steps

@@ -9,8 +9,9 @@ ones are composed, so setups differ by components, not by branches in the code.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
 
 from mssearch.config import ConfigError
 from mssearch.perception.scene import SceneObservation
@@ -96,8 +97,17 @@ class HierarchicalPolicy:
         if (action == "grasp" and grasp is None) or (action == "push" and push is None):
             action = "skip"
         done = time.perf_counter()
-        return Decision(ooi, action, q_grasp, q_push, grasp, push, 1000 * (planned - start), 1000 * (pushed - planned),
-                        1000 * (done - pushed))
+        return Decision(
+            ooi,
+            action,
+            q_grasp,
+            q_push,
+            grasp,
+            push,
+            1000 * (planned - start),
+            1000 * (pushed - planned),
+            1000 * (done - pushed),
+        )
 
 
 def _learned_missing(kind: str, issue: str) -> Callable[[Any], Any]:

@@ -1,0 +1,136 @@
+"""``mssearch eval``: rollouts on fixed evaluation seeds, split up front over spawn-started workers.
+
+Each worker owns one world and one hierarchical policy, runs its share of the seeds and sends every finished
+record to the parent, which appends it to ``episodes.jsonl`` at once (flushed and fsynced). Running again into
+the same output dir resumes: seeds that already have a record are not run again. Episodes are a function of
+their seed alone (each trial rebuilds the world), so the records do not depend on the number of workers.
+
+Evaluation seeds start at ``EVAL_SEED_OFFSET``; training seeds stay below it (disjoint by construction).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import traceback
+from pathlib import Path
+from queue import Empty
+from typing import Any
+
+from omegaconf import OmegaConf
+from tqdm import tqdm
+
+from mssearch.config import Config
+from mssearch.eval.records import RECORDS, RecordWriter, finished_seeds, read_records
+from mssearch.eval.report import write_reports
+from mssearch.eval.rollout import run_episode
+from mssearch.io import output_dir
+
+EVAL_SEED_OFFSET = 1_000_000
+
+
+def evaluation_seeds(cfg: Any) -> list[int]:
+    """``eval.seeds`` when given, else ``eval.episodes`` seeds from ``EVAL_SEED_OFFSET`` on."""
+    if cfg.eval.seeds:
+        return [int(seed) for seed in cfg.eval.seeds]
+    return [EVAL_SEED_OFFSET + index for index in range(cfg.eval.episodes)]
+
+
+def split(seeds: list[int], workers: int) -> list[list[int]]:
+    """Seeds dealt round-robin into ``workers`` lists, up front (short episodes cannot starve long ones)."""
+    return [seeds[index::workers] for index in range(workers) if seeds[index::workers]]
+
+
+def _episodes(cfg: Any, seeds: list[int]):
+    from mssearch.policies.hierarchy import make_policy
+    from mssearch.sim.factory import make_world
+
+    world = make_world(cfg)
+    policy = make_policy(cfg)
+    try:
+        for seed in seeds:
+            yield run_episode(
+                world, policy, seed, cfg.heap, cfg.setup.id, cfg.eval.max_actions, cfg.perception.min_target_pixels
+            ).record
+    finally:
+        world.close()
+
+
+def _worker(config: dict, seeds: list[int], queue: Any) -> None:
+    """A spawned worker: rebuild the typed config, run the seeds, send ('record', r), then ('done', None)."""
+    try:
+        cfg = OmegaConf.merge(OmegaConf.structured(Config), config)
+        for record in _episodes(cfg, seeds):
+            queue.put(("record", record))
+        queue.put(("done", None))
+    except BaseException:  # report, do not die silently: the parent prints it and stops
+        queue.put(("error", traceback.format_exc()))
+
+
+def evaluate(cfg: Any) -> Path:
+    """Run the missing episodes of ``cfg`` into the run dir, then write the reports; return the dir."""
+    from mssearch.policies.hierarchy import make_policy
+
+    make_policy(cfg)  # fail now, in one line, if the setup's components do not exist
+    folder = output_dir()
+    path = folder / RECORDS
+    done = finished_seeds(read_records(path))
+    todo = [seed for seed in evaluation_seeds(cfg) if seed not in done]
+    workers = min(cfg.eval.workers or os.cpu_count() or 1, max(1, len(todo)))
+    progress = tqdm(
+        total=len(todo), desc=f"setup {cfg.setup.id} heap {cfg.heap}", disable=not cfg.eval.progress, unit="episode"
+    )
+    successes = 0
+    with RecordWriter(path) as writer:
+        if workers <= 1:
+            for record in _episodes(cfg, todo):
+                writer.write(record)
+                successes += record["success"]
+                progress.update()
+                progress.set_postfix(success=f"{successes}/{progress.n}")
+        elif todo:
+            successes = _run_pool(cfg, todo, workers, writer, progress)
+    progress.close()
+    records = [r for r in read_records(path) if r["seed"] in set(evaluation_seeds(cfg))]
+    if records:
+        write_reports(records, folder)
+        total = sum(r["success"] for r in records)
+        print(
+            f"setup {cfg.setup.id} heap {cfg.heap}: {total}/{len(records)} succeeded; records and reports in {folder}"
+        )
+    return folder
+
+
+def _run_pool(cfg: Any, todo: list[int], workers: int, writer: RecordWriter, progress: tqdm) -> int:
+    context = multiprocessing.get_context("spawn")
+    queue = context.Queue()
+    config = OmegaConf.to_container(cfg, resolve=True)
+    processes = [
+        context.Process(target=_worker, args=(config, chunk, queue), daemon=True) for chunk in split(todo, workers)
+    ]
+    for process in processes:
+        process.start()
+    running, successes = len(processes), 0
+    try:
+        while running:
+            try:
+                kind, payload = queue.get(timeout=10)
+            except Empty:
+                if not any(process.is_alive() for process in processes):
+                    raise RuntimeError("every evaluation worker exited before finishing its seeds") from None
+                continue
+            if kind == "record":
+                writer.write(payload)
+                successes += payload["success"]
+                progress.update()
+                progress.set_postfix(success=f"{successes}/{progress.n}")
+            elif kind == "done":
+                running -= 1
+            else:
+                raise RuntimeError(f"an evaluation worker failed:\n{payload}")
+    finally:
+        for process in processes:
+            process.join(timeout=5)
+            if process.is_alive():
+                process.terminate()
+    return successes

@@ -1,0 +1,157 @@
+"""Reports as a pure function of episode records (paper §VII: Fig. 3b/c, Table I, Table III).
+
+- ``success_vs_actions``: for k = 1..25, the share of episodes that succeeded within k executed actions.
+- ``summary``: success rate with a 95% Wilson interval, success within 17 actions, mean and std of the actions of
+  successful retrievals (Table I; sample std, ddof=1), the shares of executed grasps and pushes (Table III), and
+  median / 95th-percentile planning times (ms) per primitive.
+Groups are (setup, heap).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import pandas as pd
+
+from mssearch.io import atomic_write_text
+
+MAX_K = 25
+Z_95 = 1.959963984540054
+
+
+def wilson_interval(successes: int, total: int, z: float = Z_95) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion (0, 0 for no trials)."""
+    if total == 0:
+        return 0.0, 0.0
+    share = successes / total
+    centre = (share + z * z / (2 * total)) / (1 + z * z / total)
+    half = z * math.sqrt(share * (1 - share) / total + z * z / (4 * total * total)) / (1 + z * z / total)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def episodes_frame(records: list[dict]) -> pd.DataFrame:
+    """One row per episode: setup, heap, seed, success, n_actions."""
+    columns = ["setup", "heap", "seed", "success", "n_actions", "stop"]
+    return pd.DataFrame([{key: record[key] for key in columns} for record in records], columns=columns)
+
+
+def actions_frame(records: list[dict]) -> pd.DataFrame:
+    """One row per executed action, with its episode's setup and heap."""
+    rows = [
+        {"setup": record["setup"], "heap": record["heap"], "seed": record["seed"], **action}
+        for record in records
+        for action in record["actions"]
+    ]
+    columns = ["setup", "heap", "seed", "type", "planning_ms", "grasp_planning_ms", "push_planning_ms"]
+    return pd.DataFrame(rows) if rows else pd.DataFrame(columns=columns)
+
+
+def success_vs_actions(records: list[dict], max_k: int = MAX_K) -> pd.DataFrame:
+    """Columns setup, heap, k, episodes, success_rate (share succeeded within k actions)."""
+    episodes = episodes_frame(records)
+    rows = []
+    for (setup, heap), group in episodes.groupby(["setup", "heap"], sort=True):
+        total = len(group)
+        for k in range(1, max_k + 1):
+            within = int((group["success"] & (group["n_actions"] <= k)).sum())
+            rows.append({"setup": setup, "heap": heap, "k": k, "episodes": total, "success_rate": within / total})
+    return pd.DataFrame(rows, columns=["setup", "heap", "k", "episodes", "success_rate"])
+
+
+def summary(records: list[dict]) -> pd.DataFrame:
+    """One row per (setup, heap); see the module docstring."""
+    episodes = episodes_frame(records)
+    actions = actions_frame(records)
+    rows = []
+    for (setup, heap), group in episodes.groupby(["setup", "heap"], sort=True):
+        total, successes = len(group), int(group["success"].sum())
+        low, high = wilson_interval(successes, total)
+        successful = group.loc[group["success"], "n_actions"]
+        within_17 = int((group["success"] & (group["n_actions"] <= 17)).sum())
+        mine = actions[(actions["setup"] == setup) & (actions["heap"] == heap)]
+        grasps, pushes = mine[mine["type"] == "grasp"], mine[mine["type"] == "push"]
+        rows.append(
+            {
+                "setup": setup,
+                "heap": heap,
+                "episodes": total,
+                "success_rate": successes / total,
+                "ci95_low": low,
+                "ci95_high": high,
+                "success_within_17": within_17 / total,
+                "mean_actions_success": float(successful.mean()) if len(successful) else float("nan"),
+                "std_actions_success": float(successful.std(ddof=1)) if len(successful) > 1 else float("nan"),
+                "grasp_share": len(grasps) / len(mine) if len(mine) else float("nan"),
+                "push_share": len(pushes) / len(mine) if len(mine) else float("nan"),
+                "grasp_planning_ms_median": _quantile(mine, "grasp_planning_ms", 0.5),
+                "grasp_planning_ms_p95": _quantile(mine, "grasp_planning_ms", 0.95),
+                "push_planning_ms_median": _quantile(mine, "push_planning_ms", 0.5),
+                "push_planning_ms_p95": _quantile(mine, "push_planning_ms", 0.95),
+                "stops": ", ".join(f"{k}: {v}" for k, v in group["stop"].value_counts().sort_index().items()),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _quantile(frame: pd.DataFrame, column: str, q: float) -> float:
+    if not len(frame) or column not in frame:
+        return float("nan")
+    return float(frame[column].quantile(q))
+
+
+def plot_success_vs_actions(curves: pd.DataFrame, path: Path) -> None:
+    """Success rate vs executed actions, one line per (setup, heap), with 95% Wilson bands."""
+    figure, axis = plt.subplots(figsize=(6, 4))
+    for (setup, heap), group in curves.groupby(["setup", "heap"], sort=True):
+        total = int(group["episodes"].iloc[0])
+        bands = [wilson_interval(int(round(rate * total)), total) for rate in group["success_rate"]]
+        axis.plot(group["k"], group["success_rate"], label=f"setup {setup}, heap {heap} (n={total})")
+        axis.fill_between(group["k"], [b[0] for b in bands], [b[1] for b in bands], alpha=0.15)
+    axis.set_xlabel("executed actions")
+    axis.set_ylabel("success rate")
+    axis.set_ylim(0, 1)
+    axis.set_xlim(1, MAX_K)
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def write_reports(records: list[dict], folder: Path) -> dict[str, Path]:
+    """Write success_vs_actions.{csv,md,png} and summary.{csv,md} into ``folder``; return their paths."""
+    folder = Path(folder)
+    curves = success_vs_actions(records)
+    table = summary(records)
+    wide = curves.pivot_table(index="k", columns=["setup", "heap"], values="success_rate")
+    wide.columns = [f"setup {setup} heap {heap}" for setup, heap in wide.columns]
+    paths = {
+        name: folder / name
+        for name in (
+            "success_vs_actions.csv",
+            "success_vs_actions.md",
+            "success_vs_actions.png",
+            "summary.csv",
+            "summary.md",
+        )
+    }
+    atomic_write_text(paths["success_vs_actions.csv"], curves.to_csv(index=False))
+    atomic_write_text(paths["success_vs_actions.md"], wide.to_markdown(floatfmt=".2f") + "\n")
+    atomic_write_text(paths["summary.csv"], table.to_csv(index=False))
+    atomic_write_text(paths["summary.md"], table.to_markdown(index=False, floatfmt=".3g") + "\n")
+    plot_success_vs_actions(curves, paths["success_vs_actions.png"])
+    return paths
+
+
+def load_records_below(paths: list[Path]) -> list[dict]:
+    """Every record of every ``episodes.jsonl`` below ``paths``."""
+    from mssearch.eval.records import RECORDS, read_records
+
+    records = []
+    for path in paths:
+        files = [path] if path.is_file() else sorted(Path(path).rglob(RECORDS))
+        for file in files:
+            records.extend(read_records(file))
+    return records
