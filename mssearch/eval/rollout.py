@@ -10,7 +10,6 @@ After an executed action the scene is observed again and the ranking starts over
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,12 +49,30 @@ def run_episode(
     max_actions: int,
     min_target_pixels: int,
     keep_steps: bool = False,
-    on_step: Callable[[Step], None] | None = None,
 ) -> EpisodeResult:
-    """Build the heap of ``seed`` and run the hierarchy until a stop criterion; returns the record."""
+    """Build the heap of ``seed`` and run the hierarchy on it until a stop criterion; returns the record."""
     clock = time.perf_counter()
     steps_before = world.sim_steps
     trial = world.new_trial(seed, heap)
+    result = play(world, policy, max_actions, min_target_pixels, keep_steps)
+    result.record.update(
+        {
+            "setup": setup,
+            "heap": heap,
+            "seed": seed,
+            "target": trial.target_name,
+            "outside_bin_at_start": trial.outside_bin,
+            "sim_steps": world.sim_steps - steps_before,
+            "wall_s": time.perf_counter() - clock,
+        }
+    )
+    return result
+
+
+def play(
+    world: World, policy: HierarchicalPolicy, max_actions: int, min_target_pixels: int, keep_steps: bool = False
+) -> EpisodeResult:
+    """Run the hierarchy on the world as it is now until a stop criterion (the loop of the module docstring)."""
     actions: list[dict] = []
     decisions = refused = 0
     kept: list[Step] = []
@@ -73,11 +90,8 @@ def run_episode(
             if decision.action == "skip":
                 continue
             outcome = _execute(world, decision)
-            step = Step(frame, scene, decision, outcome.executed)
             if keep_steps:
-                kept.append(step)
-            if on_step is not None:
-                on_step(step)
+                kept.append(Step(frame, scene, decision, outcome.executed))
             if not outcome.executed:
                 refused += 1
                 continue
@@ -86,22 +100,14 @@ def run_episode(
             break
         if not acted:
             stop = _stop_reason(world, len(actions), max_actions) or "no_action"
-    faults = world.faults()
     record = {
-        "setup": setup,
-        "heap": heap,
-        "seed": seed,
-        "target": trial.target_name,
         "success": stop == "success",
         "stop": stop,
         "n_actions": len(actions),
         "n_decisions": decisions,
         "n_refused": refused,
         "actions": actions,
-        "outside_bin_at_start": trial.outside_bin,
-        "faults": faults,
-        "sim_steps": world.sim_steps - steps_before,
-        "wall_s": time.perf_counter() - clock,
+        "faults": world.faults(),
     }
     return EpisodeResult(record, kept)
 

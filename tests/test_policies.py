@@ -1,0 +1,101 @@
+"""Grasp planner, FSP, object ranking and the heuristic ASP."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mssearch.perception.masks import Perception
+from mssearch.perception.scene import SceneObservation, observe
+from mssearch.policies.fsp import FreeSpacePushPolicy
+from mssearch.policies.grasp import AntipodalGraspPlanner
+from mssearch.policies.hierarchy import HeuristicAsp, HierarchicalPolicy, rank_objects
+from mssearch.sim import primitives
+from mssearch.sim.objects import builtin_kinds
+from mssearch.sim.world import World
+
+KINDS = {kind.name: kind for kind in builtin_kinds()}
+
+
+def _yaw(angle: float) -> list[float]:
+    return [0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2)]
+
+
+def _scene(world: World) -> SceneObservation:
+    return observe(world, world.render(), 50)
+
+
+def test_grasp_on_an_isolated_box_has_high_quality_and_lifts_it(world: World, cfg) -> None:
+    world.arrange([(KINDS["sugar_box"], [0.5, 0.05, 0.12], _yaw(0.4))])
+    plan = AntipodalGraspPlanner(cfg.grasp).plan(_scene(world), world.target)
+    assert plan is not None and 0.5 <= plan.quality <= 1.0
+    # The planned width is the box's narrow side (38 mm lying, or 89 mm standing is too wide) plus margins.
+    assert 0.03 < plan.width <= 0.0778
+    outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
+    assert outcome.lifted and outcome.delivered and outcome.destination == "drop_region"
+
+
+def test_object_wider_than_the_gripper_has_no_grasp(world: World, cfg) -> None:
+    world.arrange([(KINDS["master_chef_can"], [0.5, 0.0, 0.1], _yaw(0.0))])  # 102 mm across, standing
+    assert AntipodalGraspPlanner(cfg.grasp).plan(_scene(world), world.target) is None
+
+
+def test_grasp_qualities_lie_in_range_on_a_heap(world: World, cfg) -> None:
+    world.new_trial(seed=21, heap=12)
+    scene = _scene(world)
+    planner = AntipodalGraspPlanner(cfg.grasp)
+    qualities = [plan.quality for ooi in scene.masks if (plan := planner.plan(scene, ooi)) is not None]
+    assert qualities and all(0.0 <= q <= 1.0 for q in qualities)
+
+
+def test_fsp_pushes_towards_the_free_side(world: World, cfg) -> None:
+    """Clutter along the bin's +y side: the OOI in the middle is pushed towards -y."""
+    clutter = [(KINDS[name], [x, 0.19, 0.12], _yaw(math.pi / 2)) for name, x in
+               (("cracker_box", 0.40), ("sugar_box", 0.56), ("bleach_cleanser", 0.66))]
+    world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.08], _yaw(0.0)), *clutter])
+    plan = FreeSpacePushPolicy(cfg.fsp).plan(_scene(world), world.target)
+    assert plan is not None and 0.0 <= plan.quality <= 1.0
+    assert math.sin(plan.direction) < -0.7
+    assert plan.start[1] > world.pose(world.target)[0][1]  # starts behind the OOI, on the clutter side
+
+
+def _synthetic_scene(areas: dict[int, int], target: int | None) -> SceneObservation:
+    masks = {body: np.ones((2, 2), dtype=bool) for body in areas}
+    return SceneObservation(
+        rgb=np.zeros((2, 2, 3), np.uint8), depth=np.ones((2, 2), np.float32), perception=Perception(masks, areas, target),
+        bin_bottom=np.ones((2, 2), bool), heights=np.zeros((2, 2)), fx=1.0, camera_height=1.0, floor_height=0.0,
+        wall_height=0.1, bin_low=np.zeros(2), bin_high=np.ones(2), deproject=None,
+    )
+
+
+def test_ranking_puts_a_known_target_first_then_largest_areas() -> None:
+    scene = _synthetic_scene({4: 100, 5: 300, 6: 200, 7: 300}, target=6)
+    assert rank_objects(scene) == [6, 5, 7, 4]
+    assert rank_objects(_synthetic_scene({4: 100, 5: 300}, target=None)) == [5, 4]
+
+
+@pytest.mark.parametrize(
+    "q_grasp, q_push, expected",
+    [(0.25, 0.9, "grasp"), (0.2499, 0.3, "push"), (0.2499, 0.2999, "skip"), (-1.0, -1.0, "skip"), (1.0, -1.0, "grasp")],
+)
+def test_heuristic_asp_at_its_thresholds(q_grasp: float, q_push: float, expected: str) -> None:
+    assert HeuristicAsp(0.25, 0.3).select(None, 0, q_grasp, q_push) == expected
+
+
+class _Fixed:
+    def __init__(self, plan: object) -> None:
+        self.value = plan
+
+    def plan(self, scene: object, ooi: int) -> object:
+        return self.value
+
+    def select(self, scene: object, ooi: int, q_grasp: float, q_push: float) -> str:
+        return "push"
+
+
+def test_an_infeasible_choice_becomes_skip() -> None:
+    policy = HierarchicalPolicy(grasp_policy=_Fixed(None), push_policy=_Fixed(None), asp=_Fixed(None))
+    decision = policy.decide(None, 3)
+    assert decision.action == "skip" and decision.q_grasp == -1.0 and decision.q_push == -1.0
