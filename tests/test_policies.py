@@ -52,8 +52,10 @@ def test_grasp_qualities_lie_in_range_on_a_heap(world: World, cfg) -> None:
 
 def test_fsp_pushes_towards_the_free_side(world: World, cfg) -> None:
     """Clutter along the bin's +y side: the OOI in the middle is pushed towards -y."""
-    clutter = [(KINDS[name], [x, 0.19, 0.12], _yaw(math.pi / 2)) for name, x in
-               (("cracker_box", 0.40), ("sugar_box", 0.56), ("bleach_cleanser", 0.66))]
+    clutter = [
+        (KINDS[name], [x, 0.19, 0.12], _yaw(math.pi / 2))
+        for name, x in (("cracker_box", 0.40), ("sugar_box", 0.56), ("bleach_cleanser", 0.66))
+    ]
     world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.08], _yaw(0.0)), *clutter])
     plan = FreeSpacePushPolicy(cfg.fsp).plan(_scene(world), world.target)
     assert plan is not None and 0.0 <= plan.quality <= 1.0
@@ -64,9 +66,18 @@ def test_fsp_pushes_towards_the_free_side(world: World, cfg) -> None:
 def _synthetic_scene(areas: dict[int, int], target: int | None) -> SceneObservation:
     masks = {body: np.ones((2, 2), dtype=bool) for body in areas}
     return SceneObservation(
-        rgb=np.zeros((2, 2, 3), np.uint8), depth=np.ones((2, 2), np.float32), perception=Perception(masks, areas, target),
-        bin_bottom=np.ones((2, 2), bool), heights=np.zeros((2, 2)), fx=1.0, camera_height=1.0, floor_height=0.0,
-        wall_height=0.1, bin_low=np.zeros(2), bin_high=np.ones(2), deproject=None,
+        rgb=np.zeros((2, 2, 3), np.uint8),
+        depth=np.ones((2, 2), np.float32),
+        perception=Perception(masks, areas, target),
+        bin_bottom=np.ones((2, 2), bool),
+        heights=np.zeros((2, 2)),
+        fx=1.0,
+        camera_height=1.0,
+        floor_height=0.0,
+        wall_height=0.1,
+        bin_low=np.zeros(2),
+        bin_high=np.ones(2),
+        deproject=None,
     )
 
 

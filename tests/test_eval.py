@@ -1,0 +1,176 @@
+"""Rollouts and their stop criteria, the evaluator's workers and resume, and the reports."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from mssearch.cli import compose_config
+from mssearch.eval.evaluator import EVAL_SEED_OFFSET, evaluate, evaluation_seeds, split
+from mssearch.eval.records import RecordWriter, read_records
+from mssearch.eval.report import success_vs_actions, summary, wilson_interval, write_reports
+from mssearch.eval.rollout import play, timing_free
+from mssearch.policies.hierarchy import HeuristicAsp, HierarchicalPolicy, make_policy
+from mssearch.sim.objects import builtin_kinds
+from mssearch.sim.world import World
+
+KINDS = {kind.name: kind for kind in builtin_kinds()}
+
+
+def _yaw(angle: float) -> list[float]:
+    return [0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2)]
+
+
+class _Never:
+    def select(self, scene: object, ooi: int, q_grasp: float, q_push: float) -> str:
+        return "skip"
+
+
+class _AlwaysPush:
+    def select(self, scene: object, ooi: int, q_grasp: float, q_push: float) -> str:
+        return "push"
+
+
+def test_success_when_the_target_reaches_the_drop_region(world: World, cfg) -> None:
+    world.arrange(
+        [(KINDS["sugar_box"], [0.5, 0.05, 0.12], _yaw(0.3)), (KINDS["tennis_ball"], [0.38, -0.15, 0.05], _yaw(0))]
+    )
+    record = play(world, make_policy(cfg), max_actions=25, min_target_pixels=50).record
+    assert record["stop"] == "success" and record["success"]
+    assert record["n_actions"] == 1 and record["actions"][0]["type"] == "grasp" and record["actions"][0]["is_target"]
+    assert world.target_in_drop_region()
+
+
+def test_no_action_when_every_object_is_skipped(world: World, cfg) -> None:
+    world.arrange([(KINDS["sugar_box"], [0.5, 0.05, 0.12], _yaw(0.3))])
+    policy = make_policy(cfg)
+    policy.asp = _Never()
+    record = play(world, policy, max_actions=25, min_target_pixels=50).record
+    assert record["stop"] == "no_action" and record["n_actions"] == 0 and record["n_decisions"] == 1
+
+
+def test_max_actions_counts_executed_actions_only(world: World, cfg) -> None:
+    world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0))])
+    policy = make_policy(cfg)
+    policy.asp = _AlwaysPush()
+    record = play(world, policy, max_actions=2, min_target_pixels=50).record
+    assert record["stop"] == "max_actions" and record["n_actions"] == 2
+    assert all(action["type"] == "push" for action in record["actions"])
+
+
+def test_target_that_left_the_bin_ends_the_episode(world: World, cfg) -> None:
+    world.arrange([(KINDS["tomato_soup_can"], [0.2, -0.5, 0.06], _yaw(0.0))])
+    record = play(world, make_policy(cfg), max_actions=25, min_target_pixels=50).record
+    assert record["stop"] == "target_left_bin" and not record["success"] and record["n_actions"] == 0
+
+
+def test_evaluation_seeds_are_disjoint_from_training_seeds() -> None:
+    seeds = evaluation_seeds(compose_config(["eval.episodes=5"]))
+    assert seeds == list(range(EVAL_SEED_OFFSET, EVAL_SEED_OFFSET + 5))
+    assert evaluation_seeds(compose_config(["eval.seeds=[7,3]"])) == [7, 3]
+    assert split(list(range(5)), 2) == [[0, 2, 4], [1, 3]]
+
+
+def _run(tmp_path: Path, name: str, *overrides: str) -> list[dict]:
+    """``evaluate`` outside Hydra writes into ./outputs of the working dir."""
+    folder = tmp_path / name
+    folder.mkdir(exist_ok=True)
+    cfg = compose_config(
+        ["command=eval", "heap=5", "eval.progress=false", "sim.camera.width=320", "sim.camera.height=240", *overrides]
+    )
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(folder)
+        evaluate(cfg)
+    return read_records(folder / "outputs" / "episodes.jsonl")
+
+
+def test_two_workers_give_the_same_records_as_one(tmp_path: Path) -> None:
+    one = _run(tmp_path, "one", "eval.episodes=4", "eval.workers=1")
+    two = _run(tmp_path, "two", "eval.episodes=4", "eval.workers=2")
+    assert len(one) == len(two) == 4
+    by_seed = {record["seed"]: timing_free(record) for record in one}
+    assert all(by_seed[record["seed"]] == timing_free(record) for record in two)
+    assert (tmp_path / "two" / "outputs" / "summary.csv").exists()
+
+
+def test_resume_runs_only_missing_seeds(tmp_path: Path) -> None:
+    first = _run(tmp_path, "run", "eval.episodes=2", "eval.workers=1")
+    assert len(first) == 2
+    records = _run(tmp_path, "run", "eval.episodes=3", "eval.workers=1")
+    seeds = [record["seed"] for record in records]
+    assert len(seeds) == 3 and len(set(seeds)) == 3
+    assert timing_free(records[0]) == timing_free(first[0])
+
+
+def test_a_partial_last_line_is_dropped_before_appending(tmp_path: Path) -> None:
+    path = tmp_path / "episodes.jsonl"
+    path.write_text(json.dumps({"seed": 1}) + "\n" + '{"seed": 2, "succ')
+    with RecordWriter(path) as writer:
+        writer.write({"seed": 3})
+    assert [record["seed"] for record in read_records(path)] == [1, 3]
+
+
+def _record(seed: int, setup: int, success: bool, actions: list[str]) -> dict:
+    return {
+        "setup": setup,
+        "heap": 10,
+        "seed": seed,
+        "success": success,
+        "n_actions": len(actions),
+        "stop": "success" if success else "no_action",
+        "actions": [
+            {"type": kind, "planning_ms": 10.0 * (i + 1), "grasp_planning_ms": 10.0 * (i + 1), "push_planning_ms": 2.0}
+            for i, kind in enumerate(actions)
+        ],
+    }
+
+
+FIXTURE = [
+    _record(1, 1, True, ["grasp"]),
+    _record(2, 1, True, ["push", "push", "grasp"]),
+    _record(3, 1, False, ["push"]),
+    _record(4, 1, True, ["grasp"] * 18),
+]
+
+
+def test_success_vs_actions_by_hand() -> None:
+    curves = success_vs_actions(FIXTURE)
+    rates = curves.set_index("k")["success_rate"]
+    assert rates[1] == 0.25 and rates[2] == 0.25 and rates[3] == 0.5 and rates[17] == 0.5 and rates[18] == 0.75
+    assert rates[25] == 0.75 and list(curves["k"]) == list(range(1, 26))
+
+
+def test_summary_by_hand() -> None:
+    row = summary(FIXTURE).iloc[0]
+    assert row["episodes"] == 4 and row["success_rate"] == 0.75 and row["success_within_17"] == 0.5
+    assert row["mean_actions_success"] == pytest.approx((1 + 3 + 18) / 3)
+    assert row["std_actions_success"] == pytest.approx(pd.Series([1, 3, 18]).std(ddof=1))
+    assert row["grasp_share"] == pytest.approx(20 / 23) and row["push_share"] == pytest.approx(3 / 23)
+    low, high = wilson_interval(3, 4)
+    assert row["ci95_low"] == pytest.approx(low) and row["ci95_high"] == pytest.approx(high)
+    assert 0.30 < low < 0.31 and 0.95 < high < 0.96
+    assert row["push_planning_ms_median"] == 2.0
+
+
+def test_reports_are_written(tmp_path: Path) -> None:
+    paths = write_reports(FIXTURE, tmp_path)
+    assert all(path.stat().st_size > 0 for path in paths.values())
+    assert "setup 1 heap 10" in paths["success_vs_actions.md"].read_text()
+
+
+def test_setups_without_their_learned_policies_fail_in_one_line(capsys: pytest.CaptureFixture) -> None:
+    from mssearch.cli import main
+
+    for setup in ("2", "3", "4"):
+        assert main(["eval", "--setup", setup]) == 2
+        err = capsys.readouterr().err.strip()
+        assert f"setup={setup}" in err and "not implemented yet" in err and "\n" not in err
+
+
+def test_policy_composition_follows_the_setup() -> None:
+    policy = make_policy(compose_config(["setup='1'"]))
+    assert isinstance(policy, HierarchicalPolicy) and isinstance(policy.asp, HeuristicAsp)
