@@ -13,6 +13,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import traceback
+from collections.abc import Iterator
 from pathlib import Path
 from queue import Empty
 from typing import Any
@@ -41,26 +42,46 @@ def split(seeds: list[int], workers: int) -> list[list[int]]:
     return [seeds[index::workers] for index in range(workers) if seeds[index::workers]]
 
 
-def _episodes(cfg: Any, seeds: list[int]):
+def recorded_seeds(cfg: Any) -> set[int]:
+    """The first ``eval.record`` evaluation seeds: their episodes get a video and a contact sheet."""
+    return set(evaluation_seeds(cfg)[: cfg.eval.record])
+
+
+def _episodes(cfg: Any, seeds: list[int], folder: Path) -> Iterator[dict]:
+    """Run ``seeds`` in one world; yield each record as its episode ends."""
+    from mssearch.eval.recording import write_episode
     from mssearch.policies.hierarchy import make_policy
     from mssearch.sim.factory import make_world
 
     world = make_world(cfg)
     policy = make_policy(cfg)
+    recorded = recorded_seeds(cfg)
     try:
         for seed in seeds:
-            yield run_episode(
-                world, policy, seed, cfg.heap, cfg.setup.id, cfg.eval.max_actions, cfg.perception.min_target_pixels
-            ).record
+            result = run_episode(
+                world,
+                policy,
+                seed,
+                cfg.heap,
+                cfg.setup.id,
+                cfg.eval.max_actions,
+                cfg.perception.min_target_pixels,
+                keep_steps=seed in recorded,
+            )
+            if seed in recorded:
+                video, sheet = write_episode(result.steps, folder / "videos", seed)
+                result.record["video"] = str(video.relative_to(folder))
+                result.record["contact_sheet"] = str(sheet.relative_to(folder))
+            yield result.record
     finally:
         world.close()
 
 
-def _worker(config: dict, seeds: list[int], queue: Any) -> None:
+def _worker(config: dict, seeds: list[int], folder: str, queue: Any) -> None:
     """A spawned worker: rebuild the typed config, run the seeds, send ('record', r), then ('done', None)."""
     try:
         cfg = OmegaConf.merge(OmegaConf.structured(Config), config)
-        for record in _episodes(cfg, seeds):
+        for record in _episodes(cfg, seeds, Path(folder)):
             queue.put(("record", record))
         queue.put(("done", None))
     except BaseException:  # report, do not die silently: the parent prints it and stops
@@ -83,13 +104,13 @@ def evaluate(cfg: Any) -> Path:
     successes = 0
     with RecordWriter(path) as writer:
         if workers <= 1:
-            for record in _episodes(cfg, todo):
+            for record in _episodes(cfg, todo, folder):
                 writer.write(record)
                 successes += record["success"]
                 progress.update()
                 progress.set_postfix(success=f"{successes}/{progress.n}")
         elif todo:
-            successes = _run_pool(cfg, todo, workers, writer, progress)
+            successes = _run_pool(cfg, todo, workers, folder, writer, progress)
     progress.close()
     records = [r for r in read_records(path) if r["seed"] in set(evaluation_seeds(cfg))]
     if records:
@@ -101,12 +122,13 @@ def evaluate(cfg: Any) -> Path:
     return folder
 
 
-def _run_pool(cfg: Any, todo: list[int], workers: int, writer: RecordWriter, progress: tqdm) -> int:
+def _run_pool(cfg: Any, todo: list[int], workers: int, folder: Path, writer: RecordWriter, progress: tqdm) -> int:
     context = multiprocessing.get_context("spawn")
     queue = context.Queue()
     config = OmegaConf.to_container(cfg, resolve=True)
     processes = [
-        context.Process(target=_worker, args=(config, chunk, queue), daemon=True) for chunk in split(todo, workers)
+        context.Process(target=_worker, args=(config, chunk, str(folder), queue), daemon=True)
+        for chunk in split(todo, workers)
     ]
     for process in processes:
         process.start()

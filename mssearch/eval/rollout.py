@@ -26,7 +26,7 @@ STOP_REASONS = ("success", "target_left_bin", "max_actions", "no_action", "sim_f
 
 @dataclass
 class Step:
-    """One decision that led to an executed (or refused) primitive, for recording videos."""
+    """One decision (skip, or a primitive executed or refused by its pre-check), for recording videos."""
 
     frame: Frame
     scene: SceneObservation
@@ -88,6 +88,8 @@ def play(
             decision = policy.decide(scene, ooi)
             decisions += 1
             if decision.action == "skip":
+                if keep_steps:
+                    kept.append(Step(frame, scene, decision, False))
                 continue
             outcome = _execute(world, decision)
             if keep_steps:
