@@ -29,6 +29,7 @@ eval: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/mssearch bench sim
+	$(BIN)/mssearch bench policies
 
 lint: $(STAMP)
 	$(BIN)/pip install --quiet ruff

@@ -201,6 +201,7 @@ class BenchConfig:
 
     suite: str = "sim"
     repeats: int = 10
+    episodes: int = 8
     output: str = "bench.json"
 
 
@@ -228,7 +229,7 @@ def register_configs() -> None:
     store.store(name="base_config", node=Config)
 
 
-BENCH_SUITES = ("sim",)
+BENCH_SUITES = ("sim", "policies")
 
 
 def validate(cfg: Any, object_count: int | None = None) -> None:
@@ -251,6 +252,7 @@ def validate(cfg: Any, object_count: int | None = None) -> None:
         "eval.workers": cfg.eval.workers,
         "eval.record": cfg.eval.record,
         "bench.repeats": cfg.bench.repeats,
+        "bench.episodes": cfg.bench.episodes,
         "perception.min_target_pixels": cfg.perception.min_target_pixels,
         "eval.max_actions": cfg.eval.max_actions,
         "seed": cfg.seed,

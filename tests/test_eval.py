@@ -174,3 +174,25 @@ def test_setups_without_their_learned_policies_fail_in_one_line(capsys: pytest.C
 def test_policy_composition_follows_the_setup() -> None:
     policy = make_policy(compose_config(["setup='1'"]))
     assert isinstance(policy, HierarchicalPolicy) and isinstance(policy.asp, HeuristicAsp)
+
+
+def test_a_recorded_episode_has_one_frame_per_decision(world: World, cfg, tmp_path: Path) -> None:
+    import imageio.v2 as imageio
+
+    from mssearch.eval.recording import write_episode
+
+    world.arrange(
+        [(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0)), (KINDS["sugar_box"], [0.6, 0.1, 0.12], _yaw(0.5))]
+    )
+    result = play(world, make_policy(cfg), max_actions=3, min_target_pixels=50, keep_steps=True)
+    assert len(result.steps) == result.record["n_decisions"] > 0
+    video, sheet = write_episode(result.steps, tmp_path, seed=0)
+    reader = imageio.get_reader(video)
+    assert sum(1 for _ in reader) == result.record["n_decisions"]
+    assert sheet.stat().st_size > 0
+
+
+def test_a_listed_seed_replays_its_episode(tmp_path: Path) -> None:
+    original = _run(tmp_path, "all", "eval.episodes=2", "eval.workers=1")
+    replay = _run(tmp_path, "replay", f"eval.seeds=[{original[1]['seed']}]", "eval.workers=1")
+    assert len(replay) == 1 and timing_free(replay[0]) == timing_free(original[1])

@@ -88,12 +88,13 @@ def _worker(config: dict, seeds: list[int], folder: str, queue: Any) -> None:
         queue.put(("error", traceback.format_exc()))
 
 
-def evaluate(cfg: Any) -> Path:
-    """Run the missing episodes of ``cfg`` into the run dir, then write the reports; return the dir."""
+def evaluate(cfg: Any, folder: Path | None = None) -> Path:
+    """Run the missing episodes of ``cfg`` into ``folder`` (default: the run dir), then write the reports."""
     from mssearch.policies.hierarchy import make_policy
 
     make_policy(cfg)  # fail now, in one line, if the setup's components do not exist
-    folder = output_dir()
+    folder = Path(folder) if folder is not None else output_dir()
+    folder.mkdir(parents=True, exist_ok=True)
     path = folder / RECORDS
     done = finished_seeds(read_records(path))
     todo = [seed for seed in evaluation_seeds(cfg) if seed not in done]
