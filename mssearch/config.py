@@ -201,7 +201,7 @@ class BenchConfig:
 
     suite: str = "sim"
     repeats: int = 10
-    episodes: int = 8
+    episodes: int = 24
     output: str = "bench.json"
 
 
