@@ -174,6 +174,24 @@ class AspConfig:
 
 
 @dataclass
+class PushEnvConfig:
+    """The push sub-POMDP (paper §IV-A): heaps of ``heap`` objects, one OOI, ``pushes`` pushes per episode.
+
+    Rewards are paper Eq. 1 with FS in centimetres (pixels times the bin floor's metres per pixel, x100). A push
+    whose path the kinematic pre-check finds hitting a bin (or out of reach) is not executed and earns
+    ``infeasible_penalty`` instead. Observations are heights above the bin floor, ``height_scale`` metres -> 1,
+    clipped to [0, 1]. The camera renders at ``width`` x ``height`` (crops scale with the width).
+    """
+
+    heap: int = 10
+    pushes: int = 5
+    infeasible_penalty: float = -1.0
+    height_scale: float = 0.3
+    width: int = 320
+    height: int = 240
+
+
+@dataclass
 class SetupConfig:
     """One of the paper's four setups (Table IV): which action-selection and push policies are plugged in."""
 
@@ -219,6 +237,7 @@ class Config:
     grasp: GraspConfig = field(default_factory=GraspConfig)
     fsp: FspConfig = field(default_factory=FspConfig)
     asp: AspConfig = field(default_factory=AspConfig)
+    push_env: PushEnvConfig = field(default_factory=PushEnvConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     bench: BenchConfig = field(default_factory=BenchConfig)
 

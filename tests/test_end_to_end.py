@@ -121,12 +121,30 @@ def test_wheel_ships_configs_and_runs_in_another_virtualenv(tmp_path: Path) -> N
 
 @pytest.mark.slow
 def test_eval_setup_1_end_to_end(tmp_path: Path) -> None:
-    result = subprocess.run([str(SCRIPT), "eval", "--setup", "1", "--heap", "10", "eval.episodes=3",
-                             "eval.progress=false", f"hydra.run.dir={tmp_path}"],
-                            capture_output=True, text=True, timeout=900)
+    result = subprocess.run(
+        [
+            str(SCRIPT),
+            "eval",
+            "--setup",
+            "1",
+            "--heap",
+            "10",
+            "eval.episodes=3",
+            "eval.progress=false",
+            f"hydra.run.dir={tmp_path}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert result.returncode == 0, result.stderr
     records = [json.loads(line) for line in (tmp_path / "episodes.jsonl").read_text().splitlines()]
     assert len(records) == 3 and {r["setup"] for r in records} == {1} and {r["heap"] for r in records} == {10}
-    for name in ("summary.csv", "summary.md", "success_vs_actions.csv", "success_vs_actions.md",
-                 "success_vs_actions.png"):
+    for name in (
+        "summary.csv",
+        "summary.md",
+        "success_vs_actions.csv",
+        "success_vs_actions.md",
+        "success_vs_actions.png",
+    ):
         assert (tmp_path / name).stat().st_size > 0

@@ -1,0 +1,163 @@
+"""The push sub-POMDP of paper §IV-A as a Gymnasium environment, ``mssearch/Push-v0``.
+
+Each episode builds a heap of ``push_env.heap`` objects from a seed, picks one visible object of interest (OOI)
+and allows ``push_env.pushes`` pushes. Observation: the 40x40 crop of the height map (heights above the bin floor
+in metres / ``height_scale``, clipped to [0, 1]) centred on the OOI, shape (1, 40, 40), float32. Action
+(x_rel, y_rel, sin a, cos a, sin phi, cos phi) in [-1, 1]^6: the push start relative to the crop, the push
+direction a and the gripper yaw phi (the fingers' closing axis), both as image-plane angles (u right, v down),
+converted to world angles through the camera; the start is deprojected at the height found there (the closed
+fingertips start just above it, and at least 1.4 cm above the floor). The push is 10 cm long.
+Reward: paper Eq. 1 (weighted change of free space, centimetres); an infeasible push is not executed and costs
+``infeasible_penalty``. The episode terminates when the OOI has left the bin and is truncated after the last
+push. Scene seeds are drawn below the evaluation seeds' offset, so training never sees an evaluation heap.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from omegaconf import OmegaConf
+
+from mssearch.config import Config
+from mssearch.perception.crops import OBSERVATION_SIZE, crop, crop_pixel, crop_size_for, mask_centre
+from mssearch.perception.free_space import free_space, push_reward
+from mssearch.perception.scene import SceneObservation, observe
+from mssearch.sim import primitives
+from mssearch.sim.factory import make_world
+
+TRAIN_SEED_LIMIT = 1_000_000
+TIP_BELOW_TOOL = 0.011
+
+
+def decode_action(action: np.ndarray) -> tuple[float, float, float, float]:
+    """(x_rel, y_rel, image push angle, image yaw angle) of a raw action in [-1, 1]^6."""
+    action = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+    return float(action[0]), float(action[1]), math.atan2(action[2], action[3]), math.atan2(action[4], action[5])
+
+
+def height_crop(scene: SceneObservation, centre: tuple[float, float], scale: float) -> np.ndarray:
+    """The (1, 40, 40) observation: heights above the bin floor around ``centre``, scaled and clipped."""
+    import cv2
+
+    size = crop_size_for(scene.depth.shape[1])
+    heights = np.clip((scene.heights - scene.floor_height) / scale, 0.0, 1.0).astype(np.float32)
+    window = crop(heights, centre, size, 0.0)
+    small = cv2.resize(window, (OBSERVATION_SIZE, OBSERVATION_SIZE), interpolation=cv2.INTER_AREA)
+    return small[None].astype(np.float32)
+
+
+class PushEnv(gymnasium.Env):
+    """See the module docstring. ``overrides`` are Hydra-style dotted keys of the root config."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(self, config: Any = None, render_mode: str | None = None, **overrides: Any) -> None:
+        base = OmegaConf.structured(Config)
+        cfg = OmegaConf.merge(base, config) if config is not None else base
+        for key, value in overrides.items():
+            OmegaConf.update(cfg, key, value)
+        cfg.sim.camera.width, cfg.sim.camera.height = cfg.push_env.width, cfg.push_env.height
+        self.cfg = cfg
+        self.render_mode = render_mode
+        self.world = make_world(cfg)
+        self.observation_space = spaces.Box(0.0, 1.0, (1, OBSERVATION_SIZE, OBSERVATION_SIZE), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
+        self._rng = np.random.default_rng()
+        self._scene: SceneObservation | None = None
+        self._centre = (0.0, 0.0)
+        self.ooi = -1
+        self.pushes = 0
+
+    # ----------------------------------------------------------------- gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        for _ in range(10):
+            scene_seed = int(self._rng.integers(0, TRAIN_SEED_LIMIT))
+            self.world.new_trial(scene_seed, self.cfg.push_env.heap)
+            scene = self._observe()
+            candidates = sorted(
+                body for body, area in scene.perception.areas.items() if area >= self.cfg.perception.min_target_pixels
+            )
+            if candidates:
+                break
+        self.ooi = int(self._rng.choice(candidates))
+        self.pushes = 0
+        self._update(scene)
+        return self._observation(), {"scene_seed": scene_seed, "ooi": self.world.objects[self.ooi]}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        assert self._scene is not None, "call reset() first"
+        before = self._free_space(self._scene)
+        start, direction, yaw = self.push_arguments(self._scene, self._centre, action)
+        outcome = primitives.push(self.world, start, direction, yaw, self.cfg.fsp.distance)
+        self.pushes += 1
+        if outcome.executed:
+            scene = self._observe()
+            self._update(scene)
+            after = self._free_space(scene)
+            reward = push_reward(before, after, self.ooi) if self.ooi in before and self.ooi in after else 0.0
+        else:
+            reward = self.cfg.push_env.infeasible_penalty
+        terminated = not self.world.in_bin(self.ooi)
+        truncated = self.pushes >= self.cfg.push_env.pushes and not terminated
+        info = {"executed": outcome.executed, "reason": outcome.reason, "bin_collision": outcome.bin_collision}
+        return self._observation(), float(reward), terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        return self.world.render().rgb if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        self.world.close()
+
+    # ----------------------------------------------------------------- helpers
+    def push_arguments(
+        self, scene: SceneObservation, centre: tuple[float, float], action: np.ndarray
+    ) -> tuple[np.ndarray, float, float]:
+        """World push start (m), direction and yaw (rad) of ``action`` for the OOI crop centred on ``centre``."""
+        x_rel, y_rel, push_angle, yaw_angle = decode_action(action)
+        u, v = crop_pixel((x_rel, y_rel), centre, crop_size_for(scene.depth.shape[1]))
+        rows, cols = scene.heights.shape
+        row, col = int(np.clip(round(v), 0, rows - 1)), int(np.clip(round(u), 0, cols - 1))
+        surface = (
+            float(scene.heights[row, col]) if 0 <= round(v) < rows and 0 <= round(u) < cols else scene.floor_height
+        )
+        tool = max(scene.floor_height + 0.025, surface + TIP_BELOW_TOOL + 0.003)
+        tool = min(tool, self.cfg.sim.transit_height - 0.05)
+        depth = scene.camera_height - tool
+        start = scene.world_point(u, v, depth)
+        start[2] = tool
+        return start, _world_angle(scene, u, v, depth, push_angle), _world_angle(scene, u, v, depth, yaw_angle)
+
+    def _observe(self) -> SceneObservation:
+        return observe(self.world, self.world.render(), min_target_pixels=1)
+
+    def _update(self, scene: SceneObservation) -> None:
+        """Keep the scene; re-centre on the OOI while it is visible (else keep the last centre)."""
+        self._scene = scene
+        mask = scene.masks.get(self.ooi)
+        if mask is not None and mask.any():
+            self._centre = mask_centre(mask)
+
+    def _observation(self) -> np.ndarray:
+        assert self._scene is not None
+        return height_crop(self._scene, self._centre, self.cfg.push_env.height_scale)
+
+    def _free_space(self, scene: SceneObservation) -> dict[int, float]:
+        """FS (cm) of every visible object in the bin."""
+        metres_per_pixel = scene.metres_per_pixel(scene.camera_height - scene.floor_height)
+        return {
+            body: 100.0 * value * metres_per_pixel for body, value in free_space(scene.masks, scene.bin_bottom).items()
+        }
+
+
+def _world_angle(scene: SceneObservation, u: float, v: float, depth: float, image_angle: float) -> float:
+    """World angle (rad) of the image-plane direction ``image_angle`` at pixel (u, v)."""
+    here = scene.world_point(u, v, depth)
+    there = scene.world_point(u + 10.0 * math.cos(image_angle), v + 10.0 * math.sin(image_angle), depth)
+    return math.atan2(there[1] - here[1], there[0] - here[0])

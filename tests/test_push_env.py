@@ -1,0 +1,98 @@
+"""The push sub-POMDP environment: specs, seeding, and the reward's sign in physics."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import mssearch.rl  # noqa: F401  (registers mssearch/Push-v0)
+from mssearch.perception.free_space import push_reward
+from mssearch.rl.push_env import PushEnv, decode_action
+from mssearch.sim import primitives
+from mssearch.sim.objects import builtin_kinds
+
+KINDS = {kind.name: kind for kind in builtin_kinds()}
+
+
+@pytest.fixture(scope="module")
+def env():
+    built = gymnasium.make("mssearch/Push-v0")
+    yield built.unwrapped
+    built.close()
+
+
+def test_gymnasium_checker_passes(env: PushEnv) -> None:
+    check_env(env, skip_render_check=True)
+    assert env.observation_space.shape == (1, 40, 40) and env.action_space.shape == (6,)
+
+
+def test_torchrl_specs_pass() -> None:
+    from torchrl.envs import GymWrapper, check_env_specs
+
+    wrapped = GymWrapper(PushEnv())
+    check_env_specs(wrapped)
+    assert wrapped.action_spec.shape[-1] == 6
+    wrapped.close()
+
+
+def test_same_seed_same_episode(env: PushEnv) -> None:
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(3, 6)).astype(np.float32)
+
+    def episode() -> tuple[list[np.ndarray], list[float]]:
+        observation, info = env.reset(seed=42)
+        observations, rewards = [observation], []
+        for action in actions:
+            observation, reward, *_ = env.step(action)
+            observations.append(observation)
+            rewards.append(reward)
+        return observations, rewards
+
+    first, again = episode(), episode()
+    assert all(np.array_equal(a, b) for a, b in zip(first[0], again[0]))
+    assert first[1] == again[1]
+    other, _ = env.reset(seed=43)
+    assert not np.array_equal(other, first[0][0])
+
+
+def test_episode_lasts_the_configured_pushes(env: PushEnv) -> None:
+    env.reset(seed=1)
+    flags = [env.step(env.action_space.sample())[3] for _ in range(env.cfg.push_env.pushes)]
+    assert flags[-1] or not env.world.in_bin(env.ooi)
+    assert not any(flags[:-1])
+
+
+def test_decode_action_angles() -> None:
+    x, y, push, yaw = decode_action(np.array([0.5, -0.5, 1.0, 0.0, 0.0, -1.0]))
+    assert (x, y) == (0.5, -0.5) and push == pytest.approx(math.pi / 2) and abs(yaw) == pytest.approx(math.pi)
+
+
+def _yaw(angle: float) -> list[float]:
+    return [0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2)]
+
+
+@pytest.mark.parametrize("away, positive", [(True, True), (False, False)])
+def test_reward_sign_clearing_vs_packing(env: PushEnv, away: bool, positive: bool) -> None:
+    """A can beside a box: pushing it away from the box clears space (reward > 0), towards it packs (< 0)."""
+    world = env.world
+    world.arrange(
+        [
+            (KINDS["tomato_soup_can"], [0.5, 0.02, 0.08], _yaw(0.0)),
+            (KINDS["potted_meat_can"], [0.5, 0.12, 0.08], _yaw(0.0)),
+        ]
+    )
+    env.ooi = world.target
+    env._update(env._observe())
+    before = env._free_space(env._scene)
+    direction = -math.pi / 2 if away else math.pi / 2
+    heading = np.array([math.cos(direction), math.sin(direction), 0.0])
+    start = world.pose(world.target)[0] - 0.06 * heading
+    start[2] = world.bin.floor_top + 0.03
+    outcome = primitives.push(world, start, direction, direction + math.pi / 2, 0.06 if not away else 0.1)
+    assert outcome.executed
+    after = env._free_space(env._observe())
+    reward = push_reward(before, after, world.target)
+    assert (reward > 0) == positive and abs(reward) > 0.05
