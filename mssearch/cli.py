@@ -184,8 +184,9 @@ def _tasks() -> dict[str, Callable[[Any], Any]]:
     from mssearch.bench import bench
     from mssearch.eval.evaluator import evaluate
     from mssearch.render import render
+    from mssearch.rl.sac import train_push
 
-    return {"render": render, "bench": bench, "eval": evaluate}
+    return {"render": render, "bench": bench, "eval": evaluate, "train_push": train_push}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

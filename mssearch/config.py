@@ -162,6 +162,13 @@ class FspConfig:
 
 
 @dataclass
+class PushPolicyConfig:
+    """The learned push policy plug-in: ``checkpoint`` is an exported push_policy.pt (mssearch train push)."""
+
+    checkpoint: str | None = None
+
+
+@dataclass
 class AspConfig:
     """The heuristic action selection policy's thresholds (Mechanical Search): grasp if q_grasp >= grasp,
     else push if q_push >= push, else skip."""
@@ -214,6 +221,31 @@ class EvalConfig:
 
 
 @dataclass
+class TrainConfig:
+    """Training (paper §VI-C). Push defaults: 12k episodes of 5 pushes, 5 updates per step; steps and
+    frequencies count environment steps (pushes). Seeds: env worker i gets ``seed * 1000 + i``."""
+
+    episodes: int = 12000
+    updates_per_step: int = 5
+    batch_size: int = 256
+    buffer_size: int = 100_000
+    init_random_steps: int = 1000
+    lr: float = 3e-4
+    gamma: float = 0.9
+    tau: float = 0.005
+    workers: int = 2
+    device: str = "auto"
+    threads: int = 0
+    checkpoint_every: int = 500
+    eval_every: int = 2500
+    eval_episodes: int = 10
+    resume: str | None = None
+    logger: str = "csv"
+    progress: bool = True
+    seed: int = 0
+
+
+@dataclass
 class BenchConfig:
     """``mssearch bench``: which suite to run and how many repetitions of each primitive."""
 
@@ -237,7 +269,9 @@ class Config:
     grasp: GraspConfig = field(default_factory=GraspConfig)
     fsp: FspConfig = field(default_factory=FspConfig)
     asp: AspConfig = field(default_factory=AspConfig)
+    push: PushPolicyConfig = field(default_factory=PushPolicyConfig)
     push_env: PushEnvConfig = field(default_factory=PushEnvConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     bench: BenchConfig = field(default_factory=BenchConfig)
 
@@ -274,6 +308,9 @@ def validate(cfg: Any, object_count: int | None = None) -> None:
         "bench.episodes": cfg.bench.episodes,
         "perception.min_target_pixels": cfg.perception.min_target_pixels,
         "eval.max_actions": cfg.eval.max_actions,
+        "train.episodes": cfg.train.episodes,
+        "train.workers": cfg.train.workers,
+        "train.batch_size": cfg.train.batch_size,
         "seed": cfg.seed,
     }
     for name, value in counts.items():

@@ -165,10 +165,10 @@ def test_reports_are_written(tmp_path: Path) -> None:
 def test_setups_without_their_learned_policies_fail_in_one_line(capsys: pytest.CaptureFixture) -> None:
     from mssearch.cli import main
 
-    for setup in ("2", "3", "4"):
+    for setup, fragment in (("2", "push.checkpoint"), ("3", "not implemented yet"), ("4", "push.checkpoint")):
         assert main(["eval", "--setup", setup]) == 2
         err = capsys.readouterr().err.strip()
-        assert f"setup={setup}" in err and "not implemented yet" in err and "\n" not in err
+        assert f"setup={setup}" in err and fragment in err and "\n" not in err
 
 
 def test_policy_composition_follows_the_setup() -> None:

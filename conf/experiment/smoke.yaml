@@ -1,7 +1,17 @@
 # @package _global_
-# Tiny sizes for a quick end-to-end check.
+# Tiny sizes for a quick end-to-end check (about a minute per command).
 heap: 5
 eval:
   episodes: 2
 bench:
   repeats: 2
+  episodes: 4
+train:
+  episodes: 8
+  updates_per_step: 1
+  batch_size: 16
+  init_random_steps: 10
+  workers: 1
+  checkpoint_every: 20
+  eval_every: 40
+  eval_episodes: 1

@@ -27,10 +27,7 @@ from mssearch.config import FspConfig
 from mssearch.perception.crops import mask_centre
 from mssearch.perception.free_space import free_space_of
 from mssearch.perception.scene import SceneObservation
-
-TIP_BELOW_PADS = 0.011
-HAND_ABOVE_PADS = 0.035
-HAND_HALF_SPAN = 0.104
+from mssearch.policies.geometry import HAND_ABOVE_TOOL, HAND_HALF_SPAN, TIP_BELOW_TOOL, hand_clear_of_bin
 
 
 @dataclass
@@ -82,18 +79,18 @@ class FreeSpacePushPolicy:
         finger = np.linspace(-config.finger_width / 2, config.finger_width / 2, 5) / pixel
         around_start = start_uv + finger[:, None] * across
         under_fingers = max(_height(heights, point, others | ~mask) for point in around_start)
-        tool_height = max(scene.floor_height + 0.025, under_fingers + config.clearance + TIP_BELOW_PADS)
+        tool_height = max(scene.floor_height + 0.025, under_fingers + config.clearance + TIP_BELOW_TOOL)
         ooi_top = float(heights[mask].max())
-        if tool_height - TIP_BELOW_PADS > ooi_top - config.clearance:
+        if tool_height - TIP_BELOW_TOOL > ooi_top - config.clearance:
             return None
         travel = config.distance / pixel
         # The descent and the approach up to the OOI's rear edge must touch nothing: past that edge the fingers
         # follow the OOI, and whatever lies ahead is pushed by the OOI, which is what a push in clutter does.
         approach = np.arange(0.0, config.behind / pixel + 1.0, 1.0)
         swept = start_uv + approach[:, None, None] * heading + finger[None, :, None] * across
-        if _max_height(heights, swept.reshape(-1, 2), others) > tool_height - TIP_BELOW_PADS - config.clearance:
+        if _max_height(heights, swept.reshape(-1, 2), others) > tool_height - TIP_BELOW_TOOL - config.clearance:
             return None
-        hand_bottom = tool_height + HAND_ABOVE_PADS
+        hand_bottom = tool_height + HAND_ABOVE_TOOL
         span = np.linspace(-HAND_HALF_SPAN, HAND_HALF_SPAN, 21) / pixel
         hand = start_uv + span[:, None] * across
         if _max_height(heights, hand, others) > hand_bottom - config.clearance:
@@ -102,19 +99,15 @@ class FreeSpacePushPolicy:
         start_world = scene.world_point(start_uv[0], start_uv[1], floor_depth)
         end_uv = start_uv + travel * heading
         end_world = scene.world_point(end_uv[0], end_uv[1], floor_depth)
-        if hand_bottom < scene.wall_height + config.clearance:
-            for point_uv in (start_uv, end_uv):
-                for side in (-1.0, 1.0):
-                    end = point_uv + side * span[-1] * across
-                    point = scene.world_point(end[0], end[1], floor_depth)
-                    if np.any(point[:2] < scene.bin_low) or np.any(point[:2] > scene.bin_high):
-                        return None
         direction = math.atan2(end_world[1] - start_world[1], end_world[0] - start_world[0])
+        yaw = direction + math.pi / 2
+        if not hand_clear_of_bin(scene, (start_world, end_world), yaw, tool_height, config.clearance):
+            return None
         quality = self._quality(scene, mask, others, heading * config.expected_shift / pixel)
         return PlannedPush(
             start=(float(start_world[0]), float(start_world[1]), float(tool_height)),
             direction=direction,
-            yaw=direction + math.pi / 2,
+            yaw=yaw,
             distance=config.distance,
             quality=quality,
             start_uv=(float(start_uv[0]), float(start_uv[1])),

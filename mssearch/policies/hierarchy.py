@@ -119,9 +119,20 @@ def _learned_missing(kind: str, issue: str) -> Callable[[Any], Any]:
     return factory
 
 
+def _learned_push(cfg: Any) -> PushPolicy:
+    from mssearch.policies.learned_push import LearnedPushPolicy
+
+    if not cfg.push.checkpoint:
+        raise ConfigError(
+            f"setup={cfg.setup.id} uses the learned push policy: give push.checkpoint=PATH "
+            "(a push_policy.pt written by 'mssearch train push')"
+        )
+    return LearnedPushPolicy(cfg.push.checkpoint, cfg.push_env.height_scale, cfg.fsp.distance, cfg.sim.transit_height)
+
+
 PUSH_POLICIES: dict[str, Callable[[Any], PushPolicy]] = {
     "fsp": lambda cfg: FreeSpacePushPolicy(cfg.fsp),
-    "learned": _learned_missing("push policy", "the learned-push issue"),
+    "learned": _learned_push,
 }
 ACTION_SELECTIONS: dict[str, Callable[[Any], ActionSelection]] = {
     "heuristic": lambda cfg: HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold),

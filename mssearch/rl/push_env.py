@@ -9,7 +9,8 @@ converted to world angles through the camera; the start is deprojected at the he
 fingertips start just above it, and at least 1.4 cm above the floor). The push is 10 cm long.
 Reward: paper Eq. 1 (weighted change of free space, centimetres); an infeasible push is not executed and costs
 ``infeasible_penalty``. The episode terminates when the OOI has left the bin and is truncated after the last
-push. Scene seeds are drawn below the evaluation seeds' offset, so training never sees an evaluation heap.
+push. Scene seeds are drawn below the evaluation seeds' offset, so training never sees an evaluation heap;
+``reset(options={"scene_seed": s})`` builds a chosen heap instead (evaluation).
 """
 
 from __future__ import annotations
@@ -26,11 +27,11 @@ from mssearch.config import Config
 from mssearch.perception.crops import OBSERVATION_SIZE, crop, crop_pixel, crop_size_for, mask_centre
 from mssearch.perception.free_space import free_space, push_reward
 from mssearch.perception.scene import SceneObservation, observe
+from mssearch.policies.geometry import TIP_BELOW_TOOL
 from mssearch.sim import primitives
 from mssearch.sim.factory import make_world
 
 TRAIN_SEED_LIMIT = 1_000_000
-TIP_BELOW_TOOL = 0.011
 
 
 def decode_action(action: np.ndarray) -> tuple[float, float, float, float]:
@@ -77,8 +78,9 @@ class PushEnv(gymnasium.Env):
         super().reset(seed=seed)
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        for _ in range(10):
-            scene_seed = int(self._rng.integers(0, TRAIN_SEED_LIMIT))
+        fixed = (options or {}).get("scene_seed")
+        for attempt in range(10):
+            scene_seed = int(fixed) + attempt if fixed is not None else int(self._rng.integers(0, TRAIN_SEED_LIMIT))
             self.world.new_trial(scene_seed, self.cfg.push_env.heap)
             scene = self._observe()
             candidates = sorted(
@@ -93,9 +95,20 @@ class PushEnv(gymnasium.Env):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         assert self._scene is not None, "call reset() first"
+        start, direction, yaw = push_from_action(self._scene, self._centre, action, self.cfg.sim.transit_height)
+        return self.step_push(start, direction, yaw)
+
+    def step_push(
+        self, start: np.ndarray | None, direction: float = 0.0, yaw: float = 0.0
+    ) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """A step with a push given in the world (m, rad), e.g. planned by the FSP; ``start=None`` is a push
+        that could not be planned and is scored like an infeasible one."""
+        assert self._scene is not None, "call reset() first"
         before = self._free_space(self._scene)
-        start, direction, yaw = self.push_arguments(self._scene, self._centre, action)
-        outcome = primitives.push(self.world, start, direction, yaw, self.cfg.fsp.distance)
+        if start is None:
+            outcome = primitives.Outcome("push", False, "no_plan")
+        else:
+            outcome = primitives.push(self.world, start, direction, yaw, self.cfg.fsp.distance)
         self.pushes += 1
         if outcome.executed:
             scene = self._observe()
@@ -116,24 +129,6 @@ class PushEnv(gymnasium.Env):
         self.world.close()
 
     # ----------------------------------------------------------------- helpers
-    def push_arguments(
-        self, scene: SceneObservation, centre: tuple[float, float], action: np.ndarray
-    ) -> tuple[np.ndarray, float, float]:
-        """World push start (m), direction and yaw (rad) of ``action`` for the OOI crop centred on ``centre``."""
-        x_rel, y_rel, push_angle, yaw_angle = decode_action(action)
-        u, v = crop_pixel((x_rel, y_rel), centre, crop_size_for(scene.depth.shape[1]))
-        rows, cols = scene.heights.shape
-        row, col = int(np.clip(round(v), 0, rows - 1)), int(np.clip(round(u), 0, cols - 1))
-        surface = (
-            float(scene.heights[row, col]) if 0 <= round(v) < rows and 0 <= round(u) < cols else scene.floor_height
-        )
-        tool = max(scene.floor_height + 0.025, surface + TIP_BELOW_TOOL + 0.003)
-        tool = min(tool, self.cfg.sim.transit_height - 0.05)
-        depth = scene.camera_height - tool
-        start = scene.world_point(u, v, depth)
-        start[2] = tool
-        return start, _world_angle(scene, u, v, depth, push_angle), _world_angle(scene, u, v, depth, yaw_angle)
-
     def _observe(self) -> SceneObservation:
         return observe(self.world, self.world.render(), min_target_pixels=1)
 
@@ -154,6 +149,22 @@ class PushEnv(gymnasium.Env):
         return {
             body: 100.0 * value * metres_per_pixel for body, value in free_space(scene.masks, scene.bin_bottom).items()
         }
+
+
+def push_from_action(
+    scene: SceneObservation, centre: tuple[float, float], action: np.ndarray, transit_height: float
+) -> tuple[np.ndarray, float, float]:
+    """World push start (m), direction and yaw (rad) of ``action`` for the OOI crop centred on ``centre``."""
+    x_rel, y_rel, push_angle, yaw_angle = decode_action(action)
+    u, v = crop_pixel((x_rel, y_rel), centre, crop_size_for(scene.depth.shape[1]))
+    rows, cols = scene.heights.shape
+    inside = 0 <= round(v) < rows and 0 <= round(u) < cols
+    surface = float(scene.heights[int(round(v)), int(round(u))]) if inside else scene.floor_height
+    tool = min(max(scene.floor_height + 0.025, surface + TIP_BELOW_TOOL + 0.003), transit_height - 0.05)
+    depth = scene.camera_height - tool
+    start = scene.world_point(u, v, depth)
+    start[2] = tool
+    return start, _world_angle(scene, u, v, depth, push_angle), _world_angle(scene, u, v, depth, yaw_angle)
 
 
 def _world_angle(scene: SceneObservation, u: float, v: float, depth: float, image_angle: float) -> float:

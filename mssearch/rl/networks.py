@@ -1,0 +1,68 @@
+"""Networks of paper Fig. 5 (push policy) and Fig. 6 (action selection), in plain torch.
+
+The CNN encoder maps a (C, 40, 40) image to a 98-d feature vector. The push policy's actor (a TanhNormal over
+the 6-d action) and its twin Q critics read that feature; the encoder is shared by actor and critic and trained
+jointly through the critic loss (the actor loss sees a detached feature; see ``mssearch/rl/sac.py``).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+FEATURES = 98
+
+
+class Encoder(nn.Module):
+    """(..., C, 40, 40) -> (..., 98): three strided convolutions, a linear layer, LayerNorm and tanh."""
+
+    def __init__(self, channels: int = 1, features: int = FEATURES) -> None:
+        super().__init__()
+        self.convolutions = nn.Sequential(
+            nn.Conv2d(channels, 32, 5, stride=2, padding=2),
+            nn.ReLU(),
+            nn.Conv2d(32, 32, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(32, 32, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Flatten(),
+        )
+        self.shape = (channels, 40, 40)
+        with torch.no_grad():
+            flat = self.convolutions(torch.zeros(1, channels, 40, 40)).shape[-1]
+        self.head = nn.Sequential(nn.Linear(flat, features), nn.LayerNorm(features), nn.Tanh())
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        """Any leading batch dims (none included): (..., C, 40, 40) -> (..., 98)."""
+        leading = image.shape[:-3]
+        features = self.head(self.convolutions(image.reshape(-1, *self.shape)))
+        return features.reshape(*leading, -1)
+
+
+def mlp(inputs: int, outputs: int, hidden: int = 256) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Linear(inputs, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, outputs)
+    )
+
+
+class ActorHead(nn.Module):
+    """feature (B, 98) -> (loc, scale) of a 6-d TanhNormal; scale = softplus + 1e-4."""
+
+    def __init__(self, actions: int = 6, features: int = FEATURES, hidden: int = 256) -> None:
+        super().__init__()
+        self.net = mlp(features, 2 * actions, hidden)
+
+    def forward(self, feature: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        loc, raw_scale = self.net(feature).chunk(2, dim=-1)
+        return loc, nn.functional.softplus(raw_scale) + 1e-4
+
+
+class CriticHead(nn.Module):
+    """(feature (B, 98), action (B, 6)) -> Q (B, 1)."""
+
+    def __init__(self, actions: int = 6, features: int = FEATURES, hidden: int = 256) -> None:
+        super().__init__()
+        self.net = mlp(features + actions, 1, hidden)
+
+    def forward(self, feature: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([feature, action], dim=-1))

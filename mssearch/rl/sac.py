@@ -1,0 +1,294 @@
+"""``mssearch train push``: SAC (paper §IV-B, §VI-C) with TorchRL on the push sub-POMDP.
+
+Factories build the env, the shared encoder, actor, twin critics, loss, collector and replay buffer; the loop
+collects one push per environment worker, stores it, and runs ``train.updates_per_step`` SAC updates per
+collected step.
+
+Encoder sharing (``shared/notes/torchrl-0.14.md``): SACLoss silently copies an encoder that is part of both the
+actor and the critics. Here the encoder is *outside* the loss: each update encodes the batch once (``feature``
+and ``("next", "feature")``), the critics and the actor read the feature, and :class:`FeatureSACLoss` detaches
+it in the actor loss, so the one encoder is trained by the critic loss (as in SAC-AE / DrQ) and is the very
+module the collector's policy uses. This is also the fast path (one encoder pass per batch, not one per head).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from tqdm import tqdm
+
+from mssearch.config import ConfigError
+from mssearch.io import output_dir
+from mssearch.rl.networks import ActorHead, CriticHead, Encoder
+
+CHECKPOINT = "checkpoint.pt"
+EXPORT = "push_policy.pt"
+
+
+def _feature_sac_loss() -> type:
+    """The SACLoss subclass, built on first use so that importing this module does not import torchrl."""
+    from torchrl.objectives import SACLoss
+
+    class _FeatureSACLoss(SACLoss):
+        """SACLoss whose actor loss sees a detached ``feature``: only the critic loss trains the encoder."""
+
+        def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+            detached = tensordict.clone(False)
+            detached.set("feature", tensordict.get("feature").detach())
+            return super().actor_loss(detached)
+
+    return _FeatureSACLoss
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` -> CUDA when present, else CPU; anything else as torch spells it."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def make_env(config: dict, seed: int | None = None) -> Any:
+    """The push env wrapped for TorchRL (one PyBullet client per env, made in the process that steps it)."""
+    from torchrl.envs import GymWrapper
+
+    from mssearch.rl.push_env import PushEnv
+
+    env = GymWrapper(PushEnv(config))
+    if seed is not None:
+        env.set_seed(seed)
+    return env
+
+
+def make_modules(action_spec: Any) -> dict[str, Any]:
+    """Encoder, actor (reads ``feature``), critic (reads ``feature`` and ``action``), collection policy."""
+    from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
+
+    encoder = TensorDictModule(Encoder(1), in_keys=["observation"], out_keys=["feature"])
+    actor = ProbabilisticActor(
+        TensorDictModule(ActorHead(), in_keys=["feature"], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"],
+        spec=action_spec,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": -1.0, "high": 1.0},
+        return_log_prob=True,
+    )
+    critic = ValueOperator(CriticHead(), in_keys=["feature", "action"])
+    policy = TensorDictSequential(encoder, actor)
+    return {"encoder": encoder, "actor": actor, "critic": critic, "policy": policy}
+
+
+def make_loss(modules: dict[str, Any], cfg: Any) -> Any:
+    loss = _feature_sac_loss()(
+        actor_network=modules["actor"],
+        qvalue_network=modules["critic"],
+        num_qvalue_nets=2,
+        loss_function="l2",
+        delay_qvalue=True,
+    )
+    loss.make_value_estimator(gamma=cfg.train.gamma)
+    return loss
+
+
+def encode_batch(encoder: Any, batch: TensorDictBase) -> TensorDictBase:
+    """Add ``feature`` (with gradient) and ``("next", "feature")`` (without) to a sampled batch."""
+    batch.set("feature", encoder.module(batch.get("observation")))
+    with torch.no_grad():
+        batch.set(("next", "feature"), encoder.module(batch.get(("next", "observation"))))
+    return batch
+
+
+def _loss_state(loss: Any) -> dict:
+    # Shared parameters appear as stride-0 views that load_state_dict rejects; they are restored from the
+    # modules themselves (shared/notes/torchrl-0.14.md).
+    return {k: v for k, v in loss.state_dict().items() if not (v.dim() and v.stride(0) == 0)}
+
+
+def save_atomic(payload: dict, path: Path) -> None:
+    temporary = path.with_name(f".{path.name}.tmp")
+    torch.save(payload, temporary)
+    os.replace(temporary, path)
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """A training checkpoint or exported policy; a missing or corrupt file is a one-line ConfigError."""
+    path = Path(path).expanduser()
+    if not path.is_file():
+        raise ConfigError(f"checkpoint {path} does not exist")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as error:  # noqa: BLE001 - any unpickling failure means a corrupt file
+        raise ConfigError(f"checkpoint {path} is not a readable mssearch checkpoint ({type(error).__name__})") from None
+
+
+def export_policy(modules: dict[str, Any], loss: Any, path: Path, meta: dict) -> None:
+    """Inference weights only: encoder, actor head and the first critic head, plus metadata."""
+    # The loss holds the critics' parameters stacked (one row per critic), keyed like "module.net.0.weight".
+    critic_state = {
+        "net." + key.split("net.", 1)[1]: value.detach().clone()
+        for key, value in loss.qvalue_network_params[0].flatten_keys(".").items()
+    }
+    save_atomic(
+        {
+            "kind": "mssearch-push-policy",
+            "encoder": modules["encoder"].module.state_dict(),
+            "actor": modules["actor"].module[0].module.state_dict(),
+            "critic": critic_state,
+            "meta": meta,
+        },
+        path,
+    )
+
+
+def train_push(cfg: Any) -> Path:
+    """Run (or resume) SAC training; checkpoints, metrics and the exported policy go into the run dir."""
+    from torchrl.collectors import Collector
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+    from torchrl.envs import ParallelEnv
+    from torchrl.objectives import SoftUpdate
+    from torchrl.record.loggers import get_logger
+
+    from mssearch.rl.push_env import PushEnv
+    from mssearch.rl.push_eval import baselines
+
+    folder = output_dir()
+    train = cfg.train
+    device = resolve_device(train.device)
+    torch.manual_seed(train.seed)
+    config = OmegaConf.to_container(cfg, resolve=True)
+    if train.threads:
+        torch.set_num_threads(train.threads)
+    threads = torch.get_num_threads()
+    workers = max(1, train.workers)
+    env_fns = [functools.partial(make_env, config, train.seed * 1000 + index) for index in range(workers)]
+    probe = env_fns[0]()
+    modules = make_modules(probe.action_spec)
+    probe.close()
+    loss = make_loss(modules, cfg)
+    for module in (modules["encoder"], loss):
+        module.to(device)
+    parameters = list(modules["encoder"].parameters()) + list(loss.parameters())
+    optimizer = torch.optim.Adam(parameters, lr=train.lr)
+    updater = SoftUpdate(loss, tau=train.tau)
+    state = {"frames": 0, "updates": 0, "episodes": 0}
+    if train.resume:
+        checkpoint = load_checkpoint(train.resume)
+        modules["encoder"].module.load_state_dict(checkpoint["encoder"])
+        loss.load_state_dict(checkpoint["loss"], strict=False)
+        optimizer.load_state_dict(checkpoint["optimizer"])
+        state.update(checkpoint["counters"])
+    total = train.episodes * cfg.push_env.pushes
+    remaining = max(0, total - state["frames"])
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(train.buffer_size), batch_size=train.batch_size)
+    logger = get_logger(train.logger, logger_name=str(folder / "logs"), experiment_name="push")
+    env = env_fns[0] if workers == 1 else ParallelEnv(workers, env_fns)
+    collector = Collector(
+        env,
+        modules["policy"],
+        frames_per_batch=workers,
+        total_frames=remaining if remaining else workers,
+        init_random_frames=max(0, train.init_random_steps - state["frames"]),
+        auto_register_policy_transforms=False,
+    )
+    torch.set_num_threads(threads)  # starting workers silently lowers the main process's torch threads
+    progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train push", disable=not train.progress)
+    rewards: list[float] = []
+    eval_env = PushEnv(config)
+    reference: dict[str, float] = dict(state.get("baselines", {}))
+    next_checkpoint = state["frames"] + train.checkpoint_every
+    next_eval = state["frames"] + train.eval_every
+    clock, start_frames = time.perf_counter(), state["frames"]
+    try:
+        for batch in collector if remaining else []:
+            batch = batch.reshape(-1)
+            buffer.extend(batch.cpu())
+            state["frames"] += batch.numel()
+            rewards.extend(batch.get(("next", "reward")).flatten().tolist())
+            state["episodes"] += int(batch.get(("next", "done")).sum())
+            if state["frames"] >= train.init_random_steps and len(buffer) >= train.batch_size:
+                for _ in range(train.updates_per_step * batch.numel()):
+                    metrics = update(buffer, modules, loss, optimizer, updater, device)
+                    state["updates"] += 1
+                collector.update_policy_weights_()
+                for name, value in metrics.items():
+                    logger.log_scalar(name, value, step=state["frames"])
+            mean_reward = float(np.mean(rewards[-50:])) if rewards else 0.0
+            logger.log_scalar(
+                "reward_per_push", float(np.mean(batch.get(("next", "reward")).tolist())), step=state["frames"]
+            )
+            progress.update(batch.numel())
+            rate = (state["frames"] - start_frames) / (time.perf_counter() - clock)
+            progress.set_postfix(reward=f"{mean_reward:+.3f}", steps_s=f"{rate:.2f}")
+            if state["frames"] >= next_checkpoint:
+                _checkpoint(folder, modules, loss, optimizer, state, config)
+                next_checkpoint += train.checkpoint_every
+            if state["frames"] >= next_eval:
+                scores = {"policy_reward_per_push": evaluate_push(eval_env, modules, train.eval_episodes)}
+                if not reference:
+                    reference.update(baselines(eval_env, train.eval_episodes))
+                for name, value in {**scores, **reference}.items():
+                    logger.log_scalar(f"eval_{name}", value, step=state["frames"])
+                next_eval += train.eval_every
+    finally:
+        progress.close()
+        collector.shutdown()
+        eval_env.close()
+    state["baselines"] = reference
+    _checkpoint(folder, modules, loss, optimizer, state, config)
+    export_policy(
+        modules, loss, folder / EXPORT, {"frames": state["frames"], "updates": state["updates"], "config": config}
+    )
+    print(f"trained {state['frames']} steps, {state['updates']} updates; checkpoint and {EXPORT} in {folder}")
+    return folder
+
+
+def update(buffer: Any, modules: dict, loss: Any, optimizer: Any, updater: Any, device: torch.device) -> dict:
+    """One SAC update on a sampled batch; returns the loss values."""
+    batch = buffer.sample().to(device)
+    batch = encode_batch(modules["encoder"], batch)
+    losses = loss(batch)
+    total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
+    optimizer.zero_grad()
+    total.backward()
+    optimizer.step()
+    updater.step()
+    return {key: float(value.detach()) for key, value in losses.items() if key.startswith("loss") or key == "alpha"}
+
+
+def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, state: dict, config: dict) -> None:
+    save_atomic(
+        {
+            "kind": "mssearch-push-checkpoint",
+            "encoder": modules["encoder"].module.state_dict(),
+            "loss": _loss_state(loss),
+            "optimizer": optimizer.state_dict(),
+            "counters": dict(state),
+            "config": config,
+        },
+        folder / CHECKPOINT,
+    )
+
+
+def evaluate_push(env: Any, modules: dict, episodes: int) -> float:
+    """Mean reward per push of the deterministic policy on the fixed evaluation heaps."""
+    from mssearch.rl.push_eval import mean_reward_per_push
+
+    def act(_: Any, observation: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            feature = modules["encoder"].module(torch.from_numpy(observation)[None].to(_device(modules)))
+            loc, _scale = modules["actor"].module[0].module(feature)
+        return torch.tanh(loc)[0].cpu().numpy()
+
+    return mean_reward_per_push(env, act, episodes)
+
+
+def _device(modules: dict) -> torch.device:
+    return next(modules["encoder"].parameters()).device
