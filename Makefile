@@ -30,6 +30,7 @@ eval: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/mssearch bench sim
 	$(BIN)/mssearch bench policies
+	$(BIN)/mssearch bench push
 
 lint: $(STAMP)
 	$(BIN)/pip install --quiet ruff

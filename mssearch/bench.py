@@ -246,7 +246,105 @@ def bench_policies(cfg: Any) -> list[Row]:
     return rows
 
 
-SUITES: dict[str, Callable[[Any], list[Row]]] = {"sim": bench_sim, "policies": bench_policies}
+def bench_push(cfg: Any) -> list[Row]:
+    """The ``push`` suite (issue 4): push-env steps/s with 1 and 2 workers (random actions, TorchRL
+    ParallelEnv for 2), SAC update ms at batch 256, learned-push planning ms, and the paper's budget projected."""
+    import functools
+
+    import torch
+    from omegaconf import OmegaConf
+    from tensordict import TensorDict
+    from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
+    from torchrl.envs import ParallelEnv
+    from torchrl.objectives import SoftUpdate
+
+    from mssearch.perception.scene import observe
+    from mssearch.policies.learned_push import LearnedPushPolicy
+    from mssearch.rl.sac import export_policy, make_env, make_loss, make_modules, update
+
+    rows: list[Row] = []
+    config = OmegaConf.to_container(cfg, resolve=True)
+    steps = cfg.bench.repeats * 3
+    rates = {}
+    for workers in (1, 2):
+        fns = [functools.partial(make_env, config, BENCH_SEED + index) for index in range(workers)]
+        env = fns[0]() if workers == 1 else ParallelEnv(workers, fns)
+        try:
+            env.rollout(2, break_when_any_done=False)
+            start = time.perf_counter()
+            env.rollout(steps, break_when_any_done=False)
+            rates[workers] = steps * workers / (time.perf_counter() - start)
+        finally:
+            env.close()
+        rows.append(
+            Row(
+                f"push env steps/s, {workers} worker(s)",
+                rates[workers],
+                "steps/s",
+                f"random actions, heap {cfg.push_env.heap}, {cfg.push_env.width}x{cfg.push_env.height}",
+            )
+        )
+    modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
+    loss = make_loss(modules, cfg)
+    optimizer = torch.optim.Adam(list(modules["encoder"].parameters()) + list(loss.parameters()), lr=3e-4)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(2048), batch_size=256)
+    size = 2048
+    buffer.extend(
+        TensorDict(
+            {
+                "observation": torch.rand(size, 1, 40, 40),
+                "action": torch.rand(size, 6) * 2 - 1,
+                ("next", "observation"): torch.rand(size, 1, 40, 40),
+                ("next", "reward"): torch.randn(size, 1),
+                ("next", "done"): torch.zeros(size, 1, dtype=torch.bool),
+                ("next", "terminated"): torch.zeros(size, 1, dtype=torch.bool),
+            },
+            batch_size=[size],
+        )
+    )
+    updater = SoftUpdate(loss, tau=0.005)
+    update_ms = 1000 * _median_seconds(
+        lambda: update(buffer, modules, loss, optimizer, updater, torch.device("cpu")), 20
+    )
+    rows.append(Row("SAC update, batch 256", update_ms, "ms", f"{torch.get_num_threads()} torch threads"))
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "push_policy.pt"
+        export_policy(modules, loss, path, {})
+        policy = LearnedPushPolicy(path, cfg.push_env.height_scale, cfg.fsp.distance, cfg.sim.transit_height)
+        world = make_world(cfg)
+        try:
+            world.new_trial(BENCH_SEED, 20)
+            scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+            torch.set_num_threads(1)
+            times = []
+            for ooi in list(scene.masks) * 3:
+                start = time.perf_counter()
+                policy.plan(scene, ooi)
+                times.append(1000 * (time.perf_counter() - start))
+        finally:
+            world.close()
+    rows.append(
+        Row(
+            "learned push planning per push, 1 thread",
+            float(np.median(times)),
+            "ms",
+            f"p95 {np.percentile(times, 95):.2f} ms, n={len(times)}",
+        )
+    )
+    budget = cfg.train.episodes * cfg.push_env.pushes
+    per_step = 1.0 / rates[2] + cfg.train.updates_per_step * update_ms / 1000.0
+    rows.append(
+        Row(
+            "paper budget (12k episodes x 5 pushes, 5 updates/step), 2 workers",
+            budget * per_step / 3600.0,
+            "hours",
+            f"{budget} steps at 1/{rates[2]:.2f} s + {cfg.train.updates_per_step} x {update_ms:.0f} ms",
+        )
+    )
+    return rows
+
+
+SUITES: dict[str, Callable[[Any], list[Row]]] = {"sim": bench_sim, "policies": bench_policies, "push": bench_push}
 
 
 def bench(cfg: Any) -> Path:

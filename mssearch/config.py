@@ -282,7 +282,7 @@ def register_configs() -> None:
     store.store(name="base_config", node=Config)
 
 
-BENCH_SUITES = ("sim", "policies")
+BENCH_SUITES = ("sim", "policies", "push")
 
 
 def validate(cfg: Any, object_count: int | None = None) -> None:

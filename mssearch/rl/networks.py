@@ -18,10 +18,11 @@ class Encoder(nn.Module):
 
     def __init__(self, channels: int = 1, features: int = FEATURES) -> None:
         super().__init__()
+        # 16-32-32 channels: the second convolution dominates an update's cost on the CPU.
         self.convolutions = nn.Sequential(
-            nn.Conv2d(channels, 32, 5, stride=2, padding=2),
+            nn.Conv2d(channels, 16, 5, stride=2, padding=2),
             nn.ReLU(),
-            nn.Conv2d(32, 32, 3, stride=2, padding=1),
+            nn.Conv2d(16, 32, 3, stride=2, padding=1),
             nn.ReLU(),
             nn.Conv2d(32, 32, 3, stride=2, padding=1),
             nn.ReLU(),
