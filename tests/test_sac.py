@@ -60,6 +60,7 @@ def test_smoke_run_writes_checkpoint_metrics_and_an_exported_policy(smoke_run: P
     assert {"encoder", "loss", "optimizer", "config"} <= set(checkpoint)
     exported = torch.load(smoke_run / "push_policy.pt", weights_only=False)
     assert exported["kind"] == "mssearch-push-policy" and "optimizer" not in exported
+    assert (smoke_run / "learning_curve.png").stat().st_size > 0
     scalars = smoke_run / "logs" / "push" / "scalars"
     for name in (
         "reward_per_push",

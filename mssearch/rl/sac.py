@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from mssearch.config import ConfigError
 from mssearch.io import output_dir
+from mssearch.rl.curves import plot_learning_curve
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
 
 CHECKPOINT = "checkpoint.pt"
@@ -236,6 +237,7 @@ def train_push(cfg: Any) -> Path:
                     reference.update(baselines(eval_env, train.eval_episodes))
                 for name, value in {**scores, **reference}.items():
                     logger.log_scalar(f"eval_{name}", value, step=state["frames"])
+                plot_learning_curve(folder)
                 next_eval += train.eval_every
     finally:
         progress.close()
@@ -246,6 +248,7 @@ def train_push(cfg: Any) -> Path:
     export_policy(
         modules, loss, folder / EXPORT, {"frames": state["frames"], "updates": state["updates"], "config": config}
     )
+    plot_learning_curve(folder)
     print(f"trained {state['frames']} steps, {state['updates']} updates; checkpoint and {EXPORT} in {folder}")
     return folder
 

@@ -1,0 +1,48 @@
+"""Learning curves from a run's CSV metrics (``logs/<name>/scalars/*.csv``, rows ``step,value``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import pandas as pd
+
+
+def read_scalar(folder: Path, name: str) -> pd.DataFrame:
+    """Columns step, value; empty when the metric was never logged."""
+    path = Path(folder) / f"{name}.csv"
+    if not path.exists() or path.stat().st_size == 0:
+        return pd.DataFrame(columns=["step", "value"])
+    return pd.read_csv(path, names=["step", "value"])
+
+
+def plot_learning_curve(run: Path, experiment: str = "push", window: int = 250) -> Path:
+    """``learning_curve.png`` in ``run``: training reward per push (rolling mean over ``window`` steps) and the
+    periodic evaluation of the policy beside its baselines."""
+    scalars = Path(run) / "logs" / experiment / "scalars"
+    figure, axis = plt.subplots(figsize=(7, 4))
+    training = read_scalar(scalars, "reward_per_push")
+    if len(training):
+        axis.plot(
+            training["step"],
+            training["value"].rolling(window, min_periods=1).mean(),
+            label="training (rolling)",
+            alpha=0.7,
+        )
+    for name, style in (
+        ("eval_policy_reward_per_push", "o-"),
+        ("eval_random_reward_per_push", "--"),
+        ("eval_fsp_reward_per_push", ":"),
+    ):
+        curve = read_scalar(scalars, name)
+        if len(curve):
+            axis.plot(curve["step"], curve["value"], style, label=name.removeprefix("eval_").replace("_", " "))
+    axis.set_xlabel("environment steps (pushes)")
+    axis.set_ylabel("reward per push (Eq. 1, cm)")
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize=8)
+    figure.tight_layout()
+    path = Path(run) / "learning_curve.png"
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path
