@@ -88,7 +88,8 @@ class PushEnv(gymnasium.Env):
             )
             if candidates:
                 break
-        self.ooi = int(self._rng.choice(candidates))
+        # In ten heaps without a visible object (never seen), fall back to any object of the last heap.
+        self.ooi = int(self._rng.choice(candidates or sorted(self.world.objects)))
         self.pushes = 0
         self._update(scene)
         return self._observation(), {"scene_seed": scene_seed, "ooi": self.world.objects[self.ooi]}

@@ -152,7 +152,7 @@ def export_policy(modules: dict[str, Any], loss: Any, path: Path, meta: dict) ->
 def train_push(cfg: Any) -> Path:
     """Run (or resume) SAC training; checkpoints, metrics and the exported policy go into the run dir."""
     from torchrl.collectors import Collector
-    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+    from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
     from torchrl.envs import ParallelEnv
     from torchrl.objectives import SoftUpdate
     from torchrl.record.loggers import get_logger
@@ -169,10 +169,7 @@ def train_push(cfg: Any) -> Path:
         torch.set_num_threads(train.threads)
     threads = torch.get_num_threads()
     workers = max(1, train.workers)
-    env_fns = [functools.partial(make_env, config, train.seed * 1000 + index) for index in range(workers)]
-    probe = env_fns[0]()
-    modules = make_modules(probe.action_spec)
-    probe.close()
+    modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
     loss = make_loss(modules, cfg)
     for module in (modules["encoder"], loss):
         module.to(device)
@@ -188,6 +185,11 @@ def train_push(cfg: Any) -> Path:
         state.update(checkpoint["counters"])
     total = train.episodes * cfg.push_env.pushes
     remaining = max(0, total - state["frames"])
+    # Worker seeds depend on the steps done, so a resumed run meets new heaps rather than the first ones again.
+    env_fns = [
+        functools.partial(make_env, config, train.seed * 1_000_003 + state["frames"] + index)
+        for index in range(workers)
+    ]
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(train.buffer_size), batch_size=train.batch_size)
     logger = get_logger(train.logger, logger_name=str(folder / "logs"), experiment_name="push")
     env = env_fns[0] if workers == 1 else ParallelEnv(workers, env_fns)
@@ -199,7 +201,6 @@ def train_push(cfg: Any) -> Path:
         init_random_frames=max(0, train.init_random_steps - state["frames"]),
         auto_register_policy_transforms=False,
     )
-    torch.set_num_threads(threads)  # starting workers silently lowers the main process's torch threads
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train push", disable=not train.progress)
     rewards: list[float] = []
     eval_env = PushEnv(config)
@@ -209,6 +210,8 @@ def train_push(cfg: Any) -> Path:
     clock, start_frames = time.perf_counter(), state["frames"]
     try:
         for batch in collector if remaining else []:
+            if state["frames"] == start_frames:
+                torch.set_num_threads(threads)  # the workers have started now
             batch = batch.reshape(-1)
             buffer.extend(batch.cpu())
             state["frames"] += batch.numel()
