@@ -148,3 +148,22 @@ def test_eval_setup_1_end_to_end(tmp_path: Path) -> None:
         "success_vs_actions.png",
     ):
         assert (tmp_path / name).stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_bench_push_prints_its_figures(tmp_path: Path) -> None:
+    result = subprocess.run(
+        [str(SCRIPT), "bench", "push", "bench.repeats=1", "push_env.heap=5", f"hydra.run.dir={tmp_path}"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert result.returncode == 0, result.stderr
+    rows = {row["metric"]: row for row in json.loads((tmp_path / "bench.json").read_text())}
+    for metric in (
+        "push env steps/s, 1 worker(s)",
+        "push env steps/s, 2 worker(s)",
+        "SAC update, batch 256",
+        "learned push planning per push, 1 thread",
+    ):
+        assert rows[metric]["value"] > 0
