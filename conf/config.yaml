@@ -4,6 +4,7 @@ defaults:
   - setup: "1"
   - sim: default
   - objects: builtin
+  - train: push
   - _self_
 
 seed: 0

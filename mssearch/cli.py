@@ -184,9 +184,10 @@ def _tasks() -> dict[str, Callable[[Any], Any]]:
     from mssearch.bench import bench
     from mssearch.eval.evaluator import evaluate
     from mssearch.render import render
+    from mssearch.rl.dqn import train_asp
     from mssearch.rl.sac import train_push
 
-    return {"render": render, "bench": bench, "eval": evaluate, "train_push": train_push}
+    return {"render": render, "bench": bench, "eval": evaluate, "train_push": train_push, "train_asp": train_asp}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -216,6 +217,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides.append(f"bench.suite={args.suite}")
     overrides = [quote_setup(override) for override in overrides]
     name = args.command if args.command != "train" else f"train_{args.policy}"
+    if args.command == "train" and not any(item.startswith("train=") for item in overrides):
+        overrides.insert(0, f"train={args.policy}")  # the policy's own training preset (conf/train/)
     overrides.append(f"command={name}")
     try:
         for point in _expand(overrides) if args.multirun else [overrides]:

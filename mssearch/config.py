@@ -178,6 +178,8 @@ class AspConfig:
     # losses, since in deep heaps any push that moves the OOI can uncover others.
     grasp_threshold: float = 0.25
     push_threshold: float = 0.3
+    # The learned ASP (setups 3 and 4): an exported asp_policy.pt from mssearch train asp.
+    checkpoint: str | None = None
 
 
 @dataclass
@@ -243,6 +245,11 @@ class TrainConfig:
     logger: str = "csv"
     progress: bool = True
     seed: int = 0
+    # Action selection (DQN, paper §V): episode length, epsilon-greedy schedule over environment steps.
+    asp_max_steps: int = 25
+    eps_init: float = 1.0
+    eps_end: float = 0.05
+    eps_steps: int = 2000
 
 
 @dataclass

@@ -162,10 +162,10 @@ def test_reports_are_written(tmp_path: Path) -> None:
     assert "setup 1 heap 10" in paths["success_vs_actions.md"].read_text()
 
 
-def test_setups_without_their_learned_policies_fail_in_one_line(capsys: pytest.CaptureFixture) -> None:
+def test_setups_without_their_checkpoints_fail_in_one_line(capsys: pytest.CaptureFixture) -> None:
     from mssearch.cli import main
 
-    for setup, fragment in (("2", "push.checkpoint"), ("3", "not implemented yet"), ("4", "push.checkpoint")):
+    for setup, fragment in (("2", "push.checkpoint"), ("3", "asp.checkpoint"), ("4", "push.checkpoint")):
         assert main(["eval", "--setup", setup]) == 2
         err = capsys.readouterr().err.strip()
         assert f"setup={setup}" in err and fragment in err and "\n" not in err

@@ -15,3 +15,4 @@ train:
   checkpoint_every: 20
   eval_every: 40
   eval_episodes: 1
+  asp_max_steps: 5

@@ -91,7 +91,7 @@ def play(
                 if keep_steps:
                     kept.append(Step(frame, scene, decision, False))
                 continue
-            outcome = _execute(world, decision)
+            outcome = execute_decision(world, decision)
             if keep_steps:
                 kept.append(Step(frame, scene, decision, outcome.executed))
             if not outcome.executed:
@@ -127,7 +127,8 @@ def _stop_reason(world: World, executed: int, max_actions: int) -> str | None:
     return None
 
 
-def _execute(world: World, decision: Decision) -> primitives.Outcome:
+def execute_decision(world: World, decision: Decision) -> primitives.Outcome:
+    """Run the primitive that ``decision.action`` names with its planned arguments."""
     if decision.action == "grasp":
         grasp = decision.grasp
         assert grasp is not None

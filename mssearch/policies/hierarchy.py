@@ -110,15 +110,6 @@ class HierarchicalPolicy:
         )
 
 
-def _learned_missing(kind: str, issue: str) -> Callable[[Any], Any]:
-    def factory(cfg: Any) -> Any:
-        raise ConfigError(
-            f"setup={cfg.setup.id} needs the learned {kind}, which is not implemented yet ({issue}); valid now: setup=1"
-        )
-
-    return factory
-
-
 def _learned_push(cfg: Any) -> PushPolicy:
     from mssearch.policies.learned_push import LearnedPushPolicy
 
@@ -134,9 +125,22 @@ PUSH_POLICIES: dict[str, Callable[[Any], PushPolicy]] = {
     "fsp": lambda cfg: FreeSpacePushPolicy(cfg.fsp),
     "learned": _learned_push,
 }
+
+
+def _learned_asp(cfg: Any) -> ActionSelection:
+    from mssearch.policies.learned_asp import LearnedAsp
+
+    if not cfg.asp.checkpoint:
+        raise ConfigError(
+            f"setup={cfg.setup.id} uses the learned action selection policy: give asp.checkpoint=PATH "
+            "(an asp_policy.pt written by 'mssearch train asp')"
+        )
+    return LearnedAsp(cfg.asp.checkpoint, cfg.push_env.height_scale)
+
+
 ACTION_SELECTIONS: dict[str, Callable[[Any], ActionSelection]] = {
     "heuristic": lambda cfg: HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold),
-    "learned": _learned_missing("action selection policy", "the learned-ASP issue"),
+    "learned": _learned_asp,
 }
 
 

@@ -16,12 +16,18 @@ def read_scalar(folder: Path, name: str) -> pd.DataFrame:
     return pd.read_csv(path, names=["step", "value"])
 
 
-def plot_learning_curve(run: Path, experiment: str = "push", window: int = 250) -> Path:
-    """``learning_curve.png`` in ``run``: training reward per push (rolling mean over ``window`` steps) and the
-    periodic evaluation of the policy beside its baselines."""
+def plot_learning_curve(
+    run: Path,
+    experiment: str = "push",
+    metric: str = "reward_per_push",
+    window: int = 250,
+    ylabel: str = "reward per push (Eq. 1, cm)",
+) -> Path:
+    """``learning_curve.png`` in ``run``: the training ``metric`` (rolling mean over ``window`` points) and the
+    periodic evaluation of the policy beside its baselines (``eval_*`` metrics)."""
     scalars = Path(run) / "logs" / experiment / "scalars"
     figure, axis = plt.subplots(figsize=(7, 4))
-    training = read_scalar(scalars, "reward_per_push")
+    training = read_scalar(scalars, metric)
     if len(training):
         axis.plot(
             training["step"],

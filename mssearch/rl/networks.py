@@ -67,3 +67,16 @@ class CriticHead(nn.Module):
 
     def forward(self, feature: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([feature, action], dim=-1))
+
+
+class QNetwork(nn.Module):
+    """Paper Fig. 6: the push policy's encoder design on the (2, 40, 40) depth + OOI-mask image; its 98
+    features concatenated with the scalars (x_rel, y_rel, q_grasp, q_push); three action values."""
+
+    def __init__(self, scalars: int = 4, actions: int = 3, hidden: int = 256) -> None:
+        super().__init__()
+        self.encoder = Encoder(2)
+        self.head = mlp(FEATURES + scalars, actions, hidden)
+
+    def forward(self, image: torch.Tensor, scalars: torch.Tensor) -> torch.Tensor:
+        return self.head(torch.cat([self.encoder(image), scalars], dim=-1))

@@ -1,0 +1,151 @@
+"""The action-selection sub-POMDP of paper §V-A as a Gymnasium environment, ``mssearch/ActionSelection-v0``.
+
+Heaps of ``heap`` objects (20 by default). The hierarchy's object ranking picks the object of interest (OOI);
+the grasp planner supplies q_grasp and the setup's push policy (FSP or the learned one, ``setup.push``) supplies
+q_push (-1 for infeasible). Each step the agent picks skip (0), grasp (1) or push (2) for the OOI.
+
+Observation (a dict): ``image`` (2, 40, 40) float32 — the OOI's height crop (as in ``mssearch/Push-v0``) and its
+mask crop; ``scalars`` (4,) float32 — (x_rel, y_rel, q_grasp, q_push). Reward (paper Eq. 5): +20 when the target
+is extracted (it lies in the drop region), -10 for an infeasible choice (which then becomes skip), -1 otherwise
+(a skip included). After an executed action the scene is observed again and the ranking starts over; a skip
+moves on to the next ranked object. The episode terminates on the rollout's stop criteria (success, the target
+left the bin, every object skipped) and is truncated after ``max_steps`` steps or ``eval.max_actions`` executed
+actions.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from omegaconf import OmegaConf
+
+from mssearch.config import Config
+from mssearch.eval.rollout import execute_decision
+from mssearch.perception.crops import crop_size_for, mask_centre, mask_observation, relative_coordinates
+from mssearch.perception.scene import SceneObservation, observe
+from mssearch.policies.hierarchy import Decision, make_policy
+from mssearch.rl.push_env import TRAIN_SEED_LIMIT, height_crop
+from mssearch.sim.factory import make_world
+
+ACTIONS = ("skip", "grasp", "push")
+SUCCESS_REWARD, INFEASIBLE_REWARD, STEP_REWARD = 20.0, -10.0, -1.0
+
+
+class ActionSelectionEnv(gymnasium.Env):
+    """See the module docstring. ``overrides`` are dotted keys of the root config."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(self, config: Any = None, render_mode: str | None = None, **overrides: Any) -> None:
+        base = OmegaConf.structured(Config)
+        cfg = OmegaConf.merge(base, config) if config is not None else base
+        for key, value in overrides.items():
+            OmegaConf.update(cfg, key, value)
+        self.cfg = cfg
+        self.render_mode = render_mode
+        self.world = make_world(cfg)
+        self.policy = make_policy(cfg)
+        self.observation_space = spaces.Dict(
+            {
+                "image": spaces.Box(0.0, 1.0, (2, 40, 40), np.float32),
+                "scalars": spaces.Box(-1.0, 1.0, (4,), np.float32),
+            }
+        )
+        self.action_space = spaces.Discrete(3)
+        self._rng = np.random.default_rng()
+        self._scene: SceneObservation | None = None
+        self._ranked: list[int] = []
+        self._decision: Decision | None = None
+        self.steps = self.actions = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        super().reset(seed=seed)
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        fixed = (options or {}).get("scene_seed")
+        scene_seed = int(fixed) if fixed is not None else int(self._rng.integers(0, TRAIN_SEED_LIMIT))
+        trial = self.world.new_trial(scene_seed, self.cfg.heap)
+        self.steps = self.actions = 0
+        self._observe_and_rank()
+        return self._observation(), {"scene_seed": scene_seed, "target": trial.target_name}
+
+    def step(self, action: int) -> tuple[dict, float, bool, bool, dict]:
+        assert self._decision is not None, "call reset() first"
+        choice = ACTIONS[int(action)]
+        decision = self._decision
+        feasible = (
+            choice == "skip"
+            or (choice == "grasp" and decision.grasp is not None)
+            or (choice == "push" and decision.push is not None)
+        )
+        reward = STEP_REWARD if feasible else INFEASIBLE_REWARD
+        self.steps += 1
+        executed = False
+        if feasible and choice != "skip":
+            decision.action = choice
+            outcome = execute_decision(self.world, decision)
+            executed = outcome.executed
+        stop = None
+        if executed:
+            self.actions += 1
+            if self.world.target_in_drop_region():
+                reward, stop = SUCCESS_REWARD, "success"
+            elif self.world.target_left_bin():
+                stop = "target_left_bin"
+            else:
+                self._observe_and_rank()
+        else:
+            self._ranked.pop(0)  # a skip (chosen, infeasible or refused) moves on to the next object
+            if self._ranked:
+                self._decide()
+            else:
+                stop = "no_action"
+        terminated = stop is not None
+        truncated = not terminated and (
+            self.steps >= self.cfg.train.asp_max_steps or self.actions >= self.cfg.eval.max_actions
+        )
+        info = {"choice": choice, "feasible": feasible, "executed": executed, "stop": stop}
+        return self._observation(), float(reward), terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        return self._scene.rgb if self.render_mode == "rgb_array" and self._scene is not None else None
+
+    def close(self) -> None:
+        self.world.close()
+
+    # ----------------------------------------------------------------- helpers
+    def _observe_and_rank(self) -> None:
+        self._scene = observe(self.world, self.world.render(), self.cfg.perception.min_target_pixels)
+        self._ranked = self.policy.ranking(self._scene)
+        if self._ranked:
+            self._decide()
+        else:
+            self._decision = None
+
+    def _decide(self) -> None:
+        assert self._scene is not None
+        self._decision = self.policy.decide(self._scene, self._ranked[0])
+
+    def _observation(self) -> dict:
+        if self._scene is None or self._decision is None:
+            return {"image": np.zeros((2, 40, 40), np.float32), "scalars": np.array([0, 0, -1, -1], np.float32)}
+        decision = self._decision
+        return asp_observation(
+            self._scene, decision.ooi, decision.q_grasp, decision.q_push, self.cfg.push_env.height_scale
+        )
+
+
+def asp_observation(scene: SceneObservation, ooi: int, q_grasp: float, q_push: float, height_scale: float) -> dict:
+    """The observation of paper §V-A for object ``ooi``: height and mask crops, (x_rel, y_rel, q_grasp, q_push)."""
+    mask = scene.masks[ooi]
+    centre = mask_centre(mask)
+    heights = height_crop(scene, centre, height_scale)[0]
+    mask_crop = mask_observation(mask, centre, crop_size_for(scene.depth.shape[1]))
+    x_rel, y_rel = relative_coordinates(centre, scene.depth.shape[1], scene.depth.shape[0])
+    return {
+        "image": np.stack([heights, mask_crop]).astype(np.float32),
+        "scalars": np.array([x_rel, y_rel, q_grasp, q_push], dtype=np.float32),
+    }

@@ -1,0 +1,187 @@
+"""``mssearch train asp``: DQN (paper §V-B, §VI-C) with TorchRL on the action-selection sub-POMDP.
+
+TorchRL's ``DQNLoss`` (double DQN, a delayed target network updated softly), a ``QValueActor`` with an
+``EGreedyModule`` (epsilon annealed over ``train.eps_steps`` environment steps), a replay buffer and a collector
+over ``train.workers`` simulation processes; ``train.updates_per_step`` updates per collected step.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from tqdm import tqdm
+
+from mssearch.io import output_dir
+from mssearch.rl.curves import plot_learning_curve
+from mssearch.rl.networks import QNetwork
+from mssearch.rl.sac import load_checkpoint, resolve_device, save_atomic
+
+CHECKPOINT = "checkpoint.pt"
+EXPORT = "asp_policy.pt"
+POLICY_KIND = "mssearch-asp-policy"
+
+
+def make_env(config: dict, seed: int | None = None) -> Any:
+    from torchrl.envs import GymWrapper
+
+    from mssearch.rl.asp_env import ActionSelectionEnv
+
+    env = GymWrapper(ActionSelectionEnv(config))
+    if seed is not None:
+        env.set_seed(seed)
+    return env
+
+
+def make_modules(action_spec: Any, train: Any) -> dict[str, Any]:
+    """Q-network, greedy Q actor, epsilon-greedy exploration and the collection policy."""
+    from tensordict.nn import TensorDictModule, TensorDictSequential
+    from torchrl.modules import EGreedyModule, QValueActor
+
+    network = QNetwork()
+    actor = QValueActor(
+        TensorDictModule(network, in_keys=["image", "scalars"], out_keys=["action_value"]),
+        in_keys=["image", "scalars"],
+        spec=action_spec,
+    )
+    greedy = EGreedyModule(
+        action_spec, eps_init=train.eps_init, eps_end=train.eps_end, annealing_num_steps=train.eps_steps
+    )
+    return {"network": network, "actor": actor, "greedy": greedy, "policy": TensorDictSequential(actor, greedy)}
+
+
+def make_loss(modules: dict, train: Any) -> Any:
+    from torchrl.objectives import DQNLoss
+
+    loss = DQNLoss(modules["actor"], delay_value=True, double_dqn=True, loss_function="l2")
+    loss.make_value_estimator(gamma=train.gamma)
+    return loss
+
+
+def train_asp(cfg: Any) -> Path:
+    """Run (or resume) DQN training; checkpoints, metrics and the exported Q-network go into the run dir."""
+    from torchrl.collectors import Collector
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+    from torchrl.envs import ParallelEnv
+    from torchrl.objectives import SoftUpdate
+    from torchrl.record.loggers import get_logger
+
+    folder = output_dir()
+    train = cfg.train
+    device = resolve_device(train.device)
+    torch.manual_seed(train.seed)
+    config = OmegaConf.to_container(cfg, resolve=True)
+    if train.threads:
+        torch.set_num_threads(train.threads)
+    threads = torch.get_num_threads()
+    workers = max(1, train.workers)
+    state: dict[str, Any] = {"frames": 0, "updates": 0, "episodes": 0}
+    checkpoint = load_checkpoint(train.resume) if train.resume else None
+    if checkpoint is not None:
+        state.update(checkpoint["counters"])
+    env_fns = [
+        functools.partial(make_env, config, train.seed * 1_000_003 + state["frames"] + index)
+        for index in range(workers)
+    ]
+    probe = env_fns[0]()
+    modules = make_modules(probe.action_spec, train)
+    probe.close()
+    loss = make_loss(modules, train)
+    loss.to(device)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=train.lr)
+    updater = SoftUpdate(loss, tau=train.tau)
+    if checkpoint is not None:
+        modules["network"].load_state_dict(checkpoint["network"])
+        loss.load_state_dict(checkpoint["loss"], strict=False)
+        optimizer.load_state_dict(checkpoint["optimizer"])
+        modules["greedy"].eps.copy_(torch.as_tensor(checkpoint["epsilon"]))
+    total = train.episodes * train.asp_max_steps
+    remaining = max(0, total - state["frames"])
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(train.buffer_size), batch_size=train.batch_size)
+    logger = get_logger(train.logger, logger_name=str(folder / "logs"), experiment_name="asp")
+    env = env_fns[0] if workers == 1 else ParallelEnv(workers, env_fns)
+    collector = Collector(
+        env,
+        modules["policy"],
+        frames_per_batch=workers,
+        total_frames=remaining or workers,
+        init_random_frames=max(0, train.init_random_steps - state["frames"]),
+        auto_register_policy_transforms=False,
+    )
+    progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train asp", disable=not train.progress)
+    returns: list[float] = []
+    episode_return = np.zeros(workers)
+    next_checkpoint = state["frames"] + train.checkpoint_every
+    start_frames = state["frames"]
+    try:
+        for batch in collector if remaining else []:
+            if state["frames"] == start_frames:
+                torch.set_num_threads(threads)  # the workers have started now
+            batch = batch.reshape(-1)
+            buffer.extend(batch.cpu())
+            state["frames"] += batch.numel()
+            modules["greedy"].step(batch.numel())
+            rewards = batch.get(("next", "reward")).flatten().numpy()
+            dones = batch.get(("next", "done")).flatten().numpy()
+            for index, (reward, done) in enumerate(zip(rewards, dones)):
+                episode_return[index % workers] += reward
+                if done:
+                    returns.append(float(episode_return[index % workers]))
+                    logger.log_scalar("episode_return", returns[-1], step=state["frames"])
+                    episode_return[index % workers] = 0.0
+                    state["episodes"] += 1
+            if state["frames"] >= train.init_random_steps and len(buffer) >= train.batch_size:
+                for _ in range(train.updates_per_step * batch.numel()):
+                    sample = buffer.sample().to(device)
+                    value = loss(sample)["loss"]
+                    optimizer.zero_grad()
+                    value.backward()
+                    optimizer.step()
+                    updater.step()
+                    state["updates"] += 1
+                collector.update_policy_weights_()
+                logger.log_scalar("loss", float(value.detach()), step=state["frames"])
+            logger.log_scalar("epsilon", float(modules["greedy"].eps), step=state["frames"])
+            progress.update(batch.numel())
+            progress.set_postfix(
+                episodes=state["episodes"],
+                ret=f"{np.mean(returns[-20:]):+.1f}" if returns else "-",
+                eps=f"{float(modules['greedy'].eps):.2f}",
+            )
+            if state["frames"] >= next_checkpoint:
+                _checkpoint(folder, modules, loss, optimizer, state, config)
+                next_checkpoint += train.checkpoint_every
+    finally:
+        progress.close()
+        collector.shutdown()
+    _checkpoint(folder, modules, loss, optimizer, state, config)
+    save_atomic(
+        {
+            "kind": POLICY_KIND,
+            "network": modules["network"].state_dict(),
+            "meta": {"frames": state["frames"], "updates": state["updates"], "config": config},
+        },
+        folder / EXPORT,
+    )
+    plot_learning_curve(folder, experiment="asp", metric="episode_return", window=20, ylabel="episode return")
+    print(f"trained {state['frames']} steps, {state['updates']} updates; checkpoint and {EXPORT} in {folder}")
+    return folder
+
+
+def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, state: dict, config: dict) -> None:
+    save_atomic(
+        {
+            "kind": "mssearch-asp-checkpoint",
+            "network": modules["network"].state_dict(),
+            "loss": {k: v for k, v in loss.state_dict().items() if not (v.dim() and v.stride(0) == 0)},
+            "optimizer": optimizer.state_dict(),
+            "epsilon": float(modules["greedy"].eps),
+            "counters": dict(state),
+            "config": config,
+        },
+        folder / CHECKPOINT,
+    )

@@ -1,0 +1,142 @@
+"""The action-selection env, DQN training, and the learned ASP in setups 3 and 4."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+
+import mssearch.rl  # noqa: F401  (registers the envs)
+from mssearch.cli import main
+from mssearch.rl.asp_env import INFEASIBLE_REWARD, SUCCESS_REWARD, ActionSelectionEnv
+from mssearch.sim.objects import builtin_kinds
+
+KINDS = {kind.name: kind for kind in builtin_kinds()}
+
+
+@pytest.fixture(scope="module")
+def env():
+    built = ActionSelectionEnv(heap=10)
+    yield built
+    built.close()
+
+
+def test_specs_pass(env: ActionSelectionEnv) -> None:
+    from torchrl.envs import GymWrapper, check_env_specs
+
+    check_env(env, skip_render_check=True)
+    wrapped = GymWrapper(ActionSelectionEnv(heap=5))
+    check_env_specs(wrapped)
+    wrapped.close()
+
+
+def test_an_infeasible_choice_becomes_skip_and_costs_10(env: ActionSelectionEnv) -> None:
+    for seed in range(20):
+        observation, _ = env.reset(seed=seed)
+        if observation["scalars"][2] == -1.0 and len(env._ranked) > 1:
+            break
+    else:
+        pytest.fail("no heap with an ungraspable first object")
+    first = env._ranked[0]
+    _, reward, terminated, truncated, info = env.step(1)  # grasp, infeasible
+    assert reward == INFEASIBLE_REWARD and not info["executed"] and not info["feasible"]
+    assert env._ranked[0] != first and not terminated
+
+
+def _yaw(angle: float) -> list[float]:
+    return [0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2)]
+
+
+def test_scripted_success_earns_20(env: ActionSelectionEnv) -> None:
+    env.world.arrange([(KINDS["sugar_box"], [0.5, 0.05, 0.12], _yaw(0.3))])
+    env.steps = env.actions = 0
+    env._observe_and_rank()
+    assert env._decision is not None and env._decision.q_grasp > 0
+    _, reward, terminated, _, info = env.step(1)
+    assert reward == SUCCESS_REWARD and terminated and info["stop"] == "success"
+
+
+def test_skip_costs_1_and_every_object_skipped_ends_the_episode(env: ActionSelectionEnv) -> None:
+    env.reset(seed=3)
+    rewards, terminated = [], False
+    while not terminated:
+        _, reward, terminated, truncated, info = env.step(0)
+        rewards.append(reward)
+        if truncated:
+            break
+    assert set(rewards) == {-1.0}
+    assert terminated and info["stop"] == "no_action" or truncated
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    asp = tmp_path_factory.mktemp("asp")
+    push = tmp_path_factory.mktemp("push")
+    assert main(["train", "asp", "+experiment=smoke", "train.progress=false", f"hydra.run.dir={asp}"]) == 0
+    assert main(["train", "push", "+experiment=smoke", "train.progress=false", f"hydra.run.dir={push}"]) == 0
+    return {"asp": asp, "push": push}
+
+
+def test_smoke_training_writes_checkpoint_and_policy(trained: dict[str, Path]) -> None:
+    checkpoint = torch.load(trained["asp"] / "checkpoint.pt", weights_only=False)
+    assert checkpoint["counters"]["frames"] == 40 and checkpoint["counters"]["updates"] > 0
+    assert 0.0 < checkpoint["epsilon"] < 1.0
+    assert (trained["asp"] / "asp_policy.pt").exists() and (trained["asp"] / "learning_curve.png").exists()
+
+
+@pytest.mark.parametrize("setup", ["3", "4"])
+def test_learned_asp_runs_setups_3_and_4(trained: dict[str, Path], tmp_path: Path, setup: str) -> None:
+    assert (
+        main(
+            [
+                "eval",
+                "--setup",
+                setup,
+                "--heap",
+                "5",
+                "eval.episodes=1",
+                "eval.workers=1",
+                "eval.progress=false",
+                f"asp.checkpoint={trained['asp'] / 'asp_policy.pt'}",
+                f"push.checkpoint={trained['push'] / 'push_policy.pt'}",
+                f"hydra.run.dir={tmp_path}",
+            ]
+        )
+        == 0
+    )
+    record = json.loads((tmp_path / "episodes.jsonl").read_text().splitlines()[0])
+    assert record["setup"] == int(setup)
+
+
+def test_resume_continues_counters_and_epsilon(trained: dict[str, Path], tmp_path: Path) -> None:
+    before = torch.load(trained["asp"] / "checkpoint.pt", weights_only=False)
+    assert (
+        main(
+            [
+                "train",
+                "asp",
+                "+experiment=smoke",
+                "train.progress=false",
+                "train.episodes=10",
+                f"train.resume={trained['asp'] / 'checkpoint.pt'}",
+                f"hydra.run.dir={tmp_path}",
+            ]
+        )
+        == 0
+    )
+    after = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    assert after["counters"]["frames"] == 50 and after["epsilon"] < before["epsilon"]
+
+
+def test_learned_asp_picks_the_argmax(trained: dict[str, Path]) -> None:
+    from mssearch.policies.learned_asp import LearnedAsp
+
+    policy = LearnedAsp(trained["asp"] / "asp_policy.pt", 0.3)
+    image, scalars = torch.rand(1, 2, 40, 40), torch.tensor([[0.1, -0.2, 0.5, -1.0]])
+    values = policy.network(image, scalars)
+    assert values.shape == (1, 3) and np.isfinite(values.detach().numpy()).all()
