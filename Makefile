@@ -31,6 +31,7 @@ bench: $(STAMP)
 	$(BIN)/mssearch bench sim
 	$(BIN)/mssearch bench policies
 	$(BIN)/mssearch bench push
+	$(BIN)/mssearch bench asp
 
 lint: $(STAMP)
 	$(BIN)/pip install --quiet ruff

@@ -344,7 +344,94 @@ def bench_push(cfg: Any) -> list[Row]:
     return rows
 
 
-SUITES: dict[str, Callable[[Any], list[Row]]] = {"sim": bench_sim, "policies": bench_policies, "push": bench_push}
+def bench_asp(cfg: Any) -> list[Row]:
+    """The ``asp`` suite (issue 5): action-selection env steps/s (random choices, heaps of 20, planning and
+    execution included), DQN update ms at batch 128, and the learned ASP's decision ms."""
+    import torch
+    from tensordict import TensorDict
+    from torchrl.data import LazyTensorStorage, OneHot, TensorDictReplayBuffer
+    from torchrl.objectives import SoftUpdate
+
+    from mssearch.rl.asp_env import ActionSelectionEnv
+    from mssearch.rl.dqn import make_loss, make_modules
+
+    rows: list[Row] = []
+    env = ActionSelectionEnv(heap=20)
+    rng = np.random.default_rng(0)
+    steps, start = 0, time.perf_counter()
+    try:
+        for episode in range(max(1, cfg.bench.repeats // 2)):
+            env.reset(seed=BENCH_SEED + episode)
+            done = False
+            while not done:
+                *_, terminated, truncated, _ = env.step(int(rng.integers(0, 3)))
+                steps += 1
+                done = terminated or truncated
+        seconds = time.perf_counter() - start
+        rows.append(
+            Row(
+                "ASP env steps/s, 20 objects, 1 worker",
+                steps / seconds,
+                "steps/s",
+                f"{steps} random choices, heap building included",
+            )
+        )
+    finally:
+        env.close()
+    modules = make_modules(OneHot(3), cfg.train)
+    loss = make_loss(modules, cfg.train)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=1e-4)
+    updater = SoftUpdate(loss, tau=0.005)
+    size = 1024
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(size), batch_size=128)
+    actions = torch.nn.functional.one_hot(torch.randint(0, 3, (size,)), 3)
+    buffer.extend(
+        TensorDict(
+            {
+                "image": torch.rand(size, 2, 40, 40),
+                "scalars": torch.rand(size, 4),
+                "action": actions,
+                ("next", "image"): torch.rand(size, 2, 40, 40),
+                ("next", "scalars"): torch.rand(size, 4),
+                ("next", "reward"): torch.randn(size, 1),
+                ("next", "done"): torch.zeros(size, 1, dtype=torch.bool),
+                ("next", "terminated"): torch.zeros(size, 1, dtype=torch.bool),
+            },
+            batch_size=[size],
+        )
+    )
+
+    def dqn_update() -> None:
+        value = loss(buffer.sample())["loss"]
+        optimizer.zero_grad()
+        value.backward()
+        optimizer.step()
+        updater.step()
+
+    dqn_update()
+    rows.append(
+        Row(
+            "DQN update, batch 128",
+            1000 * _median_seconds(dqn_update, 20),
+            "ms",
+            f"{torch.get_num_threads()} torch threads",
+        )
+    )
+    network = modules["network"].eval()
+    image, scalars = torch.rand(1, 2, 40, 40), torch.rand(1, 4)
+    torch.set_num_threads(1)
+    with torch.no_grad():
+        decision_ms = 1000 * _median_seconds(lambda: network(image, scalars).argmax(), 50)
+    rows.append(Row("learned ASP decision, 1 thread", decision_ms, "ms", "Q-network forward + argmax"))
+    return rows
+
+
+SUITES: dict[str, Callable[[Any], list[Row]]] = {
+    "sim": bench_sim,
+    "policies": bench_policies,
+    "push": bench_push,
+    "asp": bench_asp,
+}
 
 
 def bench(cfg: Any) -> Path:

@@ -289,7 +289,7 @@ def register_configs() -> None:
     store.store(name="base_config", node=Config)
 
 
-BENCH_SUITES = ("sim", "policies", "push")
+BENCH_SUITES = ("sim", "policies", "push", "asp")
 
 
 def validate(cfg: Any, object_count: int | None = None) -> None:

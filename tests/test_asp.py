@@ -87,6 +87,9 @@ def test_smoke_training_writes_checkpoint_and_policy(trained: dict[str, Path]) -
     assert checkpoint["counters"]["frames"] == 40 and checkpoint["counters"]["updates"] > 0
     assert 0.0 < checkpoint["epsilon"] < 1.0
     assert (trained["asp"] / "asp_policy.pt").exists() and (trained["asp"] / "learning_curve.png").exists()
+    scalars = trained["asp"] / "logs" / "asp" / "scalars"
+    for name in ("episode_return", "epsilon", "loss", "eval_policy_success_rate", "eval_heuristic_success_rate"):
+        assert (scalars / f"{name}.csv").exists()
 
 
 @pytest.mark.parametrize("setup", ["3", "4"])

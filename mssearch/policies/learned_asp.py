@@ -41,7 +41,9 @@ class LearnedAsp:
         try:
             self.network.load_state_dict(payload["network"])
         except (KeyError, RuntimeError) as error:
-            raise ConfigError(f"asp.checkpoint={path} does not match the Q-network ({str(error).splitlines()[0]})") from None
+            raise ConfigError(
+                f"asp.checkpoint={path} does not match the Q-network ({str(error).splitlines()[0]})"
+            ) from None
         self.network.eval()
         self.height_scale = height_scale
 

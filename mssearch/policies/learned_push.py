@@ -51,7 +51,9 @@ class LearnedPushPolicy:
             self.actor.load_state_dict(payload["actor"])
             self.critic.load_state_dict(payload["critic"])
         except (KeyError, RuntimeError) as error:
-            raise ConfigError(f"push.checkpoint={path} does not match the push networks ({str(error).splitlines()[0]})") from None
+            raise ConfigError(
+                f"push.checkpoint={path} does not match the push networks ({str(error).splitlines()[0]})"
+            ) from None
         for module in (self.encoder, self.actor, self.critic):
             module.eval()
         self.height_scale, self.distance, self.transit_height = height_scale, distance, transit_height

@@ -115,6 +115,11 @@ def train_asp(cfg: Any) -> Path:
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train asp", disable=not train.progress)
     returns: list[float] = []
     episode_return = np.zeros(workers)
+    from mssearch.rl.asp_env import ActionSelectionEnv
+
+    eval_env = ActionSelectionEnv(config)
+    reference: dict[str, float] = dict(state.get("baselines", {}))
+    next_eval = state["frames"] + train.eval_every
     next_checkpoint = state["frames"] + train.checkpoint_every
     start_frames = state["frames"]
     try:
@@ -155,9 +160,19 @@ def train_asp(cfg: Any) -> Path:
             if state["frames"] >= next_checkpoint:
                 _checkpoint(folder, modules, loss, optimizer, state, config)
                 next_checkpoint += train.checkpoint_every
+            if state["frames"] >= next_eval:
+                scores = evaluate_asp(eval_env, greedy_choice(modules["network"]), train.eval_episodes)
+                if not reference:
+                    heuristic = evaluate_asp(eval_env, heuristic_choice(cfg), train.eval_episodes)
+                    reference.update({f"heuristic_{key}": value for key, value in heuristic.items()})
+                for name, value in {**{f"policy_{k}": v for k, v in scores.items()}, **reference}.items():
+                    logger.log_scalar(f"eval_{name}", value, step=state["frames"])
+                next_eval += train.eval_every
     finally:
         progress.close()
         collector.shutdown()
+        eval_env.close()
+    state["baselines"] = reference
     _checkpoint(folder, modules, loss, optimizer, state, config)
     save_atomic(
         {
@@ -170,6 +185,45 @@ def train_asp(cfg: Any) -> Path:
     plot_learning_curve(folder, experiment="asp", metric="episode_return", window=20, ylabel="episode return")
     print(f"trained {state['frames']} steps, {state['updates']} updates; checkpoint and {EXPORT} in {folder}")
     return folder
+
+
+def evaluate_asp(env: Any, choose: Any, episodes: int) -> dict[str, float]:
+    """Success rate and mean return of ``choose(env, observation) -> action index`` on fixed evaluation heaps
+    (scene seeds from the evaluation offset, disjoint from training)."""
+    from mssearch.eval.evaluator import EVAL_SEED_OFFSET
+
+    successes, total = 0, 0.0
+    for episode in range(episodes):
+        observation, _ = env.reset(seed=episode, options={"scene_seed": EVAL_SEED_OFFSET + episode})
+        done, info = False, {}
+        while not done:
+            observation, reward, terminated, truncated, info = env.step(choose(env, observation))
+            total += reward
+            done = terminated or truncated
+        successes += info.get("stop") == "success"
+    return {"success_rate": successes / max(1, episodes), "return": total / max(1, episodes)}
+
+
+def greedy_choice(network: Any) -> Any:
+    def choose(_: Any, observation: dict) -> int:
+        with torch.no_grad():
+            device = next(network.parameters()).device
+            values = network(
+                torch.from_numpy(observation["image"])[None].to(device),
+                torch.from_numpy(observation["scalars"])[None].to(device),
+            )
+        return int(torch.argmax(values))
+
+    return choose
+
+
+def heuristic_choice(cfg: Any) -> Any:
+    from mssearch.policies.hierarchy import HeuristicAsp
+
+    asp = HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold)
+    return lambda env, observation: ("skip", "grasp", "push").index(
+        asp.select(None, 0, float(observation["scalars"][2]), float(observation["scalars"][3]))
+    )
 
 
 def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, state: dict, config: dict) -> None:
