@@ -13,6 +13,7 @@ import torch
 from mssearch.config import ConfigError
 from mssearch.perception.scene import SceneObservation
 from mssearch.rl.asp_env import ACTIONS, asp_observation
+from mssearch.rl.files import load_file
 from mssearch.rl.networks import QNetwork
 
 POLICY_KIND = "mssearch-asp-policy"
@@ -20,16 +21,7 @@ POLICY_KIND = "mssearch-asp-policy"
 
 def load_asp_policy(path: str | Path) -> dict:
     """The exported Q-network; a missing, corrupt or wrong-kind file is a one-line ConfigError naming it."""
-    path = Path(path).expanduser()
-    if not path.is_file():
-        raise ConfigError(f"asp.checkpoint={path} does not exist; give an asp_policy.pt from 'mssearch train asp'")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as error:  # noqa: BLE001 - any unpickling failure means a corrupt file
-        raise ConfigError(f"asp.checkpoint={path} is not readable ({type(error).__name__}); re-export it") from None
-    if not isinstance(payload, dict) or payload.get("kind") != POLICY_KIND:
-        raise ConfigError(f"asp.checkpoint={path} is not an exported action selection policy (asp_policy.pt)")
-    return payload
+    return load_file(path, "asp.checkpoint", POLICY_KIND, "an asp_policy.pt written by 'mssearch train asp'")
 
 
 class LearnedAsp:

@@ -20,6 +20,7 @@ from mssearch.perception.crops import mask_centre
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.fsp import PlannedPush
 from mssearch.policies.geometry import hand_clear_of_bin
+from mssearch.rl.files import load_file
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
 from mssearch.rl.push_env import height_crop, push_from_action
 
@@ -28,16 +29,7 @@ POLICY_KIND = "mssearch-push-policy"
 
 def load_push_policy(path: str | Path) -> dict:
     """The exported weights; a missing, corrupt or wrong-kind file is a one-line ConfigError naming it."""
-    path = Path(path).expanduser()
-    if not path.is_file():
-        raise ConfigError(f"push.checkpoint={path} does not exist; give a push_policy.pt from 'mssearch train push'")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as error:  # noqa: BLE001 - any unpickling failure means a corrupt file
-        raise ConfigError(f"push.checkpoint={path} is not readable ({type(error).__name__}); re-export it") from None
-    if not isinstance(payload, dict) or payload.get("kind") != POLICY_KIND:
-        raise ConfigError(f"push.checkpoint={path} is not an exported push policy (push_policy.pt)")
-    return payload
+    return load_file(path, "push.checkpoint", POLICY_KIND, "a push_policy.pt written by 'mssearch train push'")
 
 
 class LearnedPushPolicy:

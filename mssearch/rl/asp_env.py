@@ -20,13 +20,12 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
-from omegaconf import OmegaConf
 
-from mssearch.config import Config
 from mssearch.eval.rollout import execute_decision
 from mssearch.perception.crops import crop_size_for, mask_centre, mask_observation, relative_coordinates
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.hierarchy import Decision, make_policy
+from mssearch.rl.files import env_config
 from mssearch.rl.push_env import TRAIN_SEED_LIMIT, height_crop
 from mssearch.sim.factory import make_world
 
@@ -40,10 +39,7 @@ class ActionSelectionEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
 
     def __init__(self, config: Any = None, render_mode: str | None = None, **overrides: Any) -> None:
-        base = OmegaConf.structured(Config)
-        cfg = OmegaConf.merge(base, config) if config is not None else base
-        for key, value in overrides.items():
-            OmegaConf.update(cfg, key, value)
+        cfg = env_config(config, overrides)
         self.cfg = cfg
         self.render_mode = render_mode
         self.world = make_world(cfg)

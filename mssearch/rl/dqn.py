@@ -18,8 +18,9 @@ from tqdm import tqdm
 
 from mssearch.io import output_dir
 from mssearch.rl.curves import plot_learning_curve
+from mssearch.rl.files import save_atomic
 from mssearch.rl.networks import QNetwork
-from mssearch.rl.sac import load_checkpoint, resolve_device, save_atomic
+from mssearch.rl.sac import load_checkpoint, resolve_device
 
 CHECKPOINT = "checkpoint.pt"
 EXPORT = "asp_policy.pt"

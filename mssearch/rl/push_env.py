@@ -21,13 +21,12 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
-from omegaconf import OmegaConf
 
-from mssearch.config import Config
 from mssearch.perception.crops import OBSERVATION_SIZE, crop, crop_pixel, crop_size_for, mask_centre
 from mssearch.perception.free_space import free_space, push_reward
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.geometry import TIP_BELOW_TOOL
+from mssearch.rl.files import env_config
 from mssearch.sim import primitives
 from mssearch.sim.factory import make_world
 
@@ -57,10 +56,7 @@ class PushEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
 
     def __init__(self, config: Any = None, render_mode: str | None = None, **overrides: Any) -> None:
-        base = OmegaConf.structured(Config)
-        cfg = OmegaConf.merge(base, config) if config is not None else base
-        for key, value in overrides.items():
-            OmegaConf.update(cfg, key, value)
+        cfg = env_config(config, overrides)
         cfg.sim.camera.width, cfg.sim.camera.height = cfg.push_env.width, cfg.push_env.height
         self.cfg = cfg
         self.render_mode = render_mode

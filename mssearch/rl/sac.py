@@ -14,7 +14,6 @@ module the collector's policy uses. This is also the fast path (one encoder pass
 from __future__ import annotations
 
 import functools
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -26,9 +25,9 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from tqdm import tqdm
 
-from mssearch.config import ConfigError
 from mssearch.io import output_dir
 from mssearch.rl.curves import plot_learning_curve
+from mssearch.rl.files import load_file, save_atomic
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
 
 CHECKPOINT = "checkpoint.pt"
@@ -113,21 +112,9 @@ def _loss_state(loss: Any) -> dict:
     return {k: v for k, v in loss.state_dict().items() if not (v.dim() and v.stride(0) == 0)}
 
 
-def save_atomic(payload: dict, path: Path) -> None:
-    temporary = path.with_name(f".{path.name}.tmp")
-    torch.save(payload, temporary)
-    os.replace(temporary, path)
-
-
 def load_checkpoint(path: str | Path) -> dict:
-    """A training checkpoint or exported policy; a missing or corrupt file is a one-line ConfigError."""
-    path = Path(path).expanduser()
-    if not path.is_file():
-        raise ConfigError(f"checkpoint {path} does not exist")
-    try:
-        return torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as error:  # noqa: BLE001 - any unpickling failure means a corrupt file
-        raise ConfigError(f"checkpoint {path} is not a readable mssearch checkpoint ({type(error).__name__})") from None
+    """A training checkpoint to resume from (one-line ConfigError when missing or corrupt)."""
+    return load_file(path, "train.resume", None, "a checkpoint.pt written by 'mssearch train'")
 
 
 def export_policy(modules: dict[str, Any], loss: Any, path: Path, meta: dict) -> None:

@@ -1,0 +1,43 @@
+"""Checkpoint files: atomic saves, and loads whose every failure is a one-line ConfigError naming the file."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import OmegaConf
+
+from mssearch.config import Config, ConfigError
+
+
+def save_atomic(payload: dict, path: Path) -> None:
+    """``torch.save`` into a temporary file beside ``path``, then an atomic rename."""
+    temporary = path.with_name(f".{path.name}.tmp")
+    torch.save(payload, temporary)
+    os.replace(temporary, path)
+
+
+def load_file(path: str | Path, setting: str, kind: str | None = None, what: str = "a checkpoint") -> dict:
+    """The payload of ``path``; ``setting`` names the override that gave it (e.g. ``push.checkpoint``), ``kind``
+    the payload's expected ``kind`` field, ``what`` how to describe a right file in the message."""
+    path = Path(path).expanduser()
+    if not path.is_file():
+        raise ConfigError(f"{setting}={path} does not exist; give {what}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as error:  # noqa: BLE001 - any unpickling failure means a corrupt file
+        raise ConfigError(f"{setting}={path} is not readable ({type(error).__name__}); give {what}") from None
+    if kind is not None and (not isinstance(payload, dict) or payload.get("kind") != kind):
+        raise ConfigError(f"{setting}={path} is not {what}")
+    return payload
+
+
+def env_config(config: Any, overrides: dict[str, Any]) -> Any:
+    """The typed root config for an environment: the schema, merged with ``config`` and dotted ``overrides``."""
+    base = OmegaConf.structured(Config)
+    cfg = OmegaConf.merge(base, config) if config is not None else base
+    for key, value in overrides.items():
+        OmegaConf.update(cfg, key, value)
+    return cfg
