@@ -69,8 +69,11 @@ class ActionSelectionEnv(gymnasium.Env):
         return self._observation(), {"scene_seed": scene_seed, "target": trial.target_name}
 
     def step(self, action: int) -> tuple[dict, float, bool, bool, dict]:
-        assert self._decision is not None, "call reset() first"
+        assert self._scene is not None, "call reset() first"
         choice = ACTIONS[int(action)]
+        if self._decision is None:  # nothing visible in the bin: no object to act on
+            info = {"choice": choice, "feasible": False, "executed": False, "stop": "no_action"}
+            return self._observation(), STEP_REWARD, True, False, info
         decision = self._decision
         feasible = (
             choice == "skip"
