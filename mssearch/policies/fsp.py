@@ -4,10 +4,11 @@ bin picking", CASE 2018), as Mechanical Search uses it (paper §IV).
 Push the OOI from behind along the line from its centre towards the freest point of the bin: the maximum of the
 distance transform of the bin's free space (bin bottom minus every visible object). The closed fingers start
 ``behind`` metres behind the OOI's visible edge, at a height just above whatever lies under them, and travel
-``distance`` metres with the hand's broad side forward. The push is rejected (None, quality -1) when the fingers
-would start as high as the OOI's top (on a neighbour behind it: the OOI would be missed), when the hand's descent
-or the fingers' approach to the OOI would hit another object, or when the hand, lower than the bin walls, would
-leave the bin.
+``distance`` metres with the hand's broad side forward, or its narrow side where the broad side would meet a
+bin wall or a neighbour. The push is rejected (None, quality -1) when the fingers would start as high as the
+OOI's top (on a neighbour behind it: the OOI would be missed), when the fingers' approach to the OOI would hit
+another object, or when in both hand orientations the hand's descent would land on a neighbour or the hand,
+lower than the bin walls, would leave the bin.
 
 Quality: the predicted free-space gain. The OOI's mask is shifted by ``expected_shift`` metres along the push
 (objects in a heap move only a few centimetres per 10 cm push) and its free space FS (paper Eq. 3, others fixed)
@@ -90,18 +91,24 @@ class FreeSpacePushPolicy:
         swept = start_uv + approach[:, None, None] * heading + finger[None, :, None] * across
         if _max_height(heights, swept.reshape(-1, 2), others) > tool_height - TIP_BELOW_TOOL - config.clearance:
             return None
-        hand_bottom = tool_height + HAND_ABOVE_TOOL
-        span = np.linspace(-HAND_HALF_SPAN, HAND_HALF_SPAN, 21) / pixel
-        hand = start_uv + span[:, None] * across
-        if _max_height(heights, hand, others) > hand_bottom - config.clearance:
-            return None
         floor_depth = scene.camera_height - scene.floor_height
         start_world = scene.world_point(start_uv[0], start_uv[1], floor_depth)
         end_uv = start_uv + travel * heading
         end_world = scene.world_point(end_uv[0], end_uv[1], floor_depth)
         direction = math.atan2(end_world[1] - start_world[1], end_world[0] - start_world[0])
-        yaw = direction + math.pi / 2
-        if not hand_clear_of_bin(scene, (start_world, end_world), yaw, tool_height, config.clearance):
+        # The hand's broad side first (closing axis across the push); where that meets a wall or a neighbour,
+        # the narrow side (closing axis along the push: the hand body then reaches over the OOI).
+        hand_bottom = tool_height + HAND_ABOVE_TOOL
+        span = np.linspace(-HAND_HALF_SPAN, HAND_HALF_SPAN, 21) / pixel
+        yaw = None
+        for side, candidate in ((across, direction + math.pi / 2), (heading, direction)):
+            hand = start_uv + span[:, None] * side
+            if _max_height(heights, hand, others) > hand_bottom - config.clearance:
+                continue
+            if hand_clear_of_bin(scene, (start_world, end_world), candidate, tool_height, config.clearance):
+                yaw = candidate
+                break
+        if yaw is None:
             return None
         quality = self._quality(scene, mask, others, heading * config.expected_shift / pixel)
         return PlannedPush(
