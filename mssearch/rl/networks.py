@@ -47,7 +47,8 @@ def mlp(inputs: int, outputs: int, hidden: int = 256) -> nn.Sequential:
 
 
 class ActorHead(nn.Module):
-    """feature (B, 98) -> (loc, scale) of a 6-d TanhNormal; scale = softplus + 1e-4."""
+    """feature (B, 98) -> (loc, scale) of a 6-d TanhNormal; scale = softplus + 0.01 (a floor on the scale bounds
+    the log-probabilities that enter the soft Q target: with 1e-4 the critic loss diverged after ~3k steps)."""
 
     def __init__(self, actions: int = 6, features: int = FEATURES, hidden: int = 256) -> None:
         super().__init__()
@@ -55,7 +56,7 @@ class ActorHead(nn.Module):
 
     def forward(self, feature: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         loc, raw_scale = self.net(feature).chunk(2, dim=-1)
-        return loc, nn.functional.softplus(raw_scale) + 1e-4
+        return loc, nn.functional.softplus(raw_scale) + 0.01
 
 
 class CriticHead(nn.Module):

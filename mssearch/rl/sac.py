@@ -31,6 +31,7 @@ from mssearch.rl.files import load_file, save_atomic
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
 
 CHECKPOINT = "checkpoint.pt"
+GRAD_CLIP = 10.0  # gradient-norm clip of each update: keeps one bad batch from blowing up the critics
 EXPORT = "push_policy.pt"
 
 
@@ -251,6 +252,7 @@ def update(buffer: Any, modules: dict, loss: Any, optimizer: Any, updater: Any, 
     total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
     optimizer.zero_grad()
     total.backward()
+    torch.nn.utils.clip_grad_norm_([p for group in optimizer.param_groups for p in group["params"]], GRAD_CLIP)
     optimizer.step()
     updater.step()
     return {key: float(value.detach()) for key, value in losses.items() if key.startswith("loss") or key == "alpha"}
