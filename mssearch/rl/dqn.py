@@ -7,20 +7,18 @@ over ``train.workers`` simulation processes; ``train.updates_per_step`` updates 
 
 from __future__ import annotations
 
-import functools
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 from tqdm import tqdm
 
-from mssearch.io import output_dir
 from mssearch.rl.curves import plot_learning_curve
 from mssearch.rl.files import save_atomic
 from mssearch.rl.networks import QNetwork
-from mssearch.rl.sac import load_checkpoint, resolve_device
+from mssearch.rl.sac import load_checkpoint
+from mssearch.rl.setup import make_collection, start_run
 
 CHECKPOINT = "checkpoint.pt"
 EXPORT = "asp_policy.pt"
@@ -65,32 +63,23 @@ def make_loss(modules: dict, train: Any) -> Any:
 
 def train_asp(cfg: Any) -> Path:
     """Run (or resume) DQN training; checkpoints, metrics and the exported Q-network go into the run dir."""
-    from torchrl.collectors import Collector
-    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-    from torchrl.envs import ParallelEnv
+    from torchrl.data import OneHot
     from torchrl.objectives import SoftUpdate
-    from torchrl.record.loggers import get_logger
 
-    folder = output_dir()
-    train = cfg.train
-    device = resolve_device(train.device)
-    torch.manual_seed(train.seed)
-    config = OmegaConf.to_container(cfg, resolve=True)
-    if train.threads:
-        torch.set_num_threads(train.threads)
-    threads = torch.get_num_threads()
-    workers = max(1, train.workers)
+    run = start_run(cfg)
+    folder, train, device, config, threads, workers = (
+        run.folder,
+        run.train,
+        run.device,
+        run.config,
+        run.threads,
+        run.workers,
+    )
     state: dict[str, Any] = {"frames": 0, "updates": 0, "episodes": 0}
     checkpoint = load_checkpoint(train.resume) if train.resume else None
     if checkpoint is not None:
         state.update(checkpoint["counters"])
-    env_fns = [
-        functools.partial(make_env, config, train.seed * 1_000_003 + state["frames"] + index)
-        for index in range(workers)
-    ]
-    probe = env_fns[0]()
-    modules = make_modules(probe.action_spec, train)
-    probe.close()
+    modules = make_modules(OneHot(3), train)
     loss = make_loss(modules, train)
     loss.to(device)
     optimizer = torch.optim.Adam(loss.parameters(), lr=train.lr)
@@ -102,17 +91,7 @@ def train_asp(cfg: Any) -> Path:
         modules["greedy"].eps.copy_(torch.as_tensor(checkpoint["epsilon"]))
     total = train.episodes * train.asp_max_steps
     remaining = max(0, total - state["frames"])
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(train.buffer_size), batch_size=train.batch_size)
-    logger = get_logger(train.logger, logger_name=str(folder / "logs"), experiment_name="asp")
-    env = env_fns[0] if workers == 1 else ParallelEnv(workers, env_fns)
-    collector = Collector(
-        env,
-        modules["policy"],
-        frames_per_batch=workers,
-        total_frames=remaining or workers,
-        init_random_frames=max(0, train.init_random_steps - state["frames"]),
-        auto_register_policy_transforms=False,
-    )
+    collector, buffer, logger = make_collection(run, make_env, modules["policy"], state["frames"], total, "asp")
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train asp", disable=not train.progress)
     returns: list[float] = []
     episode_return = np.zeros(workers)

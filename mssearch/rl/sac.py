@@ -13,22 +13,20 @@ module the collector's policy uses. This is also the fast path (one encoder pass
 
 from __future__ import annotations
 
-import functools
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from tqdm import tqdm
 
-from mssearch.io import output_dir
 from mssearch.rl.curves import plot_learning_curve
 from mssearch.rl.files import load_file, save_atomic
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
+from mssearch.rl.setup import make_collection, start_run
 
 CHECKPOINT = "checkpoint.pt"
 GRAD_CLIP = 10.0  # gradient-norm clip of each update: keeps one bad batch from blowing up the critics
@@ -48,13 +46,6 @@ def _feature_sac_loss() -> type:
             return super().actor_loss(detached)
 
     return _FeatureSACLoss
-
-
-def resolve_device(name: str) -> torch.device:
-    """``auto`` -> CUDA when present, else CPU; anything else as torch spells it."""
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
 
 
 def make_env(config: dict, seed: int | None = None) -> Any:
@@ -139,24 +130,14 @@ def export_policy(modules: dict[str, Any], loss: Any, path: Path, meta: dict) ->
 
 def train_push(cfg: Any) -> Path:
     """Run (or resume) SAC training; checkpoints, metrics and the exported policy go into the run dir."""
-    from torchrl.collectors import Collector
-    from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
-    from torchrl.envs import ParallelEnv
+    from torchrl.data import Bounded
     from torchrl.objectives import SoftUpdate
-    from torchrl.record.loggers import get_logger
 
     from mssearch.rl.push_env import PushEnv
     from mssearch.rl.push_eval import baselines
 
-    folder = output_dir()
-    train = cfg.train
-    device = resolve_device(train.device)
-    torch.manual_seed(train.seed)
-    config = OmegaConf.to_container(cfg, resolve=True)
-    if train.threads:
-        torch.set_num_threads(train.threads)
-    threads = torch.get_num_threads()
-    workers = max(1, train.workers)
+    run = start_run(cfg)
+    folder, train, device, config, threads = run.folder, run.train, run.device, run.config, run.threads
     modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
     loss = make_loss(modules, cfg)
     for module in (modules["encoder"], loss):
@@ -173,22 +154,7 @@ def train_push(cfg: Any) -> Path:
         state.update(checkpoint["counters"])
     total = train.episodes * cfg.push_env.pushes
     remaining = max(0, total - state["frames"])
-    # Worker seeds depend on the steps done, so a resumed run meets new heaps rather than the first ones again.
-    env_fns = [
-        functools.partial(make_env, config, train.seed * 1_000_003 + state["frames"] + index)
-        for index in range(workers)
-    ]
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(train.buffer_size), batch_size=train.batch_size)
-    logger = get_logger(train.logger, logger_name=str(folder / "logs"), experiment_name="push")
-    env = env_fns[0] if workers == 1 else ParallelEnv(workers, env_fns)
-    collector = Collector(
-        env,
-        modules["policy"],
-        frames_per_batch=workers,
-        total_frames=remaining if remaining else workers,
-        init_random_frames=max(0, train.init_random_steps - state["frames"]),
-        auto_register_policy_transforms=False,
-    )
+    collector, buffer, logger = make_collection(run, make_env, modules["policy"], state["frames"], total, "push")
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train push", disable=not train.progress)
     rewards: list[float] = []
     eval_env = PushEnv(config)

@@ -1,0 +1,79 @@
+"""What both trainers set up the same way: the run's settings, the worker envs, collector, buffer and logger."""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import OmegaConf
+
+from mssearch.io import output_dir
+
+
+@dataclass
+class Run:
+    """A training run's folder, settings, device, plain config (for worker processes) and thread count."""
+
+    folder: Path
+    train: Any
+    device: torch.device
+    config: dict
+    threads: int
+    workers: int
+
+
+def start_run(cfg: Any) -> Run:
+    """Seed torch, fix the thread count, pick the device (``train.device=auto``: CUDA when present)."""
+    train = cfg.train
+    torch.manual_seed(train.seed)
+    if train.threads:
+        torch.set_num_threads(train.threads)
+    device = (
+        torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        if train.device == "auto"
+        else torch.device(train.device)
+    )
+    return Run(
+        output_dir(),
+        train,
+        device,
+        OmegaConf.to_container(cfg, resolve=True),
+        torch.get_num_threads(),
+        max(1, train.workers),
+    )
+
+
+def make_collection(
+    run: Run, make_env: Callable[..., Any], policy: Any, frames_done: int, total: int, experiment: str
+) -> tuple[Any, Any, Any]:
+    """Collector over ``run.workers`` envs (one step per env per batch), replay buffer and logger.
+
+    Worker seeds depend on the steps done, so a resumed run meets new heaps rather than the first ones again.
+    """
+    from torchrl.collectors import Collector
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+    from torchrl.envs import ParallelEnv
+    from torchrl.record.loggers import get_logger
+
+    train = run.train
+    env_fns = [
+        functools.partial(make_env, run.config, train.seed * 1_000_003 + frames_done + index)
+        for index in range(run.workers)
+    ]
+    env = env_fns[0] if run.workers == 1 else ParallelEnv(run.workers, env_fns)
+    remaining = max(0, total - frames_done)
+    collector = Collector(
+        env,
+        policy,
+        frames_per_batch=run.workers,
+        total_frames=remaining or run.workers,
+        init_random_frames=max(0, train.init_random_steps - frames_done),
+        auto_register_policy_transforms=False,
+    )
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(train.buffer_size), batch_size=train.batch_size)
+    logger = get_logger(train.logger, logger_name=str(run.folder / "logs"), experiment_name=experiment)
+    return collector, buffer, logger
