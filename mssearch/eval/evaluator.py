@@ -113,7 +113,8 @@ def evaluate(cfg: Any, folder: Path | None = None) -> Path:
         elif todo:
             successes = _run_pool(cfg, todo, workers, folder, writer, progress)
     progress.close()
-    records = [r for r in read_records(path) if r["seed"] in set(evaluation_seeds(cfg))]
+    wanted = set(evaluation_seeds(cfg))
+    records = [record for record in read_records(path) if record["seed"] in wanted]
     if records:
         write_reports(records, folder)
         total = sum(r["success"] for r in records)

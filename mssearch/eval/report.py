@@ -143,15 +143,3 @@ def write_reports(records: list[dict], folder: Path) -> dict[str, Path]:
     atomic_write_text(paths["summary.md"], table.to_markdown(index=False, floatfmt=".3g") + "\n")
     plot_success_vs_actions(curves, paths["success_vs_actions.png"])
     return paths
-
-
-def load_records_below(paths: list[Path]) -> list[dict]:
-    """Every record of every ``episodes.jsonl`` below ``paths``."""
-    from mssearch.eval.records import RECORDS, read_records
-
-    records = []
-    for path in paths:
-        files = [path] if path.is_file() else sorted(Path(path).rglob(RECORDS))
-        for file in files:
-            records.extend(read_records(file))
-    return records

@@ -21,8 +21,6 @@ from mssearch.sim import primitives
 from mssearch.sim.camera import Frame
 from mssearch.sim.world import World
 
-STOP_REASONS = ("success", "target_left_bin", "max_actions", "no_action", "sim_fault")
-
 
 @dataclass
 class Step:

@@ -18,7 +18,6 @@ and collision-free; the best nominal candidates are scored this way and the most
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import cv2
@@ -232,10 +231,3 @@ class _Context:
         gu, gv = float(self.gradient_u[row, col]), float(self.gradient_v[row, col])
         norm = math.hypot(gu, gv)
         return np.array([gu / norm, gv / norm]) if norm > 1e-6 else None
-
-
-def plan_timed(planner: AntipodalGraspPlanner, scene: SceneObservation, ooi: int) -> tuple[PlannedGrasp | None, float]:
-    """The plan and its planning time (ms)."""
-    start = time.perf_counter()
-    plan = planner.plan(scene, ooi)
-    return plan, 1000.0 * (time.perf_counter() - start)

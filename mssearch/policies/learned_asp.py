@@ -12,7 +12,8 @@ import torch
 
 from mssearch.config import ConfigError
 from mssearch.perception.scene import SceneObservation
-from mssearch.rl.asp_env import ACTIONS, asp_observation
+from mssearch.policies.hierarchy import ACTIONS
+from mssearch.rl.asp_env import asp_observation
 from mssearch.rl.files import load_file
 from mssearch.rl.networks import QNetwork
 

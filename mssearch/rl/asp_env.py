@@ -24,12 +24,11 @@ from gymnasium import spaces
 from mssearch.eval.rollout import execute_decision
 from mssearch.perception.crops import crop_size_for, mask_centre, mask_observation, relative_coordinates
 from mssearch.perception.scene import SceneObservation, observe
-from mssearch.policies.hierarchy import Decision, make_policy
+from mssearch.policies.hierarchy import ACTIONS, Decision, make_policy
 from mssearch.rl.files import env_config
 from mssearch.rl.push_env import TRAIN_SEED_LIMIT, height_crop
 from mssearch.sim.factory import make_world
 
-ACTIONS = ("skip", "grasp", "push")
 SUCCESS_REWARD, INFEASIBLE_REWARD, STEP_REWARD = 20.0, -10.0, -1.0
 
 

@@ -15,7 +15,7 @@ import torch
 from tqdm import tqdm
 
 from mssearch.rl.curves import plot_learning_curve
-from mssearch.rl.files import save_atomic
+from mssearch.rl.files import loss_state, save_atomic
 from mssearch.rl.networks import QNetwork
 from mssearch.rl.sac import load_checkpoint
 from mssearch.rl.setup import make_collection, start_run
@@ -198,10 +198,10 @@ def greedy_choice(network: Any) -> Any:
 
 
 def heuristic_choice(cfg: Any) -> Any:
-    from mssearch.policies.hierarchy import HeuristicAsp
+    from mssearch.policies.hierarchy import ACTIONS, HeuristicAsp
 
     asp = HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold)
-    return lambda env, observation: ("skip", "grasp", "push").index(
+    return lambda env, observation: ACTIONS.index(
         asp.select(None, 0, float(observation["scalars"][2]), float(observation["scalars"][3]))
     )
 
@@ -211,7 +211,7 @@ def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, state: d
         {
             "kind": "mssearch-asp-checkpoint",
             "network": modules["network"].state_dict(),
-            "loss": {k: v for k, v in loss.state_dict().items() if not (v.dim() and v.stride(0) == 0)},
+            "loss": loss_state(loss),
             "optimizer": optimizer.state_dict(),
             "epsilon": float(modules["greedy"].eps),
             "counters": dict(state),

@@ -19,6 +19,12 @@ def save_atomic(payload: dict, path: Path) -> None:
     os.replace(temporary, path)
 
 
+def loss_state(loss: Any) -> dict:
+    """A TorchRL loss's state dict without the stride-0 views of shared parameters, which ``load_state_dict``
+    rejects; they are restored from the modules themselves (shared/notes/torchrl-0.14.md)."""
+    return {key: value for key, value in loss.state_dict().items() if not (value.dim() and value.stride(0) == 0)}
+
+
 def load_file(path: str | Path, setting: str, kind: str | None = None, what: str = "a checkpoint") -> dict:
     """The payload of ``path``; ``setting`` names the override that gave it (e.g. ``push.checkpoint``), ``kind``
     the payload's expected ``kind`` field, ``what`` how to describe a right file in the message."""

@@ -24,7 +24,7 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from tqdm import tqdm
 
 from mssearch.rl.curves import plot_learning_curve
-from mssearch.rl.files import load_file, save_atomic
+from mssearch.rl.files import load_file, loss_state, save_atomic
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
 from mssearch.rl.setup import make_collection, start_run
 
@@ -96,12 +96,6 @@ def encode_batch(encoder: Any, batch: TensorDictBase) -> TensorDictBase:
     with torch.no_grad():
         batch.set(("next", "feature"), encoder.module(batch.get(("next", "observation"))))
     return batch
-
-
-def _loss_state(loss: Any) -> dict:
-    # Shared parameters appear as stride-0 views that load_state_dict rejects; they are restored from the
-    # modules themselves (shared/notes/torchrl-0.14.md).
-    return {k: v for k, v in loss.state_dict().items() if not (v.dim() and v.stride(0) == 0)}
 
 
 def load_checkpoint(path: str | Path) -> dict:
@@ -229,7 +223,7 @@ def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, state: d
         {
             "kind": "mssearch-push-checkpoint",
             "encoder": modules["encoder"].module.state_dict(),
-            "loss": _loss_state(loss),
+            "loss": loss_state(loss),
             "optimizer": optimizer.state_dict(),
             "counters": dict(state),
             "config": config,

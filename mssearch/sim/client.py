@@ -7,7 +7,6 @@ Everything that touches physics receives a :class:`Physics`; its ``p`` attribute
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import sys
 from collections.abc import Iterator, Sequence
@@ -143,8 +142,3 @@ class Physics:
         if mass is not None:
             self.p.changeDynamics(body, -1, mass=mass)
         return body
-
-
-def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
-    """Quaternion (xyzw) of a rotation by ``yaw`` (rad) about the world z axis."""
-    return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))

@@ -101,9 +101,6 @@ class ObjectSet:
     def __len__(self) -> int:
         return len(self.kinds)
 
-    def names(self) -> list[str]:
-        return [kind.name for kind in self.kinds]
-
 
 def _quaternion_matrix(quaternion: Sequence[float]) -> np.ndarray:
     """Rotation matrix of a unit quaternion (x, y, z, w)."""

@@ -2,8 +2,8 @@
 
 Frames: world, z up. The tool point is link 11 ``panda_grasptarget`` (between the pads). A top-down hand has
 orientation ``euler(pi, 0, yaw)``; its fingers close along the world direction at angle ``yaw - pi/2``
-(:func:`closing_axis_yaw`). Inverse kinematics runs in a second DIRECT client with its own Panda, so that the
-world is never disturbed by IK queries (``shared/notes/pybullet.md``).
+(the inverse of :func:`hand_yaw_for_axis`). Inverse kinematics runs in a second DIRECT client with its own
+Panda, so that the world is never disturbed by IK queries (``shared/notes/pybullet.md``).
 """
 
 from __future__ import annotations
@@ -32,11 +32,6 @@ def top_down(yaw: float) -> tuple[float, float, float, float]:
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
     # euler (pi, 0, yaw) as PyBullet composes it: Rz(yaw) * Rx(pi).
     return (sr * cy, sr * sy, cr * sy, cr * cy)
-
-
-def closing_axis_yaw(hand_yaw: float) -> float:
-    """World angle (rad) of the fingers' closing axis for a top-down hand with ``hand_yaw``."""
-    return hand_yaw - math.pi / 2
 
 
 def hand_yaw_for_axis(axis_angle: float) -> float:
