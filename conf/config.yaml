@@ -16,6 +16,11 @@ hydra:
     chdir: false
   run:
     dir: outputs/${command}/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  # A sweep resumes when run again into the same dir (hydra.sweep.dir=DIR): job numbers follow the overrides.
   sweep:
     dir: outputs/multirun/${command}/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: setup${setup.id}_heap${heap}_${hydra.job.num}
+  # At the end of an eval sweep, the merged report goes to <sweep dir>/report (mssearch/eval/sweep.py).
+  callbacks:
+    sweep_report:
+      _target_: mssearch.eval.sweep.SweepReport

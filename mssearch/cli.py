@@ -25,7 +25,6 @@ from mssearch.config import ConfigError, register_configs, validate
 
 CONFIG_MODULE = "mssearch.conf"
 USAGE_ERROR = 2
-NOT_IMPLEMENTED = 3
 
 COMMON_OVERRIDES = """\
 common overrides:
@@ -44,7 +43,10 @@ COMMANDS_HELP = {
         "run rollouts of one setup and heap size and write the paper's tables",
         "  --setup N / --heap N    the setup (1-4, paper Table IV) and heap size\n  eval.episodes=100 eval.workers=2\n",
     ),
-    "report": ("merge episode records below PATH... into one report", ""),
+    "report": (
+        "merge every episodes.jsonl below PATH... into one report (Fig. 3b/c, Tables I and III, timings)",
+        "  PATH ...                run or sweep folders of 'mssearch eval' (sweeps write one at their end)\n",
+    ),
     "render": (
         "build and settle the heap of a seed; write RGB, depth, segmentation and scene.json",
         "  seed=S heap=N           which heap to build\n",
@@ -80,6 +82,11 @@ def quote_setup(override: str) -> str:
         return override
     values = [item.strip().strip("'\"") for item in value.split(",")]
     return "setup=" + ",".join(f"'{item}'" for item in values)
+
+
+def _quoted(text: str) -> str:
+    """``text`` as a quoted value of Hydra's override grammar (paths may hold commas, '=' or spaces)."""
+    return "'" + text.replace("\\", "\\\\").replace("'", "\\'") + "'"
 
 
 def _expand(overrides: Sequence[str]) -> list[list[str]]:
@@ -128,6 +135,10 @@ def check_config(cfg: Any) -> None:
             from mssearch.policies.hierarchy import make_policy
 
             make_policy(cfg)
+        if cfg.command == "report":
+            from mssearch.eval.merged import collect
+
+            collect(list(cfg.report.paths))
     except (ConfigError, ObjectSetError) as error:
         raise UsageError(str(error)) from None
 
@@ -183,11 +194,19 @@ def _parser() -> argparse.ArgumentParser:
 def _tasks() -> dict[str, Callable[[Any], Any]]:
     from mssearch.bench import bench
     from mssearch.eval.evaluator import evaluate
+    from mssearch.eval.sweep import report
     from mssearch.render import render
     from mssearch.rl.dqn import train_asp
     from mssearch.rl.sac import train_push
 
-    return {"render": render, "bench": bench, "eval": evaluate, "train_push": train_push, "train_asp": train_asp}
+    return {
+        "render": render,
+        "bench": bench,
+        "eval": evaluate,
+        "train_push": train_push,
+        "train_asp": train_asp,
+        "report": report,
+    }
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -205,6 +224,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return USAGE_ERROR
     overrides = [*args.overrides, *unknown]
+    if getattr(args, "paths", None):  # 'report PATH... KEY=VALUE...': an existing path is a path
+        from pathlib import Path
+
+        items, args.paths = args.paths, []
+        for item in items:
+            (args.paths if Path(item).exists() or "=" not in item else overrides).append(item)
     suite = getattr(args, "suite", None)
     if suite and "=" in suite:
         overrides.insert(0, suite)
@@ -213,6 +238,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides.append(f"setup={args.setup}")
     if args.heap is not None:
         overrides.append(f"heap={args.heap}")
+    if getattr(args, "paths", None):
+        overrides.append("report.paths=[" + ",".join(_quoted(path) for path in args.paths) + "]")
     if getattr(args, "suite", None):
         overrides.append(f"bench.suite={args.suite}")
     overrides = [quote_setup(override) for override in overrides]
@@ -230,12 +257,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mssearch {args.command}: {_one_line(error)}", file=sys.stderr)
         return USAGE_ERROR
     tasks = _tasks()
-    if name not in tasks:
-        print(
-            f"mssearch {' '.join(name.split('_'))}: not implemented yet (see the project's open issues)",
-            file=sys.stderr,
-        )
-        return NOT_IMPLEMENTED
     run_hydra(name, tasks[name], overrides, args.multirun)
     return 0
 

@@ -235,6 +235,9 @@ class TrainConfig:
     lr: float = 3e-4
     gamma: float = 0.9
     tau: float = 0.005
+    # SAC's initial entropy weight. TorchRL's default 1.0 is large beside rewards of ~0.5 cm: the first push run
+    # spent 2,500 of its 3,500 steps letting alpha decay to 0.05 (docs/push_training/); train/push.yaml sets 0.1.
+    alpha_init: float = 1.0
     workers: int = 2
     device: str = "auto"
     threads: int = 0
@@ -263,6 +266,13 @@ class BenchConfig:
 
 
 @dataclass
+class ReportConfig:
+    """``mssearch report PATH...``: the run or sweep folders whose ``episodes.jsonl`` are merged."""
+
+    paths: list[str] = field(default_factory=list)
+
+
+@dataclass
 class Config:
     """The root config; ``seed`` picks the scene for ``render`` and seeds everything else."""
 
@@ -281,6 +291,7 @@ class Config:
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     bench: BenchConfig = field(default_factory=BenchConfig)
+    report: ReportConfig = field(default_factory=ReportConfig)
 
 
 def register_configs() -> None:
@@ -289,7 +300,7 @@ def register_configs() -> None:
     store.store(name="base_config", node=Config)
 
 
-BENCH_SUITES = ("sim", "policies", "push", "asp")
+BENCH_SUITES = ("sim", "policies", "push", "asp", "sweep")
 
 
 def validate(cfg: Any, object_count: int | None = None) -> None:

@@ -45,12 +45,6 @@ def test_folder_without_urdfs_is_named(tmp_path: Path, capsys: pytest.CaptureFix
     assert str(tmp_path) in err and "urdf" in err.lower() and "\n" not in err
 
 
-@pytest.mark.parametrize("argv", [["report", "x"]])
-def test_later_commands_say_not_implemented(argv: list[str], capsys: pytest.CaptureFixture) -> None:
-    assert main(argv) != 0
-    assert "not implemented yet" in capsys.readouterr().err
-
-
 def test_help_lists_commands_and_overrides(capsys: pytest.CaptureFixture) -> None:
     with pytest.raises(SystemExit) as exit_code:
         main(["--help"])

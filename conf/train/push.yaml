@@ -10,3 +10,4 @@ train:
   init_random_steps: 1000
   lr: 0.0003
   gamma: 0.9
+  alpha_init: 0.1

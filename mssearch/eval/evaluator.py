@@ -22,6 +22,14 @@ from omegaconf import OmegaConf
 from tqdm import tqdm
 
 from mssearch.config import Config
+from mssearch.eval.provenance import (
+    comparable_config,
+    differing_keys,
+    provenance,
+    read_provenance,
+    write_provenance,
+)
+from mssearch.eval.provenance import config_id as provenance_id
 from mssearch.eval.records import RECORDS, RecordWriter, finished_seeds, read_records
 from mssearch.eval.report import write_reports
 from mssearch.eval.rollout import run_episode
@@ -56,6 +64,7 @@ def _episodes(cfg: Any, seeds: list[int], folder: Path) -> Iterator[dict]:
     world = make_world(cfg)
     policy = make_policy(cfg)
     recorded = recorded_seeds(cfg)
+    config_id = provenance_id(comparable_config(cfg))
     try:
         for seed in seeds:
             result = run_episode(
@@ -68,6 +77,7 @@ def _episodes(cfg: Any, seeds: list[int], folder: Path) -> Iterator[dict]:
                 cfg.perception.min_target_pixels,
                 keep_steps=seed in recorded,
             )
+            result.record["config_id"] = config_id
             if seed in recorded:
                 video, sheet = write_episode(result.steps, folder / "videos", seed)
                 result.record["video"] = str(video.relative_to(folder))
@@ -88,6 +98,59 @@ def _worker(config: dict, seeds: list[int], folder: str, queue: Any) -> None:
         queue.put(("error", traceback.format_exc()))
 
 
+def available_cores() -> int:
+    """The cores this process may use (a SLURM allocation or a CPU mask included)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def concurrent_jobs() -> int:
+    """How many sweep jobs share this machine's cores: the joblib launcher's ``n_jobs`` (-1: one per core),
+    the local submitit launcher's jobs (one per core at most); 1 for a single run or a cluster job, which has
+    its own allocation."""
+    from hydra.core.hydra_config import HydraConfig
+
+    if not HydraConfig.initialized():
+        return 1
+    hydra_cfg = HydraConfig.get()
+    if str(hydra_cfg.mode) != "RunMode.MULTIRUN":
+        return 1
+    launcher = hydra_cfg.launcher
+    target = str(launcher.get("_target_", ""))
+    if "joblib" in target.lower():
+        jobs = int(launcher.get("n_jobs", -1) or -1)
+        return available_cores() if jobs < 0 else max(1, jobs)
+    if "LocalLauncher" in target and "submitit" in target:
+        return available_cores()
+    return 1
+
+
+def default_workers(cfg: Any) -> int:
+    """``eval.workers``, or (0) this job's share of the cores."""
+    return int(cfg.eval.workers) or max(1, available_cores() // concurrent_jobs())
+
+
+def check_folder(folder: Path, stamp: dict) -> None:
+    """Refuse to add records of one configuration to a folder holding records of another."""
+    from mssearch.config import ConfigError
+
+    previous = read_provenance(folder)
+    records = read_records(folder / RECORDS)
+    ids = {record.get("config_id") for record in records}
+    if previous is not None and records and previous["config_id"] != stamp["config_id"]:
+        keys = differing_keys([previous["config"], stamp["config"]], ignore=())
+        raise ConfigError(
+            f"{folder} holds {len(records)} episodes of another configuration (differs in: "
+            f"{', '.join(keys) or 'checkpoint files'}); give a new hydra.run.dir / hydra.sweep.dir"
+        )
+    if records and ids != {stamp["config_id"]} and previous is None:
+        raise ConfigError(
+            f"{folder} holds {len(records)} episodes without a recorded configuration; give a new hydra.run.dir"
+        )
+
+
 def evaluate(cfg: Any, folder: Path | None = None) -> Path:
     """Run the missing episodes of ``cfg`` into ``folder`` (default: the run dir), then write the reports."""
     from mssearch.policies.hierarchy import make_policy
@@ -95,10 +158,13 @@ def evaluate(cfg: Any, folder: Path | None = None) -> Path:
     make_policy(cfg)  # fail now, in one line, if the setup's components do not exist
     folder = Path(folder) if folder is not None else output_dir()
     folder.mkdir(parents=True, exist_ok=True)
+    stamp = provenance(cfg)
+    check_folder(folder, stamp)
+    write_provenance(folder, stamp)
     path = folder / RECORDS
     done = finished_seeds(read_records(path))
     todo = [seed for seed in evaluation_seeds(cfg) if seed not in done]
-    workers = min(cfg.eval.workers or os.cpu_count() or 1, max(1, len(todo)))
+    workers = min(default_workers(cfg), max(1, len(todo)))
     progress = tqdm(
         total=len(todo), desc=f"setup {cfg.setup.id} heap {cfg.heap}", disable=not cfg.eval.progress, unit="episode"
     )

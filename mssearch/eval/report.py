@@ -4,7 +4,8 @@
 - ``summary``: success rate with a 95% Wilson interval, success within 17 actions, mean and std of the actions of
   successful retrievals (Table I; sample std, ddof=1), the shares of executed grasps and pushes (Table III), and
   median / 95th-percentile planning times (ms) per primitive.
-Groups are (setup, heap).
+Groups are (config, setup, heap): ``config`` is the label ``mssearch report`` gives records of differing
+configurations (empty for one configuration, and then left out of the tables).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from mssearch.io import atomic_write_text
 
 MAX_K = 25
 Z_95 = 1.959963984540054
+GROUP = ["config", "setup", "heap"]
 
 
 def wilson_interval(successes: int, total: int, z: float = Z_95) -> tuple[float, float]:
@@ -32,55 +34,80 @@ def wilson_interval(successes: int, total: int, z: float = Z_95) -> tuple[float,
 
 
 def episodes_frame(records: list[dict]) -> pd.DataFrame:
-    """One row per episode: setup, heap, seed, success, n_actions."""
+    """One row per episode: config, setup, heap, seed, success, n_actions, stop."""
     columns = ["setup", "heap", "seed", "success", "n_actions", "stop"]
-    return pd.DataFrame([{key: record[key] for key in columns} for record in records], columns=columns)
+    return pd.DataFrame(
+        [{"config": record.get("config", ""), **{key: record[key] for key in columns}} for record in records],
+        columns=["config", *columns],
+    )
 
 
 def actions_frame(records: list[dict]) -> pd.DataFrame:
     """One row per executed action, with its episode's setup and heap."""
     rows = [
-        {"setup": record["setup"], "heap": record["heap"], "seed": record["seed"], **action}
+        {
+            "config": record.get("config", ""),
+            "setup": record["setup"],
+            "heap": record["heap"],
+            "seed": record["seed"],
+            **action,
+        }
         for record in records
         for action in record["actions"]
     ]
-    columns = ["setup", "heap", "seed", "type", "planning_ms", "grasp_planning_ms", "push_planning_ms"]
+    columns = [*GROUP, "seed", "type", "planning_ms", "grasp_planning_ms", "push_planning_ms", "asp_ms"]
     return pd.DataFrame(rows) if rows else pd.DataFrame(columns=columns)
 
 
 def success_vs_actions(records: list[dict], max_k: int = MAX_K) -> pd.DataFrame:
-    """Columns setup, heap, k, episodes, success_rate (share succeeded within k actions)."""
+    """Columns config, setup, heap, k, episodes, success_rate (share succeeded within k actions)."""
     episodes = episodes_frame(records)
     rows = []
-    for (setup, heap), group in episodes.groupby(["setup", "heap"], sort=True):
+    for (config, setup, heap), group in episodes.groupby(GROUP, sort=True):
         total = len(group)
         for k in range(1, max_k + 1):
             within = int((group["success"] & (group["n_actions"] <= k)).sum())
-            rows.append({"setup": setup, "heap": heap, "k": k, "episodes": total, "success_rate": within / total})
-    return pd.DataFrame(rows, columns=["setup", "heap", "k", "episodes", "success_rate"])
+            rows.append(
+                {
+                    "config": config,
+                    "setup": setup,
+                    "heap": heap,
+                    "k": k,
+                    "episodes": total,
+                    "success_rate": within / total,
+                }
+            )
+    return pd.DataFrame(rows, columns=[*GROUP, "k", "episodes", "success_rate"])
 
 
 def summary(records: list[dict]) -> pd.DataFrame:
-    """One row per (setup, heap); see the module docstring."""
+    """One row per (config, setup, heap); see the module docstring."""
     episodes = episodes_frame(records)
     actions = actions_frame(records)
     rows = []
-    for (setup, heap), group in episodes.groupby(["setup", "heap"], sort=True):
+    for (config, setup, heap), group in episodes.groupby(GROUP, sort=True):
         total, successes = len(group), int(group["success"].sum())
         low, high = wilson_interval(successes, total)
         successful = group.loc[group["success"], "n_actions"]
-        within_17 = int((group["success"] & (group["n_actions"] <= 17)).sum())
-        mine = actions[(actions["setup"] == setup) & (actions["heap"] == heap)]
+        within = {k: int((group["success"] & (group["n_actions"] <= k)).sum()) for k in (17, 25)}
+        mine = actions[(actions["config"] == config) & (actions["setup"] == setup) & (actions["heap"] == heap)]
         grasps, pushes = mine[mine["type"] == "grasp"], mine[mine["type"] == "push"]
+        bands = {k: wilson_interval(within[k], total) for k in within}
         rows.append(
             {
+                "config": config,
                 "setup": setup,
                 "heap": heap,
                 "episodes": total,
                 "success_rate": successes / total,
                 "ci95_low": low,
                 "ci95_high": high,
-                "success_within_17": within_17 / total,
+                "success_within_17": within[17] / total,
+                "success_within_17_low": bands[17][0],
+                "success_within_17_high": bands[17][1],
+                "success_within_25": within[25] / total,
+                "success_within_25_low": bands[25][0],
+                "success_within_25_high": bands[25][1],
                 "mean_actions_success": float(successful.mean()) if len(successful) else float("nan"),
                 "std_actions_success": float(successful.std(ddof=1)) if len(successful) > 1 else float("nan"),
                 "grasp_share": len(grasps) / len(mine) if len(mine) else float("nan"),
@@ -89,6 +116,8 @@ def summary(records: list[dict]) -> pd.DataFrame:
                 "grasp_planning_ms_p95": _quantile(mine, "grasp_planning_ms", 0.95),
                 "push_planning_ms_median": _quantile(mine, "push_planning_ms", 0.5),
                 "push_planning_ms_p95": _quantile(mine, "push_planning_ms", 0.95),
+                "asp_ms_median": _quantile(mine, "asp_ms", 0.5),
+                "asp_ms_p95": _quantile(mine, "asp_ms", 0.95),
                 "stops": ", ".join(f"{k}: {v}" for k, v in group["stop"].value_counts().sort_index().items()),
             }
         )
@@ -101,23 +130,40 @@ def _quantile(frame: pd.DataFrame, column: str, q: float) -> float:
     return float(frame[column].quantile(q))
 
 
-def plot_success_vs_actions(curves: pd.DataFrame, path: Path) -> None:
-    """Success rate vs executed actions, one line per (setup, heap), with 95% Wilson bands."""
+def drop_empty_config(frame: pd.DataFrame) -> pd.DataFrame:
+    """Without the ``config`` column when every record has the one (unlabelled) configuration."""
+    if "config" in frame and (frame["config"] == "").all():
+        return frame.drop(columns="config")
+    return frame
+
+
+def plot_success_vs_actions(curves: pd.DataFrame, path: Path, title: str | None = None) -> None:
+    """Success rate vs executed actions, one line per (config, setup, heap), with 95% Wilson bands."""
     figure, axis = plt.subplots(figsize=(6, 4))
-    for (setup, heap), group in curves.groupby(["setup", "heap"], sort=True):
+    for (config, setup, heap), group in curves.groupby(GROUP, sort=True):
         total = int(group["episodes"].iloc[0])
         bands = [wilson_interval(int(round(rate * total)), total) for rate in group["success_rate"]]
-        axis.plot(group["k"], group["success_rate"], label=f"setup {setup}, heap {heap} (n={total})")
+        label = f"{config}: " if config else ""
+        axis.plot(group["k"], group["success_rate"], label=f"{label}setup {setup}, heap {heap} (n={total})")
         axis.fill_between(group["k"], [b[0] for b in bands], [b[1] for b in bands], alpha=0.15)
     axis.set_xlabel("executed actions")
     axis.set_ylabel("success rate")
     axis.set_ylim(0, 1)
     axis.set_xlim(1, MAX_K)
     axis.grid(alpha=0.3)
+    if title:
+        axis.set_title(title)
     axis.legend(fontsize=8)
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)
+
+
+def success_table(curves: pd.DataFrame) -> pd.DataFrame:
+    """Success rate by k (rows) and group (columns, e.g. ``setup 1 heap 10``)."""
+    wide = curves.pivot_table(index="k", columns=GROUP, values="success_rate")
+    wide.columns = [f"{c + ': ' if c else ''}setup {setup} heap {heap}" for c, setup, heap in wide.columns]
+    return wide
 
 
 def write_reports(records: list[dict], folder: Path) -> dict[str, Path]:
@@ -125,8 +171,7 @@ def write_reports(records: list[dict], folder: Path) -> dict[str, Path]:
     folder = Path(folder)
     curves = success_vs_actions(records)
     table = summary(records)
-    wide = curves.pivot_table(index="k", columns=["setup", "heap"], values="success_rate")
-    wide.columns = [f"setup {setup} heap {heap}" for setup, heap in wide.columns]
+    wide = success_table(curves)
     paths = {
         name: folder / name
         for name in (
@@ -137,8 +182,9 @@ def write_reports(records: list[dict], folder: Path) -> dict[str, Path]:
             "summary.md",
         )
     }
-    atomic_write_text(paths["success_vs_actions.csv"], curves.to_csv(index=False))
+    atomic_write_text(paths["success_vs_actions.csv"], drop_empty_config(curves).to_csv(index=False))
     atomic_write_text(paths["success_vs_actions.md"], wide.to_markdown(floatfmt=".2f") + "\n")
+    table = drop_empty_config(table)
     atomic_write_text(paths["summary.csv"], table.to_csv(index=False))
     atomic_write_text(paths["summary.md"], table.to_markdown(index=False, floatfmt=".3g") + "\n")
     plot_success_vs_actions(curves, paths["success_vs_actions.png"])

@@ -15,6 +15,7 @@ from typing import Any, Protocol
 
 from mssearch.config import ConfigError
 from mssearch.perception.scene import SceneObservation
+from mssearch.policies import shipped
 from mssearch.policies.fsp import FreeSpacePushPolicy, PlannedPush
 from mssearch.policies.grasp import AntipodalGraspPlanner, PlannedGrasp
 
@@ -113,12 +114,13 @@ class HierarchicalPolicy:
 def _learned_push(cfg: Any) -> PushPolicy:
     from mssearch.policies.learned_push import LearnedPushPolicy
 
-    if not cfg.push.checkpoint:
+    path = shipped.resolve(cfg.push.checkpoint, shipped.PUSH_FILE)
+    if path is None:
         raise ConfigError(
             f"setup={cfg.setup.id} uses the learned push policy: give push.checkpoint=PATH "
-            "(a push_policy.pt written by 'mssearch train push')"
+            "(a push_policy.pt written by 'mssearch train push'; this installation ships none)"
         )
-    return LearnedPushPolicy(cfg.push.checkpoint, cfg.push_env.height_scale, cfg.fsp.distance, cfg.sim.transit_height)
+    return LearnedPushPolicy(path, cfg.push_env.height_scale, cfg.fsp.distance, cfg.sim.transit_height)
 
 
 PUSH_POLICIES: dict[str, Callable[[Any], PushPolicy]] = {
@@ -130,12 +132,13 @@ PUSH_POLICIES: dict[str, Callable[[Any], PushPolicy]] = {
 def _learned_asp(cfg: Any) -> ActionSelection:
     from mssearch.policies.learned_asp import LearnedAsp
 
-    if not cfg.asp.checkpoint:
+    path = shipped.resolve(cfg.asp.checkpoint, shipped.ASP_FILE)
+    if path is None:
         raise ConfigError(
             f"setup={cfg.setup.id} uses the learned action selection policy: give asp.checkpoint=PATH "
-            "(an asp_policy.pt written by 'mssearch train asp')"
+            "(an asp_policy.pt written by 'mssearch train asp'; this installation ships none)"
         )
-    return LearnedAsp(cfg.asp.checkpoint, cfg.push_env.height_scale)
+    return LearnedAsp(path, cfg.push_env.height_scale)
 
 
 ACTION_SELECTIONS: dict[str, Callable[[Any], ActionSelection]] = {

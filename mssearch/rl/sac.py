@@ -85,6 +85,7 @@ def make_loss(modules: dict[str, Any], cfg: Any) -> Any:
         num_qvalue_nets=2,
         loss_function="l2",
         delay_qvalue=True,
+        alpha_init=cfg.train.alpha_init,
     )
     loss.make_value_estimator(gamma=cfg.train.gamma)
     return loss
@@ -181,6 +182,7 @@ def train_push(cfg: Any) -> Path:
             progress.set_postfix(reward=f"{mean_reward:+.3f}", steps_s=f"{rate:.2f}")
             if state["frames"] >= next_checkpoint:
                 _checkpoint(folder, modules, loss, optimizer, state, config)
+                export_policy(modules, loss, folder / EXPORT, _export_meta(state, config))
                 next_checkpoint += train.checkpoint_every
             if state["frames"] >= next_eval:
                 scores = {"policy_reward_per_push": evaluate_push(eval_env, modules, train.eval_episodes)}
@@ -196,9 +198,7 @@ def train_push(cfg: Any) -> Path:
         eval_env.close()
     state["baselines"] = reference
     _checkpoint(folder, modules, loss, optimizer, state, config)
-    export_policy(
-        modules, loss, folder / EXPORT, {"frames": state["frames"], "updates": state["updates"], "config": config}
-    )
+    export_policy(modules, loss, folder / EXPORT, _export_meta(state, config))
     plot_learning_curve(folder)
     print(f"trained {state['frames']} steps, {state['updates']} updates; checkpoint and {EXPORT} in {folder}")
     return folder
@@ -216,6 +216,10 @@ def update(buffer: Any, modules: dict, loss: Any, optimizer: Any, updater: Any, 
     optimizer.step()
     updater.step()
     return {key: float(value.detach()) for key, value in losses.items() if key.startswith("loss") or key == "alpha"}
+
+
+def _export_meta(state: dict, config: dict) -> dict:
+    return {"frames": state["frames"], "updates": state["updates"], "episodes": state["episodes"], "config": config}
 
 
 def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, state: dict, config: dict) -> None:

@@ -1,0 +1,150 @@
+"""What produced a folder of episode records: ``provenance.json`` beside ``episodes.jsonl``.
+
+It holds the git commit and package version, the object set, the hashes of the checkpoints the setup uses, and
+the *comparable configuration*: every setting that changes an episode (simulation, objects, perception, the
+planners, the setup's policies, the action budget), flattened to dotted keys, with checkpoints replaced by
+their SHA-256. Its hash, ``config_id``, is stamped on every record, so that records of differing configurations
+are never mixed silently: the evaluator refuses to resume into a folder of another configuration, and
+``mssearch report`` keeps differing configurations apart and says which settings differ.
+
+Settings that do not change an episode are left out: how many episodes and workers, progress bars, videos,
+training and benchmark settings. ``setup`` and ``heap`` are part of the comparable config but are what a sweep
+varies, so :func:`differing_keys` ignores them when it compares runs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from omegaconf import OmegaConf
+
+from mssearch.io import atomic_write_text
+from mssearch.policies import shipped
+
+PROVENANCE = "provenance.json"
+EPISODE_SECTIONS = ("sim", "objects", "perception", "grasp", "fsp", "push_env")
+SWEPT = ("setup.id", "setup.asp", "setup.push", "heap")
+
+
+def _flatten(prefix: str, value: Any, into: dict[str, Any]) -> None:
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _flatten(f"{prefix}.{key}" if prefix else str(key), item, into)
+    else:
+        into[prefix] = value
+
+
+def checkpoints(cfg: Any) -> dict[str, str]:
+    """Setting -> path of the checkpoints the setup uses (shipped ones when none is given)."""
+    used = {}
+    if _name(cfg.setup.push) == "learned":
+        used["push.checkpoint"] = shipped.resolve(cfg.push.checkpoint, shipped.PUSH_FILE)
+    if _name(cfg.setup.asp) == "learned":
+        used["asp.checkpoint"] = shipped.resolve(cfg.asp.checkpoint, shipped.ASP_FILE)
+    return {key: path for key, path in used.items() if path}
+
+
+def comparable_config(cfg: Any) -> dict[str, Any]:
+    """The settings that change an episode, as dotted keys (see the module docstring)."""
+    plain = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
+    flat: dict[str, Any] = {}
+    for section in EPISODE_SECTIONS:
+        _flatten(section, plain.get(section, {}), flat)
+    flat.pop("sim.gui", None)  # a window does not change the physics
+    flat["setup.id"], flat["setup.asp"], flat["setup.push"] = (
+        int(cfg.setup.id),
+        _name(cfg.setup.asp),
+        _name(cfg.setup.push),
+    )
+    flat["heap"] = int(cfg.heap)
+    flat["eval.max_actions"] = int(cfg.eval.max_actions)
+    if flat["setup.asp"] == "heuristic":
+        flat["asp.grasp_threshold"] = float(cfg.asp.grasp_threshold)
+        flat["asp.push_threshold"] = float(cfg.asp.push_threshold)
+    for key, path in checkpoints(cfg).items():
+        flat[f"{key}.sha256"] = shipped.sha256(path)
+    return dict(sorted(flat.items()))
+
+
+def config_id(comparable: dict[str, Any]) -> str:
+    """A short hash of a comparable config."""
+    return hashlib.sha256(json.dumps(comparable, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def git_commit() -> str:
+    """The commit of the mssearch source tree (with ``-dirty`` for local changes), or ``unknown``."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return commit + ("-dirty" if dirty else "") if commit else "unknown"
+
+
+def provenance(cfg: Any) -> dict[str, Any]:
+    """The provenance record of an evaluation of ``cfg``."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    from mssearch.sim.factory import object_set_for
+
+    comparable = comparable_config(cfg)
+    try:
+        package = version("mssearch")
+    except PackageNotFoundError:
+        package = "unknown"
+    names = sorted(kind.name for kind in object_set_for(cfg).kinds)
+    return {
+        "config_id": config_id(comparable),
+        "git_commit": git_commit(),
+        "mssearch_version": package,
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        "object_set": {
+            "source": comparable["objects.source"],
+            "root": comparable.get("objects.root"),
+            "count": len(names),
+            "names_sha256": hashlib.sha256("\n".join(names).encode()).hexdigest()[:12],
+        },
+        "checkpoints": {key: {"path": path, "sha256": shipped.sha256(path)} for key, path in checkpoints(cfg).items()},
+        "config": comparable,
+    }
+
+
+def read_provenance(folder: Path) -> dict[str, Any] | None:
+    path = Path(folder) / PROVENANCE
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return None
+
+
+def write_provenance(folder: Path, record: dict[str, Any]) -> None:
+    atomic_write_text(Path(folder) / PROVENANCE, json.dumps(record, indent=2, default=str) + "\n")
+
+
+def differing_keys(configs: list[dict[str, Any]], ignore: tuple[str, ...] = SWEPT) -> list[str]:
+    """The dotted keys whose values differ between the configs that have them.
+
+    A key that only some setups have (the heuristic ASP's thresholds, a learned policy's checkpoint hash) is
+    compared among those setups only: its absence elsewhere is the setup, not a difference.
+    """
+    keys = sorted({key for config in configs for key in config} - set(ignore))
+    return [key for key in keys if len({json.dumps(c[key], default=str) for c in configs if key in c}) > 1]
+
+
+def _name(value: Any) -> str:
+    return str(getattr(value, "value", value))

@@ -1,0 +1,146 @@
+"""The merged report (``mssearch report``): tables by hand, configurations kept apart, provenance checks."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from mssearch.config import ConfigError
+from mssearch.eval.evaluator import check_folder
+from mssearch.eval.merged import build_report, collect, merge
+from mssearch.eval.provenance import comparable_config, config_id, differing_keys, write_provenance
+from mssearch.eval.records import RECORDS
+from tests.test_eval import _record
+
+CONFIG = {"sim.time_step": 0.004, "fsp.distance": 0.1, "setup.id": 1, "heap": 10, "asp.grasp_threshold": 0.25}
+
+
+def _folder(root: Path, name: str, records: list[dict], config: dict | None = None) -> Path:
+    folder = root / name
+    folder.mkdir(parents=True)
+    (folder / RECORDS).write_text("".join(json.dumps(record) + "\n" for record in records))
+    if config is not None:
+        stamp = {"config_id": config_id(config), "git_commit": "abc", "config": config, "checkpoints": {}}
+        write_provenance(folder, stamp)
+    return folder
+
+
+def _heap(record: dict, heap: int) -> dict:
+    return {**record, "heap": heap}
+
+
+SETUP1 = [
+    _record(1, 1, True, ["grasp"]),
+    _record(2, 1, True, ["push", "push", "grasp"]),
+    _record(3, 1, False, ["push"]),
+    _record(4, 1, True, ["grasp"] * 18),
+]
+SETUP2 = [_record(1, 2, True, ["push", "grasp"]), _record(2, 2, False, ["push"] * 25)]
+
+
+def test_report_tables_equal_hand_computed_values(tmp_path: Path) -> None:
+    _folder(tmp_path / "sweep", "setup1_heap10_0", SETUP1, {**CONFIG})
+    _folder(tmp_path / "sweep", "setup2_heap10_1", SETUP2, {**CONFIG, "setup.id": 2})
+    report = build_report([tmp_path / "sweep"], tmp_path / "out")
+    table1 = pd.read_csv(tmp_path / "out" / "table1.csv").set_index("setup")
+    # setup 1: successes after 1, 3 and 18 actions of 4 episodes; setup 2: one success after 2 actions of 2.
+    std = pd.Series([1, 3, 18]).std(ddof=1)
+    assert table1.loc[1, "actions (successes), mean ± std"] == f"{22 / 3:.2f} ± {std:.2f}"
+    assert table1.loc[1, "success ≤ 17 [95% CI]"].startswith("50% [")
+    assert table1.loc[1, "success ≤ 25 [95% CI]"].startswith("75% [")
+    assert table1.loc[2, "actions (successes), mean ± std"] == "2.00"
+    assert table1.loc[1, "paper mean ± std"] == "6.86 ± 4.22" and table1.loc[2, "paper mean ± std"] == "6.59 ± 6.24"
+    table3 = pd.read_csv(tmp_path / "out" / "table3.csv").set_index("setup")
+    assert table3.loc[1, "grasps"] == f"{20 / 23:.1%}" and table3.loc[1, "pushes"] == f"{3 / 23:.1%}"
+    assert table3.loc[2, "pushes"] == f"{26 / 27:.1%}"
+    curves = pd.read_csv(tmp_path / "out" / "success_vs_actions.csv")
+    setup2 = curves[curves["setup"] == 2].set_index("k")["success_rate"]
+    assert setup2[1] == 0.0 and setup2[2] == 0.5 and setup2[25] == 0.5
+    assert (tmp_path / "out" / "success_vs_actions_heap10.png").stat().st_size > 0
+    text = report.read_text()
+    assert "Differing configurations" not in text and "Table III" in text and "abc" in text
+
+
+def test_one_png_per_heap(tmp_path: Path) -> None:
+    records = SETUP1 + [_heap(record, 20) for record in SETUP1]
+    _folder(tmp_path, "run", records, CONFIG)
+    build_report([tmp_path / "run"], tmp_path / "out")
+    assert {path.name for path in (tmp_path / "out").glob("*.png")} == {
+        "success_vs_actions_heap10.png",
+        "success_vs_actions_heap20.png",
+    }
+
+
+def test_differing_configurations_are_reported_and_kept_apart(tmp_path: Path) -> None:
+    _folder(tmp_path, "a", SETUP1, CONFIG)
+    _folder(tmp_path, "b", SETUP1, {**CONFIG, "sim.time_step": 0.002})
+    text = build_report([tmp_path / "a", tmp_path / "b"], tmp_path / "out").read_text()
+    assert "Differing configurations" in text and "sim.time_step=0.004" in text and "sim.time_step=0.002" in text
+    table1 = pd.read_csv(tmp_path / "out" / "table1.csv")
+    assert sorted(table1["config"]) == ["A", "B"] and list(table1["episodes"]) == [4, 4]
+
+
+def test_a_setup_specific_setting_is_not_a_difference() -> None:
+    heuristic = {**CONFIG}
+    learned = {key: value for key, value in CONFIG.items() if key != "asp.grasp_threshold"} | {"setup.id": 3}
+    assert differing_keys([heuristic, learned]) == []
+    assert differing_keys([heuristic, {**heuristic, "asp.grasp_threshold": 0.5}]) == ["asp.grasp_threshold"]
+
+
+def test_a_seed_recorded_twice_counts_once(tmp_path: Path) -> None:
+    _folder(tmp_path, "a", SETUP1, CONFIG)
+    _folder(tmp_path, "b", SETUP1[:2], CONFIG)
+    records, descriptions, duplicates = merge(collect([tmp_path]))
+    assert len(records) == 4 and duplicates == 2 and descriptions == {}
+
+
+def test_records_without_provenance_are_kept_apart_from_recorded_ones(tmp_path: Path) -> None:
+    _folder(tmp_path, "a", SETUP1, CONFIG)
+    _folder(tmp_path, "old", SETUP1)
+    records, descriptions, _ = merge(collect([tmp_path]))
+    assert len(records) == 8 and len(descriptions) == 2
+    assert any("not recorded" in description for description in descriptions.values())
+
+
+def test_bad_report_paths_are_one_line_errors(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="does not exist"):
+        collect([tmp_path / "missing"])
+    with pytest.raises(ConfigError, match="holds no episodes.jsonl"):
+        collect([tmp_path])
+
+
+def test_report_command_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from mssearch.cli import main
+
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "holds no episodes.jsonl" in err and "\n" not in err
+
+
+def test_report_command_writes_the_report(tmp_path: Path) -> None:
+    from mssearch.cli import main
+
+    _folder(tmp_path, "run", SETUP1, CONFIG)
+    assert main(["report", str(tmp_path / "run"), f"hydra.run.dir={tmp_path / 'out'}"]) == 0
+    assert "Table I" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_the_evaluator_refuses_records_of_another_configuration(tmp_path: Path, cfg) -> None:
+    comparable = comparable_config(cfg)
+    stamp = {"config_id": config_id(comparable), "config": comparable}
+    _folder(tmp_path, "run", SETUP1, {**comparable, "fsp.distance": 0.2})
+    with pytest.raises(ConfigError, match="differs in: fsp.distance"):
+        check_folder(tmp_path / "run", stamp)
+    check_folder(tmp_path / "fresh", stamp)  # an empty folder is fine
+
+
+def test_the_comparable_config_ignores_what_does_not_change_an_episode(cfg) -> None:
+    from omegaconf import OmegaConf
+
+    other = OmegaConf.merge(cfg, {"eval": {"episodes": 7, "workers": 3}, "train": {"lr": 1.0}, "sim": {"gui": True}})
+    assert comparable_config(other) == comparable_config(cfg)
+    changed = OmegaConf.merge(cfg, {"eval": {"max_actions": 17}})
+    assert config_id(comparable_config(changed)) != config_id(comparable_config(cfg))
