@@ -32,6 +32,7 @@ bench: $(STAMP)
 	$(BIN)/mssearch bench policies
 	$(BIN)/mssearch bench push
 	$(BIN)/mssearch bench asp
+	$(BIN)/mssearch bench sweep
 
 lint: $(STAMP)
 	$(BIN)/pip install --quiet ruff

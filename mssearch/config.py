@@ -263,6 +263,9 @@ class BenchConfig:
     repeats: int = 10
     episodes: int = 24
     output: str = "bench.json"
+    # Suite ``sweep``: episodes per setup x heap job, and the Hydra launcher (basic, joblib, submitit_local).
+    sweep_episodes: int = 10
+    sweep_launcher: str = "joblib"
 
 
 @dataclass
@@ -301,6 +304,7 @@ def register_configs() -> None:
 
 
 BENCH_SUITES = ("sim", "policies", "push", "asp", "sweep")
+SWEEP_LAUNCHERS = ("basic", "joblib", "submitit_local")
 
 
 def validate(cfg: Any, object_count: int | None = None) -> None:
@@ -324,6 +328,7 @@ def validate(cfg: Any, object_count: int | None = None) -> None:
         "eval.record": cfg.eval.record,
         "bench.repeats": cfg.bench.repeats,
         "bench.episodes": cfg.bench.episodes,
+        "bench.sweep_episodes": cfg.bench.sweep_episodes,
         "perception.min_target_pixels": cfg.perception.min_target_pixels,
         "eval.max_actions": cfg.eval.max_actions,
         "train.episodes": cfg.train.episodes,
@@ -334,6 +339,10 @@ def validate(cfg: Any, object_count: int | None = None) -> None:
     for name, value in counts.items():
         if value < 0:
             raise ConfigError(f"{name}={value} must not be negative")
+    if cfg.bench.sweep_launcher not in SWEEP_LAUNCHERS:
+        raise ConfigError(
+            f"bench.sweep_launcher={cfg.bench.sweep_launcher} is not a launcher; valid: {', '.join(SWEEP_LAUNCHERS)}"
+        )
     if cfg.bench.suite not in BENCH_SUITES:
         raise ConfigError(f"bench.suite={cfg.bench.suite} is not a suite; valid: {', '.join(BENCH_SUITES)}")
     if cfg.objects.source == ObjectSource.urdf_dir and not cfg.objects.root:

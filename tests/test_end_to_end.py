@@ -167,3 +167,32 @@ def test_bench_push_prints_its_figures(tmp_path: Path) -> None:
         "learned push planning per push, 1 thread",
     ):
         assert rows[metric]["value"] > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("launcher", ["joblib", "submitit_local"])
+def test_an_eval_sweep_writes_the_merged_report_and_resumes(tmp_path: Path, launcher: str) -> None:
+    command = [
+        str(SCRIPT),
+        "eval",
+        "-m",
+        "setup=1,2",
+        "heap=5",
+        "eval.episodes=2",
+        "eval.progress=false",
+        f"hydra/launcher={launcher}",
+        f"hydra.sweep.dir={tmp_path}",
+    ]
+    first = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    assert first.returncode == 0, first.stderr
+    table1 = (tmp_path / "report" / "table1.csv").read_text().splitlines()
+    assert len(table1) == 3 and table1[1].startswith("1,5,2,") and table1[2].startswith("2,5,2,")
+    assert (tmp_path / "report" / "success_vs_actions_heap5.png").is_file()
+    records = {path.parent.name: path.read_text() for path in tmp_path.glob("*/episodes.jsonl")}
+    assert len(records) == 2 and all(len(text.splitlines()) == 2 for text in records.values())
+    # Run it again, as after an interruption: the finished episodes are not run again.
+    (tmp_path / "report" / "table1.csv").unlink()
+    again = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    assert again.returncode == 0, again.stderr
+    assert {path.parent.name: path.read_text() for path in tmp_path.glob("*/episodes.jsonl")} == records
+    assert (tmp_path / "report" / "table1.csv").is_file()

@@ -162,13 +162,22 @@ def test_reports_are_written(tmp_path: Path) -> None:
     assert "setup 1 heap 10" in paths["success_vs_actions.md"].read_text()
 
 
-def test_setups_without_their_checkpoints_fail_in_one_line(capsys: pytest.CaptureFixture) -> None:
+def test_setups_without_their_checkpoints_fail_in_one_line(
+    capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
     from mssearch.cli import main
+    from mssearch.policies import shipped
+
+    monkeypatch.setattr(shipped, "SHIPPED", tmp_path)  # an installation that ships no policies
 
     for setup, fragment in (("2", "push.checkpoint"), ("3", "asp.checkpoint"), ("4", "push.checkpoint")):
         assert main(["eval", "--setup", setup]) == 2
         err = capsys.readouterr().err.strip()
         assert f"setup={setup}" in err and fragment in err and "\n" not in err
+    missing = tmp_path / "missing.pt"
+    assert main(["eval", "--setup", "2", f"push.checkpoint={missing}"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert str(missing) in err and "does not exist" in err and "\n" not in err
 
 
 def test_policy_composition_follows_the_setup() -> None:

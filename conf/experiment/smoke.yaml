@@ -6,6 +6,7 @@ eval:
 bench:
   repeats: 2
   episodes: 4
+  sweep_episodes: 1
 train:
   episodes: 8
   updates_per_step: 1

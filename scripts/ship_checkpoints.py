@@ -1,0 +1,125 @@
+"""Copy trained policies into the package (``mssearch/checkpoints/``) with a manifest of hashes and model cards.
+
+    python scripts/ship_checkpoints.py --push outputs/runs/push3 --asp outputs/runs/asp1 \
+        [--push-history outputs/runs/push2] [--note-push TEXT] [--note-asp TEXT]
+
+Each run dir must hold the exported inference weights (``push_policy.pt`` / ``asp_policy.pt``) that
+``mssearch train`` writes; the card records the command (the run's Hydra overrides), the budget used (steps,
+updates, episodes from the export's metadata, beside the paper's), the last periodic evaluation, the learning
+curve (copied beside the card) and the file's SHA-256. A maintainer's tool, not part of the installed package.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+import torch
+
+from mssearch.policies.shipped import ASP_FILE, MANIFEST, PUSH_FILE, SHIPPED, sha256
+from mssearch.rl.curves import read_scalar
+
+PAPER_BUDGET = {
+    "push": "12,000 episodes of 5 pushes (60,000 steps), 5 updates per step (300,000 updates)",
+    "asp": "300 episodes of at most 25 steps, 20 updates per step",
+}
+
+
+def _overrides(run: Path) -> list[str]:
+    path = run / ".hydra" / "overrides.yaml"
+    if not path.is_file():
+        return []
+    items = [line[2:].strip() for line in path.read_text().splitlines() if line.startswith("- ")]
+    return [item for item in items if not item.startswith(("command=", "train="))]
+
+
+def _environment(kind: str, config: dict) -> str:
+    if kind == "push":
+        env = config.get("push_env", {})
+        return f"- **Environment**: `mssearch/Push-v0`, heaps of {env.get('heap')}, {env.get('pushes')} pushes per episode"
+    setup = config.get("setup", {})
+    return (
+        f"- **Environment**: `mssearch/ActionSelection-v0`, heaps of {config.get('heap')}; q_grasp from the grasp "
+        f"planner, q_push from the {setup.get('push')} push policy (setup {setup.get('id')}'s components)"
+    )
+
+
+def _last_evaluation(run: Path, experiment: str) -> dict[str, tuple[int, float]]:
+    scalars = run / "logs" / experiment / "scalars"
+    found = {}
+    for path in sorted(scalars.glob("eval_*.csv")):
+        frame = read_scalar(scalars, path.stem)
+        if len(frame):
+            found[path.stem.removeprefix("eval_")] = (int(frame["step"].iloc[-1]), float(frame["value"].iloc[-1]))
+    return found
+
+
+def ship(kind: str, run: Path, history: list[Path], note: str) -> dict:
+    name = PUSH_FILE if kind == "push" else ASP_FILE
+    source = run / name
+    meta = torch.load(source, map_location="cpu", weights_only=False).get("meta", {})
+    target = SHIPPED / name
+    shutil.copyfile(source, target)
+    curve = f"{kind}_learning_curve.png"
+    if (run / "learning_curve.png").is_file():
+        shutil.copyfile(run / "learning_curve.png", SHIPPED / curve)
+    digest = sha256(target)
+    experiment = "push" if kind == "push" else "asp"
+    evaluation = _last_evaluation(run, experiment)
+    command = " ".join(["mssearch train", kind, *_overrides(run)])
+    earlier = [" ".join(["mssearch train", kind, *_overrides(path)]) for path in history]
+    config = meta.get("config", {})
+    train = config.get("train", {})
+    lines = [
+        f"# Model card: `{name}` ({'SAC push policy, paper §IV' if kind == 'push' else 'DQN action selection, paper §V'})",
+        "",
+        f"- **SHA-256**: `{digest}` ({target.stat().st_size:,} bytes; inference weights only)",
+        f"- **Trained by**: `{command}`"
+        + (f", resumed from: {'; '.join(f'`{e}`' for e in earlier)}" if earlier else ""),
+        f"- **Budget used**: {meta.get('frames', '?'):,} environment steps, {meta.get('updates', '?'):,} updates"
+        + (f", {meta['episodes']:,} episodes" if "episodes" in meta else "")
+        + f" (the paper: {PAPER_BUDGET[kind]})",
+        f"- **Hyperparameters**: batch {train.get('batch_size')}, lr {train.get('lr')}, gamma {train.get('gamma')}, "
+        f"tau {train.get('tau')}, {train.get('updates_per_step')} updates per step, buffer {train.get('buffer_size')}",
+        _environment(kind, config),
+        "- **Last periodic evaluation** (fixed evaluation seeds from 1,000,000, disjoint from training):",
+    ]
+    lines += [f"  - {metric}: {value:+.3f} (at step {step:,})" for metric, (step, value) in evaluation.items()]
+    lines += ["", f"![learning curve]({curve})", ""]
+    if note:
+        lines += [note, ""]
+    (SHIPPED / f"{kind}_policy.md").write_text("\n".join(lines))
+    return {
+        "sha256": digest,
+        "bytes": target.stat().st_size,
+        "card": f"{kind}_policy.md",
+        "frames": meta.get("frames"),
+        "updates": meta.get("updates"),
+        "command": command,
+        "evaluation": {metric: value for metric, (_, value) in evaluation.items()},
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--push", type=Path)
+    parser.add_argument("--asp", type=Path)
+    parser.add_argument("--push-history", type=Path, nargs="*", default=[])
+    parser.add_argument("--asp-history", type=Path, nargs="*", default=[])
+    parser.add_argument("--note-push", default="")
+    parser.add_argument("--note-asp", default="")
+    args = parser.parse_args()
+    SHIPPED.mkdir(exist_ok=True)
+    manifest = json.loads(MANIFEST.read_text()) if MANIFEST.is_file() else {}
+    if args.push:
+        manifest[PUSH_FILE] = ship("push", args.push, args.push_history, args.note_push)
+    if args.asp:
+        manifest[ASP_FILE] = ship("asp", args.asp, args.asp_history, args.note_asp)
+    MANIFEST.write_text(json.dumps(manifest, indent=2) + "\n")
+    print(json.dumps({name: entry["sha256"] for name, entry in manifest.items()}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
