@@ -25,7 +25,7 @@ test-all: $(STAMP)
 	$(BIN)/pytest -q -m "slow or not slow"
 
 eval: $(STAMP)
-	$(BIN)/mssearch render seed=0 heap=20
+	$(BIN)/mssearch eval --setup 4 --heap 20
 
 bench: $(STAMP)
 	$(BIN)/mssearch bench sim

@@ -28,10 +28,11 @@ def test_every_setup_composes_with_its_components(setup: str, asp: AspKind, push
 def test_every_group_option_composes() -> None:
     conf = REPO / "conf"
     groups = [folder.name for folder in conf.iterdir() if folder.is_dir() and not folder.name.startswith("_")]
-    assert {"setup", "sim", "objects", "experiment"} <= set(groups)
+    assert {"setup", "sim", "objects", "experiment", "cluster"} <= set(groups)
     for group in groups:
         for option in sorted((conf / group).glob("*.yaml")):
-            override = f"+{group}={option.stem}" if group == "experiment" else quote_setup(f"{group}={option.stem}")
+            optional = group in ("experiment", "cluster")  # not in the defaults list: added with +
+            override = f"+{group}={option.stem}" if optional else quote_setup(f"{group}={option.stem}")
             extra = ["objects.root=/tmp"] if option.stem == "urdf_dir" else []
             cfg = compose_config([override, *extra])
             assert OmegaConf.to_container(cfg, resolve=True)

@@ -1,0 +1,44 @@
+"""The policies shipped in the package: present, matching their recorded hashes, loadable, and used by default."""
+
+from __future__ import annotations
+
+import pytest
+
+from mssearch.cli import compose_config
+from mssearch.eval.rollout import run_episode
+from mssearch.policies import shipped
+from mssearch.policies.hierarchy import make_policy
+from mssearch.policies.learned_asp import LearnedAsp
+from mssearch.policies.learned_push import LearnedPushPolicy
+from mssearch.sim.factory import make_world
+
+
+def test_every_shipped_checkpoint_matches_its_manifest_and_has_a_card() -> None:
+    manifest = shipped.manifest()
+    assert set(manifest) == {shipped.PUSH_FILE, shipped.ASP_FILE}
+    for name, entry in manifest.items():
+        path = shipped.SHIPPED / name
+        assert shipped.sha256(path) == entry["sha256"] and path.stat().st_size == entry["bytes"]
+        card = (shipped.SHIPPED / entry["card"]).read_text()
+        assert entry["sha256"] in card and "mssearch train" in card
+        assert path.stat().st_size < 5_000_000  # inference weights only, no optimizer or replay buffer
+
+
+def test_shipped_policies_load_and_are_the_defaults() -> None:
+    policy = make_policy(compose_config(["setup='4'"]))
+    assert isinstance(policy.push_policy, LearnedPushPolicy) and isinstance(policy.asp, LearnedAsp)
+    assert make_policy(compose_config(["setup='2'"])).push_policy.meta["frames"] > 0
+
+
+@pytest.mark.parametrize("setup", ["1", "2", "3", "4"])
+def test_one_episode_of_each_setup_with_the_shipped_policies(setup: str) -> None:
+    cfg = compose_config([f"setup='{setup}'", "heap=5", "command=eval"])
+    world = make_world(cfg)
+    try:
+        result = run_episode(world, make_policy(cfg), 1_000_000, 5, int(setup), 5, cfg.perception.min_target_pixels)
+    finally:
+        world.close()
+    record = result.record
+    assert record["setup"] == int(setup) and record["n_actions"] <= 5
+    assert record["stop"] in {"success", "no_action", "max_actions", "target_left_bin"}
+    assert all(action["type"] in {"grasp", "push"} for action in record["actions"])
