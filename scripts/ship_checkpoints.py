@@ -21,6 +21,7 @@ import torch
 from mssearch.policies.shipped import ASP_FILE, MANIFEST, PUSH_FILE, SHIPPED, sha256
 from mssearch.rl.curves import read_scalar
 
+TITLES = {"push": "SAC push policy, paper §IV", "asp": "DQN action selection policy, paper §V"}
 PAPER_BUDGET = {
     "push": "12,000 episodes of 5 pushes (60,000 steps), 5 updates per step (300,000 updates)",
     "asp": "300 episodes of at most 25 steps, 20 updates per step",
@@ -38,7 +39,7 @@ def _overrides(run: Path) -> list[str]:
 def _environment(kind: str, config: dict) -> str:
     if kind == "push":
         env = config.get("push_env", {})
-        return f"- **Environment**: `mssearch/Push-v0`, heaps of {env.get('heap')}, {env.get('pushes')} pushes per episode"
+        return f"- **Environment**: `mssearch/Push-v0`, heaps of {env.get('heap')}, {env.get('pushes')} pushes each"
     setup = config.get("setup", {})
     return (
         f"- **Environment**: `mssearch/ActionSelection-v0`, heaps of {config.get('heap')}; q_grasp from the grasp "
@@ -73,7 +74,7 @@ def ship(kind: str, run: Path, history: list[Path], note: str) -> dict:
     config = meta.get("config", {})
     train = config.get("train", {})
     lines = [
-        f"# Model card: `{name}` ({'SAC push policy, paper §IV' if kind == 'push' else 'DQN action selection, paper §V'})",
+        f"# Model card: `{name}` ({TITLES[kind]})",
         "",
         f"- **SHA-256**: `{digest}` ({target.stat().st_size:,} bytes; inference weights only)",
         f"- **Trained by**: `{command}`"
