@@ -44,8 +44,8 @@ def height_crop(scene: SceneObservation, centre: tuple[float, float], scale: flo
     import cv2
 
     size = crop_size_for(scene.depth.shape[1])
-    heights = np.clip((scene.heights - scene.floor_height) / scale, 0.0, 1.0).astype(np.float32)
-    window = crop(heights, centre, size, 0.0)
+    window = crop(scene.heights, centre, size, scene.floor_height)  # crop first: scaling the window is cheap
+    window = np.clip((window - scene.floor_height) / scale, 0.0, 1.0).astype(np.float32)
     small = cv2.resize(window, (OBSERVATION_SIZE, OBSERVATION_SIZE), interpolation=cv2.INTER_AREA)
     return small[None].astype(np.float32)
 
