@@ -84,7 +84,12 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 def test_smoke_training_writes_checkpoint_and_policy(trained: dict[str, Path]) -> None:
     checkpoint = torch.load(trained["asp"] / "checkpoint.pt", weights_only=False)
-    assert checkpoint["counters"]["frames"] == 40 and checkpoint["counters"]["updates"] > 0
+    counters = checkpoint["counters"]
+    # The budget is 8 episodes (+experiment=smoke); 8 x 5 steps bounds the frames when episodes run long.
+    assert (counters["episodes"] == 8 and counters["frames"] <= 40) or (
+        counters["frames"] == 40 and counters["episodes"] < 8
+    )
+    assert counters["updates"] > 0
     assert 0.0 < checkpoint["epsilon"] < 1.0
     assert (trained["asp"] / "asp_policy.pt").exists() and (trained["asp"] / "learning_curve.png").exists()
     scalars = trained["asp"] / "logs" / "asp" / "scalars"
@@ -133,7 +138,9 @@ def test_resume_continues_counters_and_epsilon(trained: dict[str, Path], tmp_pat
         == 0
     )
     after = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
-    assert after["counters"]["frames"] == 50 and after["epsilon"] < before["epsilon"]
+    counters = after["counters"]
+    assert counters["frames"] > before["counters"]["frames"] and after["epsilon"] < before["epsilon"]
+    assert counters["episodes"] == 10 or counters["frames"] == 50
 
 
 def test_learned_asp_picks_the_argmax(trained: dict[str, Path]) -> None:

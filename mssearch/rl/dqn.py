@@ -89,8 +89,8 @@ def train_asp(cfg: Any) -> Path:
         loss.load_state_dict(checkpoint["loss"], strict=False)
         optimizer.load_state_dict(checkpoint["optimizer"])
         modules["greedy"].eps.copy_(torch.as_tensor(checkpoint["epsilon"]))
-    total = train.episodes * train.asp_max_steps
-    remaining = max(0, total - state["frames"])
+    total = train.episodes * train.asp_max_steps  # at most; episodes end early on the rollout's stops
+    remaining = max(0, total - state["frames"]) if state["episodes"] < train.episodes else 0
     collector, buffer, logger = make_collection(run, make_env, modules["policy"], state["frames"], total, "asp")
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train asp", disable=not train.progress)
     returns: list[float] = []
@@ -100,6 +100,18 @@ def train_asp(cfg: Any) -> Path:
     eval_env = ActionSelectionEnv(config)
     reference: dict[str, float] = dict(state.get("baselines", {}))
     next_eval = state["frames"] + train.eval_every
+    evaluated = [state["frames"]]
+
+    def evaluate_now() -> None:
+        """Greedy policy vs the heuristic ASP (once per run) on the fixed evaluation heaps, logged."""
+        scores = evaluate_asp(eval_env, greedy_choice(modules["network"]), train.eval_episodes)
+        if not reference:
+            heuristic = evaluate_asp(eval_env, heuristic_choice(cfg), train.eval_episodes)
+            reference.update({f"heuristic_{key}": value for key, value in heuristic.items()})
+        for name, value in {**{f"policy_{k}": v for k, v in scores.items()}, **reference}.items():
+            logger.log_scalar(f"eval_{name}", value, step=state["frames"])
+        evaluated[0] = state["frames"]
+
     next_checkpoint = state["frames"] + train.checkpoint_every
     start_frames = state["frames"]
     try:
@@ -141,13 +153,12 @@ def train_asp(cfg: Any) -> Path:
                 _checkpoint(folder, modules, loss, optimizer, state, config)
                 next_checkpoint += train.checkpoint_every
             if state["frames"] >= next_eval:
-                scores = evaluate_asp(eval_env, greedy_choice(modules["network"]), train.eval_episodes)
-                if not reference:
-                    heuristic = evaluate_asp(eval_env, heuristic_choice(cfg), train.eval_episodes)
-                    reference.update({f"heuristic_{key}": value for key, value in heuristic.items()})
-                for name, value in {**{f"policy_{k}": v for k, v in scores.items()}, **reference}.items():
-                    logger.log_scalar(f"eval_{name}", value, step=state["frames"])
+                evaluate_now()
                 next_eval += train.eval_every
+            if state["episodes"] >= train.episodes:  # the budget is episodes; frames only bound it from above
+                break
+        if state["frames"] > evaluated[0]:  # the final policy is always evaluated
+            evaluate_now()
     finally:
         progress.close()
         collector.shutdown()
