@@ -1,11 +1,13 @@
 # The root config of every mssearch command. Schemas: mssearch/config.py (typed; a typo fails at once).
+# _self_ comes before the presets so that a preset's root keys win over the values below (train/asp.yaml sets
+# heap: 20); command-line overrides win over both.
 defaults:
   - base_config
+  - _self_
   - setup: "1"
   - sim: default
   - objects: builtin
   - train: push
-  - _self_
 
 seed: 0
 heap: 10

@@ -43,7 +43,7 @@ def _environment(kind: str, config: dict) -> str:
     setup = config.get("setup", {})
     return (
         f"- **Environment**: `mssearch/ActionSelection-v0`, heaps of {config.get('heap')}; q_grasp from the grasp "
-        f"planner, q_push from the {setup.get('push')} push policy (setup {setup.get('id')}'s components)"
+        f"planner, q_push from the {str(setup.get('push')).split('.')[-1]} push policy (setup {setup.get('id')}'s components)"
     )
 
 

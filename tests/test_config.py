@@ -91,3 +91,10 @@ def test_quote_setup_quotes_single_values_and_sweeps() -> None:
     assert quote_setup("setup=1") == "setup='1'"
     assert quote_setup("setup=1,2,3,4") == "setup='1','2','3','4'"
     assert quote_setup("heap=1,2") == "heap=1,2"
+
+
+def test_a_training_preset_sets_its_heap_and_the_command_line_wins() -> None:
+    assert compose_config(["train=asp"]).heap == 20  # paper §VI-C: the ASP trains on heaps of 20
+    assert compose_config(["train=push"]).push_env.heap == 10
+    assert compose_config(["train=asp", "heap=15"]).heap == 15
+    assert compose_config([]).heap == 10
