@@ -35,16 +35,21 @@ def plot_learning_curve(
             label="training (rolling)",
             alpha=0.7,
         )
-    for name, style in (
-        ("eval_policy_reward_per_push", "o-"),
-        ("eval_random_reward_per_push", "--"),
-        ("eval_fsp_reward_per_push", ":"),
-    ):
-        curve = read_scalar(scalars, name)
-        if len(curve):
-            axis.plot(curve["step"], curve["value"], style, label=name.removeprefix("eval_").replace("_", " "))
-    axis.set_xlabel("environment steps (pushes)")
-    axis.set_ylabel("reward per push (Eq. 1, cm)")
+    rates = axis.twinx() if any(scalars.glob("eval_*success_rate.csv")) else None
+    for path in sorted(scalars.glob("eval_*.csv")):
+        curve = read_scalar(scalars, path.stem)
+        if not len(curve):
+            continue
+        name = path.stem.removeprefix("eval_")
+        style = "o-" if name.startswith("policy") else "--"
+        target = rates if rates is not None and name.endswith("success_rate") else axis
+        target.plot(curve["step"], curve["value"], style, label="evaluation: " + name.replace("_", " "))
+    if rates is not None:
+        rates.set_ylabel("evaluation success rate")
+        rates.set_ylim(0, 1)
+        rates.legend(fontsize=8, loc="lower right")
+    axis.set_xlabel("environment steps")
+    axis.set_ylabel(ylabel)
     axis.grid(alpha=0.3)
     axis.legend(fontsize=8)
     figure.tight_layout()
