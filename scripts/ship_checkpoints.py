@@ -41,9 +41,10 @@ def _environment(kind: str, config: dict) -> str:
         env = config.get("push_env", {})
         return f"- **Environment**: `mssearch/Push-v0`, heaps of {env.get('heap')}, {env.get('pushes')} pushes each"
     setup = config.get("setup", {})
+    push = str(setup.get("push")).split(".")[-1]
     return (
         f"- **Environment**: `mssearch/ActionSelection-v0`, heaps of {config.get('heap')}; q_grasp from the grasp "
-        f"planner, q_push from the {str(setup.get('push')).split('.')[-1]} push policy (setup {setup.get('id')}'s components)"
+        f"planner, q_push from the {push} push policy (setup {setup.get('id')}'s components)"
     )
 
 
