@@ -250,6 +250,8 @@ class TrainConfig:
     seed: int = 0
     # Action selection (DQN, paper §V): episode length, epsilon-greedy schedule over environment steps.
     asp_max_steps: int = 25
+    # An episode that ends without the target costs -1 per step left (mssearch/rl/asp_env.py; not in the paper).
+    asp_end_cost: bool = True
     eps_init: float = 1.0
     eps_end: float = 0.05
     eps_steps: int = 2000

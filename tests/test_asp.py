@@ -63,14 +63,29 @@ def test_scripted_success_earns_20(env: ActionSelectionEnv) -> None:
 
 def test_skip_costs_1_and_every_object_skipped_ends_the_episode(env: ActionSelectionEnv) -> None:
     env.reset(seed=3)
-    rewards, terminated = [], False
-    while not terminated:
+    rewards, terminated, truncated = [], False, False
+    while not (terminated or truncated):
         _, reward, terminated, truncated, info = env.step(0)
         rewards.append(reward)
-        if truncated:
-            break
-    assert set(rewards) == {-1.0}
-    assert terminated and info["stop"] == "no_action" or truncated
+    assert terminated and info["stop"] == "no_action" and not truncated
+    assert set(rewards[:-1]) == {-1.0}
+    # Giving up costs the steps left of the budget: the whole episode costs what 25 skips would.
+    assert rewards[-1] == -1.0 - (env.cfg.train.asp_max_steps - len(rewards))
+    assert sum(rewards) == -env.cfg.train.asp_max_steps
+
+
+def test_without_the_end_cost_giving_up_costs_one_step(env: ActionSelectionEnv) -> None:
+    env.cfg.train.asp_end_cost = False
+    try:
+        env.reset(seed=3)
+        rewards, done = [], False
+        while not done:
+            _, reward, terminated, truncated, _ = env.step(0)
+            rewards.append(reward)
+            done = terminated or truncated
+        assert set(rewards) == {-1.0}  # the paper's reward alone
+    finally:
+        env.cfg.train.asp_end_cost = True
 
 
 @pytest.fixture(scope="module")

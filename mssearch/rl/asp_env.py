@@ -11,6 +11,13 @@ is extracted (it lies in the drop region), -10 for an infeasible choice (which t
 moves on to the next ranked object. The episode terminates on the rollout's stop criteria (success, the target
 left the bin, every object skipped) and is truncated after ``max_steps`` steps or ``eval.max_actions`` executed
 actions.
+
+End cost (``train.asp_end_cost``, on by default; not in the paper): an episode that *ends* without the target
+(every object skipped, nothing visible, the target out of the bin) also costs -1 for every step left of the
+budget, as if the agent had spent it. Without it, skipping every object is the return-maximising policy whenever
+success is unlikely: it ends the episode after ~N skips (-N) where trying costs -1 per step for 25 steps. The DQN
+trained without it (the first shipped ASP) learned exactly that: it skipped 99% of the objects in setup 3.
+``train.asp_end_cost=false`` restores the paper's reward.
 """
 
 from __future__ import annotations
@@ -72,7 +79,7 @@ class ActionSelectionEnv(gymnasium.Env):
         choice = ACTIONS[int(action)]
         if self._decision is None:  # nothing visible in the bin: no object to act on
             info = {"choice": choice, "feasible": False, "executed": False, "stop": "no_action"}
-            return self._observation(), STEP_REWARD, True, False, info
+            return self._observation(), STEP_REWARD + self._give_up_cost(), True, False, info
         decision = self._decision
         feasible = (
             choice == "skip"
@@ -101,6 +108,8 @@ class ActionSelectionEnv(gymnasium.Env):
                 self._decide()
             else:
                 stop = "no_action"
+        if stop is not None and stop != "success":
+            reward += self._give_up_cost()
         terminated = stop is not None
         truncated = not terminated and (
             self.steps >= self.cfg.train.asp_max_steps or self.actions >= self.cfg.eval.max_actions
@@ -115,6 +124,13 @@ class ActionSelectionEnv(gymnasium.Env):
         self.world.close()
 
     # ----------------------------------------------------------------- helpers
+    def _give_up_cost(self) -> float:
+        """With ``train.asp_end_cost``, an episode that ends without the target costs -1 for every step left of
+        ``train.asp_max_steps`` (see the module docstring); 0 otherwise (the paper's reward alone)."""
+        if not self.cfg.train.asp_end_cost:
+            return 0.0
+        return STEP_REWARD * max(0, self.cfg.train.asp_max_steps - self.steps)
+
     def _observe_and_rank(self) -> None:
         self._scene = observe(self.world, self.world.render(), self.cfg.perception.min_target_pixels)
         self._ranked = self.policy.ranking(self._scene)
