@@ -196,3 +196,19 @@ def test_an_eval_sweep_writes_the_merged_report_and_resumes(tmp_path: Path, laun
     assert again.returncode == 0, again.stderr
     assert {path.parent.name: path.read_text() for path in tmp_path.glob("*/episodes.jsonl")} == records
     assert (tmp_path / "report" / "table1.csv").is_file()
+
+
+@pytest.mark.slow
+def test_bench_sweep_runs_the_eight_jobs_and_projects_the_full_sweep(tmp_path: Path) -> None:
+    result = subprocess.run(
+        [str(SCRIPT), "bench", "sweep", "bench.sweep_episodes=1", f"hydra.run.dir={tmp_path}"],
+        capture_output=True,
+        text=True,
+        timeout=1200,
+    )
+    assert result.returncode == 0, result.stderr
+    rows = {row["metric"]: row for row in json.loads((tmp_path / "bench.json").read_text())}
+    per_hour = rows["sweep episodes per hour, setups 1-4 x heaps 10/20"]["value"]
+    assert rows["full 8 x 100 sweep, projected wall time"]["value"] == pytest.approx(800 / per_hour * 60)
+    assert len(list((tmp_path / "sweep").glob("*/episodes.jsonl"))) == 8
+    assert (tmp_path / "sweep" / "report" / "report.md").is_file()
