@@ -28,16 +28,21 @@ def test_render_from_another_working_directory(tmp_path: Path) -> None:
     assert len(scene["objects"]) == 20 and len(scene["outside_bin"]) <= 1
 
 
-@pytest.mark.slow
-def test_bench_sim_prints_and_writes_every_figure(tmp_path: Path) -> None:
+def _bench(tmp_path: Path, suite: str, *overrides: str) -> tuple[str, dict[str, dict]]:
+    """Run ``mssearch bench SUITE`` into ``tmp_path``; its stdout and bench.json's rows by metric."""
     result = subprocess.run(
-        [str(SCRIPT), "bench", "sim", "bench.repeats=2", f"hydra.run.dir={tmp_path}"],
+        [str(SCRIPT), "bench", suite, *overrides, f"hydra.run.dir={tmp_path}"],
         capture_output=True,
         text=True,
-        timeout=900,
+        timeout=1200,
     )
     assert result.returncode == 0, result.stderr
-    rows = {row["metric"]: row for row in json.loads((tmp_path / "bench.json").read_text())}
+    return result.stdout, {row["metric"]: row for row in json.loads((tmp_path / "bench.json").read_text())}
+
+
+@pytest.mark.slow
+def test_bench_sim_prints_and_writes_every_figure(tmp_path: Path) -> None:
+    stdout, rows = _bench(tmp_path, "sim", "bench.repeats=2")
     for metric in (
         "heap build + settle, 10 objects",
         "heap build + settle, 20 objects",
@@ -45,7 +50,7 @@ def test_bench_sim_prints_and_writes_every_figure(tmp_path: Path) -> None:
         "render 320x240",
         "physics step, 20 objects",
     ):
-        assert rows[metric]["value"] > 0 and metric in result.stdout
+        assert rows[metric]["value"] > 0 and metric in stdout
     assert any(metric.startswith("push all-physics") for metric in rows)
     assert any(metric.startswith("grasp, 20 objects") for metric in rows)
 
@@ -152,14 +157,7 @@ def test_eval_setup_1_end_to_end(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_bench_push_prints_its_figures(tmp_path: Path) -> None:
-    result = subprocess.run(
-        [str(SCRIPT), "bench", "push", "bench.repeats=1", "push_env.heap=5", f"hydra.run.dir={tmp_path}"],
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    assert result.returncode == 0, result.stderr
-    rows = {row["metric"]: row for row in json.loads((tmp_path / "bench.json").read_text())}
+    _, rows = _bench(tmp_path, "push", "bench.repeats=1", "push_env.heap=5")
     for metric in (
         "push env steps/s, 1 worker(s)",
         "push env steps/s, 2 worker(s)",
@@ -200,14 +198,7 @@ def test_an_eval_sweep_writes_the_merged_report_and_resumes(tmp_path: Path, laun
 
 @pytest.mark.slow
 def test_bench_sweep_runs_the_eight_jobs_and_projects_the_full_sweep(tmp_path: Path) -> None:
-    result = subprocess.run(
-        [str(SCRIPT), "bench", "sweep", "bench.sweep_episodes=1", f"hydra.run.dir={tmp_path}"],
-        capture_output=True,
-        text=True,
-        timeout=1200,
-    )
-    assert result.returncode == 0, result.stderr
-    rows = {row["metric"]: row for row in json.loads((tmp_path / "bench.json").read_text())}
+    _, rows = _bench(tmp_path, "sweep", "bench.sweep_episodes=1")
     per_hour = rows["sweep episodes per hour, setups 1-4 x heaps 10/20"]["value"]
     assert rows["full 8 x 100 sweep, projected wall time"]["value"] == pytest.approx(800 / per_hour * 60)
     assert len(list((tmp_path / "sweep").glob("*/episodes.jsonl"))) == 8
