@@ -79,6 +79,8 @@ def config_id(comparable: dict[str, Any]) -> str:
 def git_commit() -> str:
     """The commit of the mssearch source tree (with ``-dirty`` for local changes), or ``unknown``."""
     root = Path(__file__).resolve().parents[2]
+    if not (root / "pyproject.toml").is_file():  # an installed copy: a git repo around it says nothing about it
+        return "unknown"
     try:
         commit = subprocess.run(
             ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, check=True
