@@ -132,12 +132,13 @@ def default_workers(cfg: Any) -> int:
     return int(cfg.eval.workers) or max(1, available_cores() // concurrent_jobs())
 
 
-def check_folder(folder: Path, stamp: dict) -> None:
-    """Refuse to add records of one configuration to a folder holding records of another."""
+def check_folder(folder: Path, stamp: dict, records: list[dict] | None = None) -> None:
+    """Refuse to add records of one configuration to a folder holding records (``records``, read when not
+    given) of another."""
     from mssearch.config import ConfigError
 
     previous = read_provenance(folder)
-    records = read_records(folder / RECORDS)
+    records = read_records(folder / RECORDS) if records is None else records
     ids = {record.get("config_id") for record in records}
     if previous is not None and records and previous["config_id"] != stamp["config_id"]:
         keys = differing_keys([previous["config"], stamp["config"]], ignore=())
@@ -159,10 +160,11 @@ def evaluate(cfg: Any, folder: Path | None = None) -> Path:
     folder = Path(folder) if folder is not None else output_dir()
     folder.mkdir(parents=True, exist_ok=True)
     stamp = provenance(cfg)
-    check_folder(folder, stamp)
-    write_provenance(folder, stamp)
     path = folder / RECORDS
-    done = finished_seeds(read_records(path))
+    existing = read_records(path)
+    check_folder(folder, stamp, existing)
+    write_provenance(folder, stamp)
+    done = finished_seeds(existing)
     todo = [seed for seed in evaluation_seeds(cfg) if seed not in done]
     workers = min(default_workers(cfg), max(1, len(todo)))
     progress = tqdm(

@@ -111,9 +111,12 @@ def label_configurations(runs: list[RunRecords]) -> tuple[list[str], dict[str, s
     return [names[signature] for signature in signatures], {label: sig for sig, label in names.items()}
 
 
-def merge(runs: list[RunRecords]) -> tuple[list[dict], dict[str, str], int]:
-    """The labelled records (one per config, setup, heap and seed), the labels, and how many duplicates went."""
-    labels, descriptions = label_configurations(runs)
+def merge(
+    runs: list[RunRecords], labelled: tuple[list[str], dict[str, str]] | None = None
+) -> tuple[list[dict], dict[str, str], int]:
+    """The labelled records (one per config, setup, heap and seed), the labels, and how many duplicates went;
+    ``labelled`` is :func:`label_configurations` of ``runs`` when the caller has it already."""
+    labels, descriptions = labelled if labelled is not None else label_configurations(runs)
     seen: set[tuple] = set()
     merged, duplicates = [], 0
     for run, label in zip(runs, labels):
@@ -179,37 +182,29 @@ def table3(records: list[dict]) -> pd.DataFrame:
 
 
 def planning_times(records: list[dict]) -> pd.DataFrame:
-    """Median and 95th percentile (ms) of push planning, grasp planning and action selection per setup."""
+    """Median and 95th percentile (ms) of push planning, grasp planning and action selection per setup, over the
+    executed actions (records keep per-action timings)."""
     actions = actions_frame(records)
-    decisions = _decision_times(records)
+    for column in ("push_planning_ms", "grasp_planning_ms", "asp_ms"):
+        if column not in actions:
+            actions[column] = float("nan")
     rows = []
-    for (config, setup), group in decisions.groupby(["config", "setup"], sort=True):
-        push = "learned (SAC)" if int(setup) in (2, 4) else "FSP"
-        executed = actions[(actions["config"] == config) & (actions["setup"] == setup)]
+    for (config, setup), group in actions.groupby(["config", "setup"], sort=True):
         rows.append(
             {
                 "config": config,
                 "setup": setup,
-                "push policy": push,
+                "push policy": "learned (SAC)" if int(setup) in (2, 4) else "FSP",
                 "push planning ms, median": group["push_planning_ms"].median(),
                 "push planning ms, p95": group["push_planning_ms"].quantile(0.95),
                 "grasp planning ms, median": group["grasp_planning_ms"].median(),
                 "grasp planning ms, p95": group["grasp_planning_ms"].quantile(0.95),
                 "ASP ms, median": group["asp_ms"].median(),
                 "ASP ms, p95": group["asp_ms"].quantile(0.95),
-                "executed actions": len(executed),
+                "executed actions": len(group),
             }
         )
     return drop_empty_config(pd.DataFrame(rows))
-
-
-def _decision_times(records: list[dict]) -> pd.DataFrame:
-    """Planning times of every executed action (records keep per-action timings)."""
-    frame = actions_frame(records)
-    for column in ("push_planning_ms", "grasp_planning_ms", "asp_ms"):
-        if column not in frame:
-            frame[column] = float("nan")
-    return frame
 
 
 def runs_frame(runs: list[RunRecords], labels: list[str]) -> pd.DataFrame:
@@ -245,8 +240,9 @@ def runs_frame(runs: list[RunRecords], labels: list[str]) -> pd.DataFrame:
 def build_report(paths: list[str | Path], folder: Path) -> Path:
     """Merge the records below ``paths`` and write the report into ``folder``; return report.md's path."""
     runs = collect(paths)
-    labels, _ = label_configurations(runs)
-    records, descriptions, duplicates = merge(runs)
+    labelled = label_configurations(runs)
+    labels = labelled[0]
+    records, descriptions, duplicates = merge(runs, labelled)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     curves = success_vs_actions(records)
