@@ -37,6 +37,17 @@ def test_grasp_on_an_isolated_box_has_high_quality_and_lifts_it(world: World, cf
     assert outcome.lifted and outcome.delivered and outcome.destination == "drop_region"
 
 
+def test_a_thin_object_lying_flat_is_grasped(world: World, cfg) -> None:
+    # The marker lies 18 mm high: the pads' centre cannot go 12 mm below its top (it stays 12 mm above the
+    # floor), but the fingertips pass its mid-height, which is where it is widest.
+    lying = [math.sin(math.pi / 4), 0.0, 0.0, math.cos(math.pi / 4)]
+    world.arrange([(KINDS["large_marker"], [0.5, 0.0, 0.04], lying)])
+    plan = AntipodalGraspPlanner(cfg.grasp).plan(_scene(world), world.target)
+    assert plan is not None and plan.quality > 0.0
+    outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
+    assert outcome.lifted and outcome.destination == "drop_region"
+
+
 def test_object_wider_than_the_gripper_has_no_grasp(world: World, cfg) -> None:
     world.arrange([(KINDS["master_chef_can"], [0.5, 0.0, 0.1], _yaw(0.0))])  # 102 mm across, standing
     assert AntipodalGraspPlanner(cfg.grasp).plan(_scene(world), world.target) is None

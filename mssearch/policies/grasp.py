@@ -8,7 +8,8 @@ A candidate is a grasp centre on the OOI's mask and an image-plane axis angle. A
 are where the axis leaves the OOI's mask; their inward surface normals (the gradient of the smoothed mask, i.e.
 of the object's depth edges seen from above) must lie inside the friction cone around the closing direction
 (antipodal). It is feasible when the object's width there fits the Panda's 77.8 mm pad gap minus a margin, the
-pads' centre can go at least ``min_depth`` below the local top while both open fingers descend without touching
+pads' centre can go at least ``min_depth`` below the local top (for a thin object: the fingertips past its
+mid-height) while both open fingers descend without touching
 anything (their footprints on the height map stay below the fingertips), the hand's body clears the height map,
 and where the hand would be lower than the bin walls, both its ends stay inside the bin. The robust quality in
 [0, 1] is the share of ``perturbations`` draws (centre, angle, friction coefficient) that stay antipodal, feasible
@@ -147,7 +148,11 @@ class AntipodalGraspPlanner:
         pad_height = max(
             top - config.max_depth, finger_top + config.clearance + TIP_BELOW_PADS, context.scene.floor_height + 0.012
         )
-        if top - pad_height < config.min_depth:
+        # Deep enough: the pads' centre ``min_depth`` below the top, or, for an object too thin for that (the
+        # pads' centre cannot go below floor + 12 mm), the fingertips past its mid-height, where its silhouette
+        # (the contacts above) is widest.
+        tips_below_top = top - (pad_height - TIP_BELOW_PADS)
+        if top - pad_height < config.min_depth and tips_below_top < (top - context.scene.floor_height) / 2.0:
             return None
         hand_bottom = pad_height + HAND_ABOVE_PADS
         span, sides = context.hand_span, context.hand_sides
