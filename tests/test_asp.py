@@ -106,7 +106,12 @@ def test_smoke_training_writes_checkpoint_and_policy(trained: dict[str, Path]) -
     )
     assert counters["updates"] > 0
     assert 0.0 < checkpoint["epsilon"] < 1.0
-    assert (trained["asp"] / "asp_policy.pt").exists() and (trained["asp"] / "learning_curve.png").exists()
+    assert (trained["asp"] / "learning_curve.png").exists()
+    # The export carries the checkpoint's weights (it is rewritten at every checkpoint), without the optimizer.
+    exported = torch.load(trained["asp"] / "asp_policy.pt", weights_only=False)
+    assert exported["kind"] == "mssearch-asp-policy" and "optimizer" not in exported
+    for name, tensor in checkpoint["network"].items():
+        assert torch.equal(exported["network"][name], tensor)
     scalars = trained["asp"] / "logs" / "asp" / "scalars"
     for name in ("episode_return", "epsilon", "loss", "eval_policy_success_rate", "eval_heuristic_success_rate"):
         assert (scalars / f"{name}.csv").exists()

@@ -165,14 +165,6 @@ def train_asp(cfg: Any) -> Path:
         eval_env.close()
     state["baselines"] = reference
     _checkpoint(folder, modules, loss, optimizer, state, config)
-    save_atomic(
-        {
-            "kind": POLICY_KIND,
-            "network": modules["network"].state_dict(),
-            "meta": {"frames": state["frames"], "updates": state["updates"], "config": config},
-        },
-        folder / EXPORT,
-    )
     plot_learning_curve(folder, experiment="asp", metric="episode_return", window=20, ylabel="episode return")
     print(f"trained {state['frames']} steps, {state['updates']} updates; checkpoint and {EXPORT} in {folder}")
     return folder
@@ -229,4 +221,13 @@ def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, state: d
             "config": config,
         },
         folder / CHECKPOINT,
+    )
+    # The inference weights too, at every checkpoint: an interrupted run still has a policy to evaluate.
+    save_atomic(
+        {
+            "kind": POLICY_KIND,
+            "network": modules["network"].state_dict(),
+            "meta": {"frames": state["frames"], "updates": state["updates"], "config": config},
+        },
+        folder / EXPORT,
     )
