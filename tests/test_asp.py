@@ -35,6 +35,18 @@ def test_specs_pass(env: ActionSelectionEnv) -> None:
     wrapped.close()
 
 
+def test_is_target_flags_the_perceived_target_only(env: ActionSelectionEnv) -> None:
+    for seed in range(20):
+        observation, _ = env.reset(seed=seed)
+        if env._scene.perception.target is not None and len(env._ranked) > 1:
+            break
+    else:
+        pytest.fail("no heap with a visible target and another object")
+    assert env._ranked[0] == env._scene.perception.target and observation["scalars"][4] == 1.0
+    observation, *_ = env.step(0)  # skip: the next object, not the target
+    assert observation["scalars"][4] == 0.0
+
+
 def test_an_infeasible_choice_becomes_skip_and_costs_10(env: ActionSelectionEnv) -> None:
     for seed in range(20):
         observation, _ = env.reset(seed=seed)
@@ -167,6 +179,6 @@ def test_learned_asp_picks_the_argmax(trained: dict[str, Path]) -> None:
     from mssearch.policies.learned_asp import LearnedAsp
 
     policy = LearnedAsp(trained["asp"] / "asp_policy.pt", 0.3)
-    image, scalars = torch.rand(1, 2, 40, 40), torch.tensor([[0.1, -0.2, 0.5, -1.0]])
+    image, scalars = torch.rand(1, 2, 40, 40), torch.tensor([[0.1, -0.2, 0.5, -1.0, 0.0]])
     values = policy.network(image, scalars)
     assert values.shape == (1, 3) and np.isfinite(values.detach().numpy()).all()

@@ -5,9 +5,9 @@ the grasp planner supplies q_grasp and the setup's push policy (FSP or the learn
 q_push (-1 for infeasible). Each step the agent picks skip (0), grasp (1) or push (2) for the OOI.
 
 Observation (a dict): ``image`` (2, 40, 40) float32 — the OOI's height crop (as in ``mssearch/Push-v0``) and its
-mask crop; ``scalars`` (4,) float32 — (x_rel, y_rel, q_grasp, q_push). Reward (paper Eq. 5): +20 when the target
-is extracted (it lies in the drop region), -10 for an infeasible choice (which then becomes skip), -1 otherwise
-(a skip included). After an executed action the scene is observed again and the ranking starts over; a skip
+mask crop; ``scalars`` (5,) float32 — (x_rel, y_rel, q_grasp, q_push, is_target). Reward (paper Eq. 5): +20
+when the target is extracted (it lies in the drop region), -10 for an infeasible choice (which then becomes skip),
+-1 otherwise (a skip included). After an executed action the scene is observed again and the ranking starts over; a skip
 moves on to the next ranked object. The episode terminates on the rollout's stop criteria (success, the target
 left the bin, every object skipped) and is truncated after ``max_steps`` steps or ``eval.max_actions`` executed
 actions.
@@ -18,6 +18,13 @@ budget, as if the agent had spent it. Without it, skipping every object is the r
 success is unlikely: it ends the episode after ~N skips (-N) where trying costs -1 per step for 25 steps. The DQN
 trained without it (the first shipped ASP) learned exactly that: it skipped 99% of the objects in setup 3.
 ``train.asp_end_cost=false`` restores the paper's reward.
+
+``is_target`` (not in the paper's observation): 1 when the OOI is the object that perception identified as the
+target (the Siamese network's stand-in; the ranking puts it first), else 0. The hierarchy knows this, and without
+it the observation is aliased: the same crop and qualities ask for "grasp" (+20) when the OOI is the target and
+for something else when it is an occluder, and the ranking position that tells them apart is not observed. The
+DQN trained without it on heaps of 10 (with the end cost) reached 15% success where the heuristic ASP reached 40%
+on the same 20 evaluation heaps; its Q values hardly depended on q_grasp.
 """
 
 from __future__ import annotations
@@ -37,6 +44,7 @@ from mssearch.rl.push_env import TRAIN_SEED_LIMIT, height_crop
 from mssearch.sim.factory import make_world
 
 SUCCESS_REWARD, INFEASIBLE_REWARD, STEP_REWARD = 20.0, -10.0, -1.0
+SCALARS = 5  # x_rel, y_rel, q_grasp, q_push, is_target
 
 
 class ActionSelectionEnv(gymnasium.Env):
@@ -53,7 +61,7 @@ class ActionSelectionEnv(gymnasium.Env):
         self.observation_space = spaces.Dict(
             {
                 "image": spaces.Box(0.0, 1.0, (2, 40, 40), np.float32),
-                "scalars": spaces.Box(-1.0, 1.0, (4,), np.float32),
+                "scalars": spaces.Box(-1.0, 1.0, (SCALARS,), np.float32),
             }
         )
         self.action_space = spaces.Discrete(3)
@@ -145,7 +153,7 @@ class ActionSelectionEnv(gymnasium.Env):
 
     def _observation(self) -> dict:
         if self._scene is None or self._decision is None:
-            return {"image": np.zeros((2, 40, 40), np.float32), "scalars": np.array([0, 0, -1, -1], np.float32)}
+            return {"image": np.zeros((2, 40, 40), np.float32), "scalars": np.array([0, 0, -1, -1, 0], np.float32)}
         decision = self._decision
         return asp_observation(
             self._scene, decision.ooi, decision.q_grasp, decision.q_push, self.cfg.push_env.height_scale
@@ -153,7 +161,8 @@ class ActionSelectionEnv(gymnasium.Env):
 
 
 def asp_observation(scene: SceneObservation, ooi: int, q_grasp: float, q_push: float, height_scale: float) -> dict:
-    """The observation of paper §V-A for object ``ooi``: height and mask crops, (x_rel, y_rel, q_grasp, q_push)."""
+    """The observation of paper §V-A for object ``ooi``: height and mask crops, (x_rel, y_rel, q_grasp, q_push),
+    and whether perception identified ``ooi`` as the target (see the module docstring)."""
     mask = scene.masks[ooi]
     centre = mask_centre(mask)
     heights = height_crop(scene, centre, height_scale)[0]
@@ -161,5 +170,5 @@ def asp_observation(scene: SceneObservation, ooi: int, q_grasp: float, q_push: f
     x_rel, y_rel = relative_coordinates(centre, scene.depth.shape[1], scene.depth.shape[0])
     return {
         "image": np.stack([heights, mask_crop]).astype(np.float32),
-        "scalars": np.array([x_rel, y_rel, q_grasp, q_push], dtype=np.float32),
+        "scalars": np.array([x_rel, y_rel, q_grasp, q_push, float(ooi == scene.perception.target)], np.float32),
     }
