@@ -35,6 +35,14 @@ def test_specs_pass(env: ActionSelectionEnv) -> None:
     wrapped.close()
 
 
+def test_the_training_env_does_not_load_the_setups_asp(tmp_path: Path) -> None:
+    # Training an ASP for setup 4 must not need a trained ASP file (the agent is the ASP).
+    built = ActionSelectionEnv(heap=5, **{"setup.asp": "learned", "asp.checkpoint": str(tmp_path / "none.pt")})
+    observation, _ = built.reset(seed=0)
+    assert observation["scalars"].shape == (5,)
+    built.close()
+
+
 def test_is_target_flags_the_perceived_target_only(env: ActionSelectionEnv) -> None:
     for seed in range(20):
         observation, _ = env.reset(seed=seed)

@@ -147,12 +147,13 @@ ACTION_SELECTIONS: dict[str, Callable[[Any], ActionSelection]] = {
 }
 
 
-def make_policy(cfg: Any) -> HierarchicalPolicy:
-    """The hierarchy that ``cfg.setup`` names (raises ConfigError for components that do not exist yet)."""
+def make_policy(cfg: Any, asp: ActionSelection | None = None) -> HierarchicalPolicy:
+    """The hierarchy that ``cfg.setup`` names (raises ConfigError for components that do not exist yet); ``asp``
+    replaces the setup's ASP (the ASP's training env, where the agent being trained chooses)."""
     asp_name = getattr(cfg.setup.asp, "value", cfg.setup.asp)
     push_name = getattr(cfg.setup.push, "value", cfg.setup.push)
     return HierarchicalPolicy(
         grasp_policy=AntipodalGraspPlanner(cfg.grasp),
         push_policy=PUSH_POLICIES[push_name](cfg),
-        asp=ACTION_SELECTIONS[asp_name](cfg),
+        asp=asp if asp is not None else ACTION_SELECTIONS[asp_name](cfg),
     )

@@ -38,7 +38,7 @@ from gymnasium import spaces
 from mssearch.eval.rollout import execute_decision
 from mssearch.perception.crops import crop_size_for, mask_centre, mask_observation, relative_coordinates
 from mssearch.perception.scene import SceneObservation, observe
-from mssearch.policies.hierarchy import ACTIONS, Decision, make_policy
+from mssearch.policies.hierarchy import ACTIONS, Decision, HeuristicAsp, make_policy
 from mssearch.rl.files import env_config
 from mssearch.rl.push_env import TRAIN_SEED_LIMIT, height_crop
 from mssearch.sim.factory import make_world
@@ -57,7 +57,9 @@ class ActionSelectionEnv(gymnasium.Env):
         self.cfg = cfg
         self.render_mode = render_mode
         self.world = make_world(cfg)
-        self.policy = make_policy(cfg)
+        # The agent is the ASP: the setup's own (a learned one would need a trained file) is not loaded. The
+        # heuristic stands in for decide(), whose choice step() replaces with the agent's.
+        self.policy = make_policy(cfg, asp=HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold))
         self.observation_space = spaces.Dict(
             {
                 "image": spaces.Box(0.0, 1.0, (2, 40, 40), np.float32),
