@@ -227,7 +227,12 @@ def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, state: d
         {
             "kind": POLICY_KIND,
             "network": modules["network"].state_dict(),
-            "meta": {"frames": state["frames"], "updates": state["updates"], "config": config},
+            "meta": {
+                "frames": state["frames"],
+                "updates": state["updates"],
+                "episodes": state["episodes"],
+                "config": config,
+            },
         },
         folder / EXPORT,
     )
