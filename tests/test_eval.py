@@ -94,6 +94,11 @@ def test_two_workers_give_the_same_records_as_one(tmp_path: Path) -> None:
     assert len(one) == len(two) == 4
     by_seed = {record["seed"]: timing_free(record) for record in one}
     assert all(by_seed[record["seed"]] == timing_free(record) for record in two)
+    # Every record names its configuration and the commit that wrote it (the workers' stamps too).
+    from mssearch.eval.provenance import git_commit
+
+    assert {record["git_commit"] for record in one + two} == {git_commit()}
+    assert len({record["config_id"] for record in one + two}) == 1
     assert (tmp_path / "two" / "outputs" / "summary.csv").exists()
 
 

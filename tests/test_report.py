@@ -120,6 +120,16 @@ def test_report_command_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "holds no episodes.jsonl" in err and "\n" not in err
 
 
+def test_the_commits_come_from_the_records_when_they_carry_them(tmp_path: Path) -> None:
+    # A resumed run rewrites provenance.json with its commit ("abc"); its records keep the ones that wrote them.
+    records = [{**SETUP1[0], "git_commit": "1111"}, {**SETUP1[1], "git_commit": "2222"}, SETUP1[2]]
+    _folder(tmp_path / "sweep", "setup1_heap10_0", records, CONFIG)
+    report = build_report([tmp_path / "sweep"], tmp_path / "out").read_text()
+    assert "git commit(s): 1111, 2222, abc." in report
+    runs = pd.read_csv(tmp_path / "out" / "runs.csv")
+    assert runs["git commit"].tolist() == ["1111, 2222, abc"]
+
+
 def test_report_command_writes_the_report(tmp_path: Path) -> None:
     from mssearch.cli import main
 

@@ -25,6 +25,7 @@ from mssearch.config import Config
 from mssearch.eval.provenance import (
     comparable_config,
     differing_keys,
+    git_commit,
     provenance,
     read_provenance,
     write_provenance,
@@ -65,6 +66,7 @@ def _episodes(cfg: Any, seeds: list[int], folder: Path) -> Iterator[dict]:
     policy = make_policy(cfg)
     recorded = recorded_seeds(cfg)
     config_id = provenance_id(comparable_config(cfg))
+    commit = git_commit()  # on every record too: provenance.json holds the commit of the latest (resumed) run only
     try:
         for seed in seeds:
             result = run_episode(
@@ -78,6 +80,7 @@ def _episodes(cfg: Any, seeds: list[int], folder: Path) -> Iterator[dict]:
                 keep_steps=seed in recorded,
             )
             result.record["config_id"] = config_id
+            result.record["git_commit"] = commit
             if seed in recorded:
                 video, sheet = write_episode(result.steps, folder / "videos", seed)
                 result.record["video"] = str(video.relative_to(folder))

@@ -222,7 +222,7 @@ def runs_frame(runs: list[RunRecords], labels: list[str]) -> pd.DataFrame:
                 "setup/heap": ", ".join(f"{s}/{h}" for s, h in pairs),
                 "episodes": len(run.records),
                 "config_id": stamp.get("config_id", "-"),
-                "git commit": _commit(str(stamp.get("git_commit", "-"))),
+                "git commit": ", ".join(_run_commits(run)),
                 "checkpoints": ", ".join(
                     f"{key.split('.')[0]} {Path(value['path']).name} {value['sha256'][:12]}"
                     for key, value in checkpoints.items()
@@ -281,7 +281,7 @@ def _markdown(
     duplicates: int,
     runs: list[RunRecords],
 ) -> str:
-    commits = sorted({_commit(str((run.provenance or {}).get("git_commit", "unknown"))) for run in runs})
+    commits = sorted({commit for run in runs for commit in _run_commits(run)})
     lines = [
         "# Mechanical Search benchmark report",
         "",
@@ -337,6 +337,13 @@ def _markdown(
             "",
         ]
     return "\n".join(lines)
+
+
+def _run_commits(run: RunRecords) -> list[str]:
+    """The commits that wrote a folder's records: each record's own stamp, else (older records) the folder's
+    provenance, which a resumed run rewrites with its own commit."""
+    fallback = str((run.provenance or {}).get("git_commit", "unknown"))
+    return sorted({_commit(str(record.get("git_commit", fallback))) for record in run.records})
 
 
 def _commit(commit: str) -> str:

@@ -5,7 +5,8 @@ the *comparable configuration*: every setting that changes an episode (simulatio
 planners, the setup's policies, the action budget), flattened to dotted keys, with checkpoints replaced by
 their SHA-256. Its hash, ``config_id``, is stamped on every record, so that records of differing configurations
 are never mixed silently: the evaluator refuses to resume into a folder of another configuration, and
-``mssearch report`` keeps differing configurations apart and says which settings differ.
+``mssearch report`` keeps differing configurations apart and says which settings differ. The git commit is
+stamped on every record as well: a resumed run rewrites ``provenance.json`` with its own commit.
 
 Settings that do not change an episode are left out: how many episodes and workers, progress bars, videos,
 training and benchmark settings. ``setup`` and ``heap`` are part of the comparable config but are what a sweep
