@@ -353,7 +353,7 @@ def bench_asp(cfg: Any) -> list[Row]:
     from torchrl.data import LazyTensorStorage, OneHot, TensorDictReplayBuffer
     from torchrl.objectives import SoftUpdate
 
-    from mssearch.rl.asp_env import ActionSelectionEnv
+    from mssearch.rl.asp_env import SCALARS, ActionSelectionEnv
     from mssearch.rl.dqn import make_loss, make_modules
 
     rows: list[Row] = []
@@ -390,10 +390,10 @@ def bench_asp(cfg: Any) -> list[Row]:
         TensorDict(
             {
                 "image": torch.rand(size, 2, 40, 40),
-                "scalars": torch.rand(size, 5),
+                "scalars": torch.rand(size, SCALARS),
                 "action": actions,
                 ("next", "image"): torch.rand(size, 2, 40, 40),
-                ("next", "scalars"): torch.rand(size, 5),
+                ("next", "scalars"): torch.rand(size, SCALARS),
                 ("next", "reward"): torch.randn(size, 1),
                 ("next", "done"): torch.zeros(size, 1, dtype=torch.bool),
                 ("next", "terminated"): torch.zeros(size, 1, dtype=torch.bool),
@@ -419,7 +419,7 @@ def bench_asp(cfg: Any) -> list[Row]:
         )
     )
     network = modules["network"].eval()
-    image, scalars = torch.rand(1, 2, 40, 40), torch.rand(1, 5)
+    image, scalars = torch.rand(1, 2, 40, 40), torch.rand(1, SCALARS)
     torch.set_num_threads(1)
     with torch.no_grad():
         decision_ms = 1000 * _median_seconds(lambda: network(image, scalars).argmax(), 50)

@@ -73,7 +73,7 @@ class CriticHead(nn.Module):
 class QNetwork(nn.Module):
     """Paper Fig. 6: the push policy's encoder design on the (2, 40, 40) depth + OOI-mask image; its 98
     features concatenated with the scalars (x_rel, y_rel, q_grasp, q_push, is_target: see
-    mssearch/rl/asp_env.py); three action values."""
+    mssearch/rl/asp_env.py, whose ``SCALARS`` is the default ``scalars``); three action values."""
 
     def __init__(self, scalars: int = 5, actions: int = 3, hidden: int = 256) -> None:
         super().__init__()
