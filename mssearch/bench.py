@@ -1,7 +1,8 @@
 """``mssearch bench``: speed figures of the simulation, printed as a table and saved as JSON.
 
-Suite ``policies`` (issue 3): see :func:`bench_policies`. Suites ``push``, ``asp`` (issues 4, 5) and ``sweep``
-(issue 6): see their functions.
+Suite ``policies`` (issue 3): see :func:`bench_policies`. Suites ``push``, ``push_reward``, ``asp`` (issues 4,
+5) and ``sweep`` (issue 6): see their functions. ``push_reward`` is the one suite that measures quality, not
+speed: the push policies' mean reward per push on the fixed evaluation heaps.
 
 Suite ``sim`` (issue 2): heap build + settle seconds (10 and 20 objects), render ms at 640x480 and 320x240,
 physics step ms with 20 objects, and push / grasp wall seconds on 20-object heaps (one observation included),
@@ -24,6 +25,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from mssearch.config import ConfigError
 from mssearch.io import atomic_write_text, output_dir
 from mssearch.sim import primitives
 from mssearch.sim.factory import make_world, object_set_for
@@ -345,6 +347,37 @@ def bench_push(cfg: Any) -> list[Row]:
     return rows
 
 
+def bench_push_reward(cfg: Any) -> list[Row]:
+    """The ``push_reward`` suite (issue 4): mean free-space reward per push (paper Eq. 1, cm) of the learned push
+    policy (``push.checkpoint``, else the shipped one) beside its baselines on the first ``bench.push_heaps``
+    evaluation heaps of ``mssearch/Push-v0`` (mssearch/rl/push_eval.py:compare)."""
+    from mssearch.policies import shipped
+    from mssearch.policies.learned_push import LearnedPushPolicy
+    from mssearch.rl.push_env import PushEnv
+    from mssearch.rl.push_eval import compare
+
+    path = shipped.resolve(cfg.push.checkpoint, shipped.PUSH_FILE)
+    if path is None:
+        raise ConfigError("bench push_reward needs push.checkpoint=PATH (this installation ships no push policy)")
+    policy = LearnedPushPolicy(
+        path, cfg.push_env.height_scale, cfg.fsp.distance, cfg.sim.transit_height, cfg.push.samples
+    )
+    env = PushEnv(cfg)
+    try:
+        table = compare(env, policy, cfg.bench.push_heaps)
+    finally:
+        env.close()
+    return [
+        Row(
+            f"reward per push: {row.policy}",
+            row.reward_per_push,
+            "cm/push",
+            f"+- {row.stderr:.3f} (s.e.), {row.executed:.0%} of {row.pushes} executed, {row.heaps} heaps",
+        )
+        for row in table.itertuples()
+    ]
+
+
 def bench_asp(cfg: Any) -> list[Row]:
     """The ``asp`` suite (issue 5): action-selection env steps/s (random choices, heaps of 20, planning and
     execution included), DQN update ms at batch 128, and the learned ASP's decision ms."""
@@ -489,6 +522,7 @@ SUITES: dict[str, Callable[[Any], list[Row]]] = {
     "sim": bench_sim,
     "policies": bench_policies,
     "push": bench_push,
+    "push_reward": bench_push_reward,
     "asp": bench_asp,
     "sweep": bench_sweep,
 }

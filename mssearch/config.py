@@ -163,9 +163,12 @@ class FspConfig:
 
 @dataclass
 class PushPolicyConfig:
-    """The learned push policy plug-in: ``checkpoint`` is an exported push_policy.pt (mssearch train push)."""
+    """The learned push policy plug-in: ``checkpoint`` is an exported push_policy.pt (mssearch train push);
+    ``samples`` uniform action draws, ranked by its critic, are the fallback when its deterministic push would meet
+    a bin wall (0: no fallback)."""
 
     checkpoint: str | None = None
+    samples: int = 16
 
 
 @dataclass
@@ -268,6 +271,8 @@ class BenchConfig:
     # Suite ``sweep``: episodes per setup x heap job, and the Hydra launcher (basic, joblib, submitit_local).
     sweep_episodes: int = 10
     sweep_launcher: str = "joblib"
+    # Suite ``push_reward``: how many evaluation heaps of mssearch/Push-v0 (5 pushes each, 5 policies).
+    push_heaps: int = 50
 
 
 @dataclass
@@ -305,7 +310,7 @@ def register_configs() -> None:
     store.store(name="base_config", node=Config)
 
 
-BENCH_SUITES = ("sim", "policies", "push", "asp", "sweep")
+BENCH_SUITES = ("sim", "policies", "push", "push_reward", "asp", "sweep")
 SWEEP_LAUNCHERS = ("basic", "joblib", "submitit_local")
 
 

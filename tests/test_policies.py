@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 from mssearch.perception.masks import Perception
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.fsp import FreeSpacePushPolicy
+from mssearch.policies.geometry import hand_clear_of_bin
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.hierarchy import HeuristicAsp, HierarchicalPolicy, rank_objects
 from mssearch.sim import primitives
@@ -121,3 +123,31 @@ def test_an_infeasible_choice_becomes_skip() -> None:
     policy = HierarchicalPolicy(grasp_policy=_Fixed(None), push_policy=_Fixed(None), asp=_Fixed(None))
     decision = policy.decide(None, 3)
     assert decision.action == "skip" and decision.q_grasp == -1.0 and decision.q_push == -1.0
+
+
+def _bin_scene() -> SceneObservation:
+    """The default bin's geometry (inner box x 0.3-0.7, y -0.25-0.25 m, walls' top at 0.14 m), nothing else."""
+    return dataclasses.replace(
+        _synthetic_scene({}, target=None),
+        floor_height=0.02,
+        wall_height=0.14,
+        bin_low=np.array([0.3, -0.25]),
+        bin_high=np.array([0.7, 0.25]),
+    )
+
+
+def test_fingers_below_the_walls_top_must_stay_in_the_bin() -> None:
+    scene = _bin_scene()
+    outwards = ((0.5, 0.20), (0.5, 0.30))  # a 10 cm push through the +y wall
+    # The hand's body (3.5 cm above the tool) clears the walls, the fingertips (1.1 cm below it) do not.
+    assert not hand_clear_of_bin(scene, outwards, 0.0, 0.12)
+    assert hand_clear_of_bin(scene, outwards, 0.0, 0.16)  # fingertips above the walls' top
+    assert hand_clear_of_bin(scene, ((0.5, 0.20), (0.5, 0.10)), 0.0, 0.12)  # inwards
+
+
+def test_a_low_hand_must_fit_between_the_walls() -> None:
+    scene = _bin_scene()
+    path = ((0.50, 0.0), (0.60, 0.0))
+    assert not hand_clear_of_bin(scene, path, 0.0, 0.05)  # closing axis along x: 0.60 + 0.104 > 0.7
+    assert hand_clear_of_bin(scene, path, math.pi / 2, 0.05)  # across the push: the hand's 2 cm thickness fits
+    assert not hand_clear_of_bin(scene, ((0.5, 0.0), (0.695, 0.0)), math.pi / 2, 0.05)  # ... but not here

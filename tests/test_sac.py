@@ -125,3 +125,70 @@ def test_resume_continues_counters_and_optimizer(smoke_run: Path, tmp_path: Path
     steps_before = [state["step"] for state in before["optimizer"]["state"].values()]
     steps_after = [state["step"] for state in after["optimizer"]["state"].values()]
     assert min(steps_after) > max(steps_before)
+
+
+def _fix_action(policy, action) -> None:
+    """Make the actor's deterministic action ``action`` for every observation (zero weights, bias = atanh)."""
+    last = policy.actor.net[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias[:6] = torch.atanh(torch.as_tensor(action, dtype=torch.float32).clamp(-0.999, 0.999))
+
+
+def test_plug_in_falls_back_to_a_feasible_push_when_its_own_meets_a_wall(smoke_run: Path, world, cfg) -> None:
+    import math
+
+    import numpy as np
+
+    from mssearch.perception.crops import mask_centre
+    from mssearch.perception.scene import observe
+    from mssearch.policies.geometry import hand_clear_of_bin
+    from mssearch.policies.learned_push import LearnedPushPolicy
+    from mssearch.rl.push_env import push_from_action
+    from mssearch.sim.objects import builtin_kinds
+
+    kind = next(kind for kind in builtin_kinds() if kind.name == "tomato_soup_can")
+    world.arrange([(kind, [0.64, 0.19, 0.08], [0.0, 0.0, 0.0, 1.0])])  # near the bin's +x/+y corner
+    scene = observe(world, world.render(), 1)
+    centre = mask_centre(scene.masks[world.target])
+    policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32, samples=16)
+    blocked = None
+    for angle in np.linspace(-math.pi, math.pi, 8, endpoint=False):  # crop-edge starts, pushing outwards
+        action = np.array([math.cos(angle), math.sin(angle), math.sin(angle), math.cos(angle), 0.0, 1.0])
+        start, direction, yaw = push_from_action(scene, centre, action, 0.32)
+        end = start[:2] + 0.1 * np.array([math.cos(direction), math.sin(direction)])
+        if not hand_clear_of_bin(scene, (start[:2], end), yaw, float(start[2])):
+            blocked = action
+            break
+    assert blocked is not None, "no push from the corner meets a wall"
+    _fix_action(policy, blocked)
+    plan = policy.plan(scene, world.target)
+    assert plan is not None and 0.0 < plan.quality < 1.0
+    assert hand_clear_of_bin(
+        scene,
+        (plan.start[:2], np.add(plan.start[:2], [0.1 * math.cos(plan.direction), 0.1 * math.sin(plan.direction)])),
+        plan.yaw,
+        plan.start[2],
+    )
+    assert policy.plan(scene, world.target) == plan  # the same observation, the same push
+    policy.samples = 0
+    assert policy.plan(scene, world.target) is None  # without the fallback: infeasible
+
+
+def test_push_comparison_puts_every_policy_on_the_same_heaps(smoke_run: Path) -> None:
+    from mssearch.policies.learned_push import LearnedPushPolicy
+    from mssearch.rl.push_env import PushEnv
+    from mssearch.rl.push_eval import compare
+
+    env = PushEnv(push_env={"heap": 4})
+    try:
+        table = compare(env, LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32, samples=16), 1)
+    finally:
+        env.close()
+    rows = table.set_index("policy")
+    assert len(rows) == 5 and (rows["heaps"] == 1).all() and rows["executed"].between(0, 1).all()
+    # Walls refuse pushes; the wall check lets the plug-in and the filtered random pushes through more often.
+    assert rows.loc["learned plug-in", "executed"] >= rows.loc["learned, deterministic", "executed"]
+    assert rows.loc["random, first of 17 clear of the walls", "executed"] >= rows.loc["random", "executed"]
+    penalty = env.cfg.push_env.infeasible_penalty
+    assert (rows["reward_per_push"] >= penalty).all()

@@ -120,7 +120,9 @@ def _learned_push(cfg: Any) -> PushPolicy:
             f"setup={cfg.setup.id} uses the learned push policy: give push.checkpoint=PATH "
             "(a push_policy.pt written by 'mssearch train push'; this installation ships none)"
         )
-    return LearnedPushPolicy(path, cfg.push_env.height_scale, cfg.fsp.distance, cfg.sim.transit_height)
+    return LearnedPushPolicy(
+        path, cfg.push_env.height_scale, cfg.fsp.distance, cfg.sim.transit_height, cfg.push.samples
+    )
 
 
 PUSH_POLICIES: dict[str, Callable[[Any], PushPolicy]] = {

@@ -3,8 +3,18 @@
 Loads an exported ``push_policy.pt`` (inference weights of ``mssearch train push``) and runs it in plain torch:
 the OOI's 40x40 height crop -> encoder -> the actor's deterministic action tanh(loc) -> a push. Quality: the
 critic's value of that action squashed by a logistic, ``q = 1 / (1 + exp(-Q))``; Q is in the reward's units
-(centimetres of free space, paper Eq. 1), so 0.5 means no expected gain, as for the FSP. The push is infeasible
-(None, quality -1) when the hand would meet a bin wall on its path.
+(centimetres of free space, paper Eq. 1), so 0.5 means no expected gain, as for the FSP.
+
+Feasibility: a push whose hand or fingers would meet a bin wall (``hand_clear_of_bin``, the check the FSP uses)
+is not proposed. When the deterministic push is such a push, the plug-in falls back to ``samples`` uniform draws
+from the action space and proposes the feasible one the critic values most; with none feasible (or
+``samples=0``) the push is infeasible (None, quality -1). The draws come from a generator seeded afresh on every
+call, so the same observation gives the same push. Why: the trained actor has not learned where the walls
+are (more than half of its deterministic pushes in the push env are refused at a wall, each costing the
+infeasible penalty), while the check is geometry on the observation and costs ~0.05 ms per candidate. Why
+uniform draws, not the actor's own TanhNormal: its draws cluster around the deterministic action (scale
+0.3-0.6 before the tanh, means near +-1), and on 10 evaluation heaps that fallback still had 64% of its
+pushes refused.
 """
 
 from __future__ import annotations
@@ -35,7 +45,9 @@ def load_push_policy(path: str | Path) -> dict:
 class LearnedPushPolicy:
     """See the module docstring."""
 
-    def __init__(self, path: str | Path, height_scale: float, distance: float, transit_height: float) -> None:
+    def __init__(
+        self, path: str | Path, height_scale: float, distance: float, transit_height: float, samples: int = 16
+    ) -> None:
         payload = load_push_policy(path)
         self.encoder, self.actor, self.critic = Encoder(1), ActorHead(), CriticHead()
         try:
@@ -49,37 +61,50 @@ class LearnedPushPolicy:
         for module in (self.encoder, self.actor, self.critic):
             module.eval()
         self.height_scale, self.distance, self.transit_height = height_scale, distance, transit_height
+        if samples < 0:
+            raise ConfigError(f"push.samples={samples} is negative; valid: 0 (no fallback) or more")
+        self.samples = int(samples)
         self.meta = payload.get("meta", {})
 
     @torch.no_grad()
     def act(self, observation: np.ndarray) -> tuple[np.ndarray, float]:
         """Deterministic action and its Q value for one (1, 40, 40) observation."""
+        actions, values = self.candidates(observation, 0)
+        return actions[0], float(values[0])
+
+    @torch.no_grad()
+    def candidates(self, observation: np.ndarray, samples: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The deterministic action tanh(loc) first, then ``samples`` (default ``self.samples``) uniform draws
+        from [-1, 1]^6 by a freshly seeded generator, and their Q values: arrays (1 + samples, 6), (1 + samples,)."""
+        samples = self.samples if samples is None else samples
         feature = self.encoder(torch.from_numpy(observation)[None])
         loc, _ = self.actor(feature)
-        action = torch.tanh(loc)
-        return action[0].numpy(), float(self.critic(feature, action))
+        draws = torch.rand((samples, loc.shape[-1]), generator=torch.Generator().manual_seed(0)) * 2 - 1
+        actions = torch.cat([torch.tanh(loc), draws])
+        values = self.critic(feature.expand(len(actions), -1), actions)[:, 0]
+        return actions.numpy(), values.numpy()
 
     def plan(self, scene: SceneObservation, ooi: int) -> PlannedPush | None:
         mask = scene.masks.get(ooi)
         if mask is None or not mask.any():
             return None
         centre = mask_centre(mask)
-        action, value = self.act(height_crop(scene, centre, self.height_scale))
-        start, direction, yaw = push_from_action(scene, centre, action, self.transit_height)
-        end = start[:2] + self.distance * np.array([math.cos(direction), math.sin(direction)])
-        if not hand_clear_of_bin(scene, (start[:2], end), yaw, float(start[2])):
-            return None
-        start_uv = _project(scene, start)
-        end_uv = _project(scene, np.array([*end, start[2]]))
-        return PlannedPush(
-            start=(float(start[0]), float(start[1]), float(start[2])),
-            direction=direction,
-            yaw=yaw,
-            distance=self.distance,
-            quality=1.0 / (1.0 + math.exp(-value)),
-            start_uv=start_uv,
-            end_uv=end_uv,
-        )
+        actions, values = self.candidates(height_crop(scene, centre, self.height_scale))
+        # The deterministic push, then the samples best first (a stable sort keeps ties in draw order).
+        for index in [0, *(1 + np.argsort(-values[1:], kind="stable"))]:
+            start, direction, yaw = push_from_action(scene, centre, actions[index], self.transit_height)
+            end = start[:2] + self.distance * np.array([math.cos(direction), math.sin(direction)])
+            if hand_clear_of_bin(scene, (start[:2], end), yaw, float(start[2])):
+                return PlannedPush(
+                    start=(float(start[0]), float(start[1]), float(start[2])),
+                    direction=direction,
+                    yaw=yaw,
+                    distance=self.distance,
+                    quality=1.0 / (1.0 + math.exp(-float(values[index]))),
+                    start_uv=_project(scene, start),
+                    end_uv=_project(scene, np.array([*end, start[2]])),
+                )
+        return None
 
 
 def _project(scene: SceneObservation, point: np.ndarray) -> tuple[float, float]:

@@ -1,42 +1,55 @@
 """Mean free-space reward per push (paper Eq. 1) of push policies on fixed evaluation heaps.
 
 Every policy meets the same heaps and the same OOIs: episode i resets with ``seed=i`` and the scene seed
-``EVAL_SEED_OFFSET + i`` (disjoint from training heaps). Compared: the learned policy (deterministic), random
-pushes (uniform actions, seeded) and the FSP (an FSP that finds no push scores like an infeasible push).
+``EVAL_SEED_OFFSET + i`` (disjoint from training heaps). Compared: the learned policy (deterministic, as
+trained), random pushes (uniform actions, seeded) and the FSP (an FSP that finds no push scores like an
+infeasible push). :func:`compare` adds the learned plug-in as the hierarchy runs it (the deterministic push or,
+when that meets a wall, the critic's best feasible sample; mssearch/policies/learned_push.py) and, as its fair
+baseline, random pushes drawn until one passes the same wall check (as many tries as the plug-in has candidates).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from mssearch.eval.evaluator import EVAL_SEED_OFFSET
 from mssearch.policies.fsp import FreeSpacePushPolicy
-from mssearch.rl.push_env import PushEnv
+from mssearch.policies.geometry import hand_clear_of_bin
+from mssearch.policies.learned_push import LearnedPushPolicy
+from mssearch.rl.push_env import PushEnv, push_from_action
 
 
 def mean_reward_per_push(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], episodes: int) -> float:
     """Run ``episodes`` fixed episodes; ``choose(env, observation)`` returns an action vector or a plan."""
-    total, pushes = 0.0, 0
+    return float(np.mean(push_rewards(env, choose, episodes)["reward"]))
+
+
+def push_rewards(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], episodes: int) -> dict[str, list]:
+    """Every push's reward and whether it was executed, over ``episodes`` fixed episodes (see the module)."""
+    rewards: list[float] = []
+    executed: list[bool] = []
     for episode in range(episodes):
         observation, _ = env.reset(seed=episode, options={"scene_seed": EVAL_SEED_OFFSET + episode})
         done = False
         while not done:
             choice = choose(env, observation)
             if isinstance(choice, np.ndarray):
-                observation, reward, terminated, truncated, _ = env.step(choice)
+                observation, reward, terminated, truncated, info = env.step(choice)
             elif choice is None:
-                observation, reward, terminated, truncated, _ = env.step_push(None)
+                observation, reward, terminated, truncated, info = env.step_push(None)
             else:
-                observation, reward, terminated, truncated, _ = env.step_push(
+                observation, reward, terminated, truncated, info = env.step_push(
                     np.asarray(choice.start), choice.direction, choice.yaw
                 )
-            total += reward
-            pushes += 1
+            rewards.append(float(reward))
+            executed.append(bool(info["executed"]))
             done = terminated or truncated
-    return total / max(1, pushes)
+    return {"reward": rewards, "executed": executed}
 
 
 def baselines(env: PushEnv, episodes: int) -> dict[str, float]:
@@ -49,3 +62,45 @@ def baselines(env: PushEnv, episodes: int) -> dict[str, float]:
         ),
         "fsp_reward_per_push": mean_reward_per_push(env, lambda e, o: fsp.plan(e._scene, e.ooi), episodes),
     }
+
+
+def random_feasible(env: PushEnv, rng: np.random.Generator, tries: int) -> np.ndarray:
+    """A uniform random action, redrawn up to ``tries`` times until its push passes the bin-wall check."""
+    for _ in range(tries):
+        action = rng.uniform(-1, 1, 6).astype(np.float32)
+        start, direction, yaw = push_from_action(env._scene, env._centre, action, env.cfg.sim.transit_height)
+        end = start[:2] + env.cfg.fsp.distance * np.array([math.cos(direction), math.sin(direction)])
+        if hand_clear_of_bin(env._scene, (start[:2], end), yaw, float(start[2])):
+            break
+    return action
+
+
+def compare(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> pd.DataFrame:
+    """One row per push policy on the same ``episodes`` evaluation heaps: pushes, executed share, mean reward
+    per push (cm of free space, Eq. 1; an infeasible push costs ``push_env.infeasible_penalty``) and the
+    standard error of that mean."""
+    tries = 1 + policy.samples
+    choosers: dict[str, Callable[[PushEnv, np.ndarray], Any]] = {
+        "learned plug-in": lambda e, o: policy.plan(e._scene, e.ooi),
+        "learned, deterministic": lambda e, o: policy.act(o)[0],
+        f"random, first of {tries} clear of the walls": (lambda rng: lambda e, o: random_feasible(e, rng, tries))(
+            np.random.default_rng(0)
+        ),
+        "random": (lambda rng: lambda e, o: rng.uniform(-1, 1, 6).astype(np.float32))(np.random.default_rng(0)),
+        "FSP": (lambda fsp: lambda e, o: fsp.plan(e._scene, e.ooi))(FreeSpacePushPolicy(env.cfg.fsp)),
+    }
+    rows = []
+    for name, choose in choosers.items():
+        result = push_rewards(env, choose, episodes)
+        reward = np.asarray(result["reward"])
+        rows.append(
+            {
+                "policy": name,
+                "heaps": episodes,
+                "pushes": len(reward),
+                "executed": float(np.mean(result["executed"])),
+                "reward_per_push": float(reward.mean()),
+                "stderr": float(reward.std(ddof=1) / math.sqrt(len(reward))) if len(reward) > 1 else math.nan,
+            }
+        )
+    return pd.DataFrame(rows)
