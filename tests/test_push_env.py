@@ -96,3 +96,17 @@ def test_reward_sign_clearing_vs_packing(env: PushEnv, away: bool, positive: boo
     after = env._free_space(env._observe())
     reward = push_reward(before, after, world.target)
     assert (reward > 0) == positive and abs(reward) > 0.05
+
+
+def test_push_pixels_are_where_the_world_push_starts_and_ends(env: PushEnv) -> None:
+    from mssearch.rl.push_env import push_from_action, push_pixels
+
+    env.reset(seed=3)
+    scene = env._scene
+    for action in np.random.default_rng(0).uniform(-1, 1, (5, 6)):
+        start, direction, _ = push_from_action(scene, env._centre, action, env.cfg.sim.transit_height)
+        start_uv, end_uv = push_pixels(scene, env._centre, action, float(start[2]), 0.1)
+        depth = scene.camera_height - float(start[2])
+        end = start[:2] + 0.1 * np.array([math.cos(direction), math.sin(direction)])
+        assert np.allclose(scene.world_point(*start_uv, depth)[:2], start[:2], atol=1e-6)
+        assert np.allclose(scene.world_point(*end_uv, depth)[:2], end, atol=1e-3)

@@ -66,7 +66,9 @@ def test_smoke_run_writes_checkpoint_metrics_and_an_exported_policy(smoke_run: P
         "reward_per_push",
         "loss_qvalue",
         "eval_policy_reward_per_push",
+        "eval_plugin_reward_per_push",
         "eval_random_reward_per_push",
+        "eval_random_feasible_reward_per_push",
         "eval_fsp_reward_per_push",
     ):
         assert (scalars / f"{name}.csv").stat().st_size > 0

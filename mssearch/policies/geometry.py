@@ -11,12 +11,13 @@ from mssearch.perception.scene import SceneObservation
 
 # The closed hand spans this far (m) to each side along the fingers' closing axis and (with a margin) this far
 # across it; its body starts this far above the tool point, and the fingertips end this far below it
-# (shared/notes/pybullet.md). The closed fingers fit in a square of FINGER_HALF_SIZE around the tool point.
+# (shared/notes/pybullet.md). The closed fingers (two 2 cm wide pads) fit in a square of FINGER_HALF_SIZE around
+# the tool point.
 HAND_HALF_SPAN = 0.104
 HAND_HALF_THICKNESS = 0.01
 HAND_ABOVE_TOOL = 0.035
 TIP_BELOW_TOOL = 0.011
-FINGER_HALF_SIZE = 0.02
+FINGER_HALF_SIZE = 0.012
 
 
 def hand_clear_of_bin(
@@ -27,10 +28,14 @@ def hand_clear_of_bin(
     fingertips are below the walls' top, the hand's body (a 2 x HAND_HALF_SPAN by 2 x HAND_HALF_THICKNESS
     rectangle) wherever it is. The bin is a box, so checking a straight path's ends checks all of it.
 
-    The fingers matter on their own: a push that starts on a tall object has the hand above the walls but
-    fingertips below their top (an audit of 320 random pushes against the primitive's kinematic check: the hand-only
-    test passed 30 pushes that the arm then refused, 22 of them for the fingers)."""
-    if tool_height - TIP_BELOW_TOOL >= scene.wall_height + clearance:
+    The fingers matter on their own: a push that starts on a tall object, or behind an object at the wall, has
+    the hand above the walls but the fingertips below their top. Audit of 320 random pushes of mssearch/Push-v0
+    against the push primitive's kinematic check on the real arm: the hand-only test agreed on 273 and passed 30
+    pushes that the arm refused (22 of them for the fingers); this test agrees on 308, passes 7 the arm refuses and
+    rejects 5 it accepts."""
+    # Fingertips at the walls' top pass over them (1 mm: the height map's error there; a planner that rests the
+    # fingers on the wall's measured top, as the FSP does, lands within it).
+    if tool_height - TIP_BELOW_TOOL >= scene.wall_height - 0.001:
         return True
     axis = np.array([math.cos(yaw), math.sin(yaw)])
     across = np.array([-axis[1], axis[0]])

@@ -8,8 +8,8 @@ critic's value of that action squashed by a logistic, ``q = 1 / (1 + exp(-Q))``;
 Feasibility: a push whose hand or fingers would meet a bin wall (``hand_clear_of_bin``, the check the FSP uses)
 is not proposed. When the deterministic push is such a push, the plug-in falls back to ``samples`` uniform draws
 from the action space and proposes the feasible one the critic values most; with none feasible (or
-``samples=0``) the push is infeasible (None, quality -1). The draws come from a generator seeded afresh on every
-call, so the same observation gives the same push. Why: the trained actor has not learned where the walls
+``samples=0``) the push is infeasible (None, quality -1). The draws are fixed (seed 0, drawn once, relative to the
+OOI's crop), so the same observation gives the same push. Why: the trained actor has not learned where the walls
 are (more than half of its deterministic pushes in the push env are refused at a wall, each costing the
 infeasible penalty), while the check is geometry on the observation and costs ~0.05 ms per candidate. Why
 uniform draws, not the actor's own TanhNormal: its draws cluster around the deterministic action (scale
@@ -32,7 +32,7 @@ from mssearch.policies.fsp import PlannedPush
 from mssearch.policies.geometry import hand_clear_of_bin
 from mssearch.rl.files import load_file
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
-from mssearch.rl.push_env import height_crop, push_from_action
+from mssearch.rl.push_env import height_crop, push_from_action, push_pixels
 
 POLICY_KIND = "mssearch-push-policy"
 
@@ -64,6 +64,8 @@ class LearnedPushPolicy:
         if samples < 0:
             raise ConfigError(f"push.samples={samples} is negative; valid: 0 (no fallback) or more")
         self.samples = int(samples)
+        # A generator seeded afresh would draw these same actions on every call: draw them once.
+        self.draws = torch.rand((self.samples, 6), generator=torch.Generator().manual_seed(0)) * 2 - 1
         self.meta = payload.get("meta", {})
 
     @torch.no_grad()
@@ -74,13 +76,13 @@ class LearnedPushPolicy:
 
     @torch.no_grad()
     def candidates(self, observation: np.ndarray, samples: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """The deterministic action tanh(loc) first, then ``samples`` (default ``self.samples``) uniform draws
-        from [-1, 1]^6 by a freshly seeded generator, and their Q values: arrays (1 + samples, 6), (1 + samples,)."""
+        """The deterministic action tanh(loc) first, then the first ``samples`` (at most ``self.samples``, the
+        default) of the fixed uniform draws from [-1, 1]^6, and their Q values: arrays (1 + samples, 6) and
+        (1 + samples,)."""
         samples = self.samples if samples is None else samples
         feature = self.encoder(torch.from_numpy(observation)[None])
         loc, _ = self.actor(feature)
-        draws = torch.rand((samples, loc.shape[-1]), generator=torch.Generator().manual_seed(0)) * 2 - 1
-        actions = torch.cat([torch.tanh(loc), draws])
+        actions = torch.cat([torch.tanh(loc), self.draws[:samples]])
         values = self.critic(feature.expand(len(actions), -1), actions)[:, 0]
         return actions.numpy(), values.numpy()
 
@@ -95,24 +97,14 @@ class LearnedPushPolicy:
             start, direction, yaw = push_from_action(scene, centre, actions[index], self.transit_height)
             end = start[:2] + self.distance * np.array([math.cos(direction), math.sin(direction)])
             if hand_clear_of_bin(scene, (start[:2], end), yaw, float(start[2])):
+                start_uv, end_uv = push_pixels(scene, centre, actions[index], float(start[2]), self.distance)
                 return PlannedPush(
                     start=(float(start[0]), float(start[1]), float(start[2])),
                     direction=direction,
                     yaw=yaw,
                     distance=self.distance,
                     quality=1.0 / (1.0 + math.exp(-float(values[index]))),
-                    start_uv=_project(scene, start),
-                    end_uv=_project(scene, np.array([*end, start[2]])),
+                    start_uv=start_uv,
+                    end_uv=end_uv,
                 )
         return None
-
-
-def _project(scene: SceneObservation, point: np.ndarray) -> tuple[float, float]:
-    """Pixel (u, v) of a world point, by inverting the scene's deprojection on the z = point height plane."""
-    depth = scene.camera_height - float(point[2])
-    origin = scene.world_point(0.0, 0.0, depth)
-    du = scene.world_point(1.0, 0.0, depth) - origin
-    dv = scene.world_point(0.0, 1.0, depth) - origin
-    matrix = np.array([du[:2], dv[:2]]).T
-    u, v = np.linalg.solve(matrix, np.asarray(point[:2]) - origin[:2])
-    return float(u), float(v)

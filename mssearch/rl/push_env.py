@@ -160,12 +160,27 @@ def push_from_action(
     tool = min(max(scene.floor_height + 0.025, surface + TIP_BELOW_TOOL + 0.003), transit_height - 0.05)
     depth = scene.camera_height - tool
     start = scene.world_point(u, v, depth)
+    direction = _world_angle(scene, start, u, v, depth, push_angle)
+    yaw = _world_angle(scene, start, u, v, depth, yaw_angle)
     start[2] = tool
-    return start, _world_angle(scene, u, v, depth, push_angle), _world_angle(scene, u, v, depth, yaw_angle)
+    return start, direction, yaw
 
 
-def _world_angle(scene: SceneObservation, u: float, v: float, depth: float, image_angle: float) -> float:
-    """World angle (rad) of the image-plane direction ``image_angle`` at pixel (u, v)."""
-    here = scene.world_point(u, v, depth)
+def push_pixels(
+    scene: SceneObservation, centre: tuple[float, float], action: np.ndarray, tool_height: float, distance: float
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Image pixels (u, v) where ``action``'s push starts and ends (for drawing): at the tool's depth a pinhole
+    camera maps image lengths to world lengths linearly, so the end is ``distance`` / (m per pixel) along the
+    push's image angle; no deprojection round trip."""
+    x_rel, y_rel, push_angle, _ = decode_action(action)
+    u, v = crop_pixel((x_rel, y_rel), centre, crop_size_for(scene.depth.shape[1]))
+    travel = distance / scene.metres_per_pixel(scene.camera_height - tool_height)
+    return (float(u), float(v)), (float(u + travel * math.cos(push_angle)), float(v + travel * math.sin(push_angle)))
+
+
+def _world_angle(
+    scene: SceneObservation, here: np.ndarray, u: float, v: float, depth: float, image_angle: float
+) -> float:
+    """World angle (rad) of the image-plane direction ``image_angle`` at pixel (u, v), world point ``here``."""
     there = scene.world_point(u + 10.0 * math.cos(image_angle), v + 10.0 * math.sin(image_angle), depth)
     return math.atan2(there[1] - here[1], there[0] - here[0])

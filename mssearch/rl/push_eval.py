@@ -52,16 +52,26 @@ def push_rewards(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], epi
     return {"reward": rewards, "executed": executed}
 
 
-def baselines(env: PushEnv, episodes: int) -> dict[str, float]:
-    """Random pushes and the FSP on the evaluation heaps."""
+def baselines(env: PushEnv, episodes: int, tries: int = 17) -> dict[str, float]:
+    """Random pushes, random pushes filtered by the wall check (the first of ``tries`` that clears it; the
+    learned plug-in's own candidate count) and the FSP on the evaluation heaps."""
     rng = np.random.default_rng(0)
+    filtered = np.random.default_rng(0)
     fsp = FreeSpacePushPolicy(env.cfg.fsp)
     return {
         "random_reward_per_push": mean_reward_per_push(
             env, lambda e, o: rng.uniform(-1, 1, 6).astype(np.float32), episodes
         ),
+        "random_feasible_reward_per_push": mean_reward_per_push(
+            env, lambda e, o: random_feasible(e, filtered, tries), episodes
+        ),
         "fsp_reward_per_push": mean_reward_per_push(env, lambda e, o: fsp.plan(e._scene, e.ooi), episodes),
     }
+
+
+def plugin_reward_per_push(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> float:
+    """Mean reward per push of the learned plug-in as the hierarchy runs it (its wall fallback included)."""
+    return mean_reward_per_push(env, lambda e, o: policy.plan(e._scene, e.ooi), episodes)
 
 
 def random_feasible(env: PushEnv, rng: np.random.Generator, tries: int) -> np.ndarray:
@@ -81,7 +91,7 @@ def compare(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> pd.DataFr
     standard error of that mean."""
     tries = 1 + policy.samples
     choosers: dict[str, Callable[[PushEnv, np.ndarray], Any]] = {
-        "learned plug-in": lambda e, o: policy.plan(e._scene, e.ooi),
+        "learned plug-in": lambda e, o: policy.plan(e._scene, e.ooi),  # as plugin_reward_per_push
         "learned, deterministic": lambda e, o: policy.act(o)[0],
         f"random, first of {tries} clear of the walls": (lambda rng: lambda e, o: random_feasible(e, rng, tries))(
             np.random.default_rng(0)

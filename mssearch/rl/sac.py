@@ -128,8 +128,9 @@ def train_push(cfg: Any) -> Path:
     from torchrl.data import Bounded
     from torchrl.objectives import SoftUpdate
 
+    from mssearch.policies.learned_push import LearnedPushPolicy
     from mssearch.rl.push_env import PushEnv
-    from mssearch.rl.push_eval import baselines
+    from mssearch.rl.push_eval import baselines, plugin_reward_per_push
 
     run = start_run(cfg)
     folder, train, device, config, threads = run.folder, run.train, run.device, run.config, run.threads
@@ -185,9 +186,20 @@ def train_push(cfg: Any) -> Path:
                 export_policy(modules, loss, folder / EXPORT, _export_meta(state, config))
                 next_checkpoint += train.checkpoint_every
             if state["frames"] >= next_eval:
-                scores = {"policy_reward_per_push": evaluate_push(eval_env, modules, train.eval_episodes)}
-                if not reference:
-                    reference.update(baselines(eval_env, train.eval_episodes))
+                export_policy(modules, loss, folder / EXPORT, _export_meta(state, config))
+                plugin = LearnedPushPolicy(
+                    folder / EXPORT,
+                    cfg.push_env.height_scale,
+                    cfg.fsp.distance,
+                    cfg.sim.transit_height,
+                    cfg.push.samples,
+                )
+                scores = {
+                    "policy_reward_per_push": evaluate_push(eval_env, modules, train.eval_episodes),
+                    "plugin_reward_per_push": plugin_reward_per_push(eval_env, plugin, train.eval_episodes),
+                }
+                if "random_feasible_reward_per_push" not in reference:  # a run resumed from before it existed
+                    reference.update(baselines(eval_env, train.eval_episodes, 1 + cfg.push.samples))
                 for name, value in {**scores, **reference}.items():
                     logger.log_scalar(f"eval_{name}", value, step=state["frames"])
                 plot_learning_curve(folder)
