@@ -349,10 +349,11 @@ def bench_push(cfg: Any) -> list[Row]:
 
 def bench_push_reward(cfg: Any) -> list[Row]:
     """The ``push_reward`` suite (issue 4): mean free-space reward per push (paper Eq. 1, cm) of the learned push
-    policy (``push.checkpoint``, else the shipped one) beside its baselines on the first ``bench.push_heaps``
+    policy (``push.checkpoint``, else the shipped one; its wall fallback on with ``push.samples`` draws, 16 when
+    that is 0) beside its baselines on the first ``bench.push_heaps``
     evaluation heaps of ``mssearch/Push-v0`` (mssearch/rl/push_eval.py:compare)."""
     from mssearch.policies import shipped
-    from mssearch.policies.learned_push import LearnedPushPolicy
+    from mssearch.policies.learned_push import FALLBACK_SAMPLES, LearnedPushPolicy
     from mssearch.rl.push_env import PushEnv
     from mssearch.rl.push_eval import compare
 
@@ -360,7 +361,7 @@ def bench_push_reward(cfg: Any) -> list[Row]:
     if path is None:
         raise ConfigError("bench push_reward needs push.checkpoint=PATH (this installation ships no push policy)")
     policy = LearnedPushPolicy(
-        path, cfg.push_env.height_scale, cfg.fsp.distance, cfg.sim.transit_height, cfg.push.samples
+        path, cfg.push_env.height_scale, cfg.fsp.distance, cfg.sim.transit_height, cfg.push.samples or FALLBACK_SAMPLES
     )
     env = PushEnv(cfg)
     try:

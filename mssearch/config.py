@@ -164,11 +164,13 @@ class FspConfig:
 @dataclass
 class PushPolicyConfig:
     """The learned push policy plug-in: ``checkpoint`` is an exported push_policy.pt (mssearch train push);
-    ``samples`` uniform action draws, ranked by its critic, are the fallback when its deterministic push would meet
-    a bin wall (0: no fallback)."""
+    ``samples`` > 0 turns on its wall fallback: that many uniform action draws, ranked by its critic, when its
+    deterministic push would meet a bin wall. Off by default: it lifts the reward per push in the push env, but in
+    the hierarchy it turns skips into pushes that gain nothing (setups 2 and 4, 4 x 100 episodes: 65 successes within
+    17 actions with 16 draws vs 71 without, and longer episodes; docs/results.md)."""
 
     checkpoint: str | None = None
-    samples: int = 16
+    samples: int = 0
 
 
 @dataclass

@@ -154,3 +154,13 @@ def test_the_comparable_config_ignores_what_does_not_change_an_episode(cfg) -> N
     assert comparable_config(other) == comparable_config(cfg)
     changed = OmegaConf.merge(cfg, {"eval": {"max_actions": 17}})
     assert config_id(comparable_config(changed)) != config_id(comparable_config(cfg))
+
+
+def test_the_push_fallback_is_part_of_a_learned_push_setups_configuration(cfg) -> None:
+    from omegaconf import OmegaConf
+
+    learned = OmegaConf.merge(cfg, {"setup": {"id": 2, "push": "learned"}})
+    off, on = (OmegaConf.merge(learned, {"push": {"samples": n}}) for n in (0, 16))
+    assert config_id(comparable_config(off)) != config_id(comparable_config(on))
+    fsp_off, fsp_on = (OmegaConf.merge(cfg, {"push": {"samples": n}}) for n in (0, 16))  # setup 1 uses the FSP
+    assert comparable_config(fsp_off) == comparable_config(fsp_on)

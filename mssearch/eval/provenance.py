@@ -67,6 +67,8 @@ def comparable_config(cfg: Any) -> dict[str, Any]:
     if flat["setup.asp"] == "heuristic":
         flat["asp.grasp_threshold"] = float(cfg.asp.grasp_threshold)
         flat["asp.push_threshold"] = float(cfg.asp.push_threshold)
+    if flat["setup.push"] == "learned":
+        flat["push.samples"] = int(cfg.push.samples)  # the plug-in's wall fallback changes its pushes
     for key, path in checkpoints(cfg).items():
         flat[f"{key}.sha256"] = shipped.sha256(path)
     return dict(sorted(flat.items()))

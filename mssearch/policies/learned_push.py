@@ -6,7 +6,8 @@ critic's value of that action squashed by a logistic, ``q = 1 / (1 + exp(-Q))``;
 (centimetres of free space, paper Eq. 1), so 0.5 means no expected gain, as for the FSP.
 
 Feasibility: a push whose hand or fingers would meet a bin wall (``hand_clear_of_bin``, the check the FSP uses)
-is not proposed. When the deterministic push is such a push, the plug-in falls back to ``samples`` uniform draws
+is not proposed. When the deterministic push is such a push and ``samples`` > 0 (``push.samples``; 0 by default,
+see PushPolicyConfig for why), the plug-in falls back to ``samples`` uniform draws
 from the action space and proposes the feasible one the critic values most; with none feasible (or
 ``samples=0``) the push is infeasible (None, quality -1). The draws are fixed (seed 0, drawn once, relative to the
 OOI's crop), so the same observation gives the same push. Why: the trained actor has not learned where the walls
@@ -35,6 +36,7 @@ from mssearch.rl.networks import ActorHead, CriticHead, Encoder
 from mssearch.rl.push_env import height_crop, push_from_action, push_pixels
 
 POLICY_KIND = "mssearch-push-policy"
+FALLBACK_SAMPLES = 16  # the fallback's draws where it is measured (bench push_reward, training) and push.samples=0
 
 
 def load_push_policy(path: str | Path) -> dict:
@@ -46,7 +48,7 @@ class LearnedPushPolicy:
     """See the module docstring."""
 
     def __init__(
-        self, path: str | Path, height_scale: float, distance: float, transit_height: float, samples: int = 16
+        self, path: str | Path, height_scale: float, distance: float, transit_height: float, samples: int = 0
     ) -> None:
         payload = load_push_policy(path)
         self.encoder, self.actor, self.critic = Encoder(1), ActorHead(), CriticHead()

@@ -3,8 +3,9 @@
 Every policy meets the same heaps and the same OOIs: episode i resets with ``seed=i`` and the scene seed
 ``EVAL_SEED_OFFSET + i`` (disjoint from training heaps). Compared: the learned policy (deterministic, as
 trained), random pushes (uniform actions, seeded) and the FSP (an FSP that finds no push scores like an
-infeasible push). :func:`compare` adds the learned plug-in as the hierarchy runs it (the deterministic push or,
-when that meets a wall, the critic's best feasible sample; mssearch/policies/learned_push.py) and, as its fair
+infeasible push). :func:`compare` and :func:`plugin_reward_per_push` add the learned plug-in with its wall
+fallback (the deterministic push or, when that meets a wall, the critic's best feasible draw;
+mssearch/policies/learned_push.py) and, as its fair
 baseline, random pushes drawn until one passes the same wall check (as many tries as the plug-in has candidates).
 """
 
@@ -70,7 +71,7 @@ def baselines(env: PushEnv, episodes: int, tries: int = 17) -> dict[str, float]:
 
 
 def plugin_reward_per_push(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> float:
-    """Mean reward per push of the learned plug-in as the hierarchy runs it (its wall fallback included)."""
+    """Mean reward per push of the learned plug-in's ``plan`` (with ``policy.samples`` fallback draws)."""
     return mean_reward_per_push(env, lambda e, o: policy.plan(e._scene, e.ooi), episodes)
 
 
@@ -91,7 +92,7 @@ def compare(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> pd.DataFr
     standard error of that mean."""
     tries = 1 + policy.samples
     choosers: dict[str, Callable[[PushEnv, np.ndarray], Any]] = {
-        "learned plug-in": lambda e, o: policy.plan(e._scene, e.ooi),  # as plugin_reward_per_push
+        f"learned + wall fallback ({policy.samples} draws)": lambda e, o: policy.plan(e._scene, e.ooi),
         "learned, deterministic": lambda e, o: policy.act(o)[0],
         f"random, first of {tries} clear of the walls": (lambda rng: lambda e, o: random_feasible(e, rng, tries))(
             np.random.default_rng(0)

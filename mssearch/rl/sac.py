@@ -128,7 +128,7 @@ def train_push(cfg: Any) -> Path:
     from torchrl.data import Bounded
     from torchrl.objectives import SoftUpdate
 
-    from mssearch.policies.learned_push import LearnedPushPolicy
+    from mssearch.policies.learned_push import FALLBACK_SAMPLES, LearnedPushPolicy
     from mssearch.rl.push_env import PushEnv
     from mssearch.rl.push_eval import baselines, plugin_reward_per_push
 
@@ -192,14 +192,16 @@ def train_push(cfg: Any) -> Path:
                     cfg.push_env.height_scale,
                     cfg.fsp.distance,
                     cfg.sim.transit_height,
-                    cfg.push.samples,
+                    cfg.push.samples or FALLBACK_SAMPLES,
                 )
                 scores = {
                     "policy_reward_per_push": evaluate_push(eval_env, modules, train.eval_episodes),
                     "plugin_reward_per_push": plugin_reward_per_push(eval_env, plugin, train.eval_episodes),
                 }
                 if "random_feasible_reward_per_push" not in reference:  # a run resumed from before it existed
-                    reference.update(baselines(eval_env, train.eval_episodes, 1 + cfg.push.samples))
+                    reference.update(
+                        baselines(eval_env, train.eval_episodes, 1 + (cfg.push.samples or FALLBACK_SAMPLES))
+                    )
                 for name, value in {**scores, **reference}.items():
                     logger.log_scalar(f"eval_{name}", value, step=state["frames"])
                 plot_learning_curve(folder)
