@@ -30,10 +30,9 @@ from mssearch.config import ConfigError
 from mssearch.perception.crops import mask_centre
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.fsp import PlannedPush
-from mssearch.policies.geometry import hand_clear_of_bin
 from mssearch.rl.files import load_file
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
-from mssearch.rl.push_env import height_crop, push_from_action, push_pixels
+from mssearch.rl.push_env import clear_push_from_action, height_crop, push_pixels
 
 POLICY_KIND = "mssearch-push-policy"
 FALLBACK_SAMPLES = 16  # the fallback's draws where it is measured (bench push_reward, training) and push.samples=0
@@ -96,9 +95,9 @@ class LearnedPushPolicy:
         actions, values = self.candidates(height_crop(scene, centre, self.height_scale))
         # The deterministic push, then the samples best first (a stable sort keeps ties in draw order).
         for index in [0, *(1 + np.argsort(-values[1:], kind="stable"))]:
-            start, direction, yaw = push_from_action(scene, centre, actions[index], self.transit_height)
-            end = start[:2] + self.distance * np.array([math.cos(direction), math.sin(direction)])
-            if hand_clear_of_bin(scene, (start[:2], end), yaw, float(start[2])):
+            push = clear_push_from_action(scene, centre, actions[index], self.transit_height, self.distance)
+            if push is not None:
+                start, direction, yaw = push
                 start_uv, end_uv = push_pixels(scene, centre, actions[index], float(start[2]), self.distance)
                 return PlannedPush(
                     start=(float(start[0]), float(start[1]), float(start[2])),

@@ -25,7 +25,7 @@ from gymnasium import spaces
 from mssearch.perception.crops import OBSERVATION_SIZE, crop, crop_pixel, crop_size_for, mask_centre
 from mssearch.perception.free_space import free_space, push_reward
 from mssearch.perception.scene import SceneObservation, observe
-from mssearch.policies.geometry import TIP_BELOW_TOOL
+from mssearch.policies.geometry import TIP_BELOW_TOOL, hand_clear_of_bin
 from mssearch.rl.files import env_config
 from mssearch.sim import primitives
 from mssearch.sim.factory import make_world
@@ -164,6 +164,16 @@ def push_from_action(
     yaw = _world_angle(scene, start, u, v, depth, yaw_angle)
     start[2] = tool
     return start, direction, yaw
+
+
+def clear_push_from_action(
+    scene: SceneObservation, centre: tuple[float, float], action: np.ndarray, transit_height: float, distance: float
+) -> tuple[np.ndarray, float, float] | None:
+    """:func:`push_from_action`, or None when its ``distance`` m push would take the hand or the fingers through
+    a bin wall (``hand_clear_of_bin``)."""
+    start, direction, yaw = push_from_action(scene, centre, action, transit_height)
+    end = start[:2] + distance * np.array([math.cos(direction), math.sin(direction)])
+    return (start, direction, yaw) if hand_clear_of_bin(scene, (start[:2], end), yaw, float(start[2])) else None
 
 
 def push_pixels(

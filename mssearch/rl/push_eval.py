@@ -20,9 +20,8 @@ import pandas as pd
 
 from mssearch.eval.evaluator import EVAL_SEED_OFFSET
 from mssearch.policies.fsp import FreeSpacePushPolicy
-from mssearch.policies.geometry import hand_clear_of_bin
 from mssearch.policies.learned_push import LearnedPushPolicy
-from mssearch.rl.push_env import PushEnv, push_from_action
+from mssearch.rl.push_env import PushEnv, clear_push_from_action
 
 
 def mean_reward_per_push(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], episodes: int) -> float:
@@ -53,20 +52,26 @@ def push_rewards(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], epi
     return {"reward": rewards, "executed": executed}
 
 
-def baselines(env: PushEnv, episodes: int, tries: int = 17) -> dict[str, float]:
+Chooser = Callable[[PushEnv, np.ndarray], Any]
+
+
+def baseline_choosers(env: PushEnv, tries: int) -> dict[str, Chooser]:
     """Random pushes, random pushes filtered by the wall check (the first of ``tries`` that clears it; the
-    learned plug-in's own candidate count) and the FSP on the evaluation heaps."""
-    rng = np.random.default_rng(0)
-    filtered = np.random.default_rng(0)
+    learned plug-in's own candidate count) and the FSP, each with its own seeded generator."""
+    rng, filtered = np.random.default_rng(0), np.random.default_rng(0)
     fsp = FreeSpacePushPolicy(env.cfg.fsp)
     return {
-        "random_reward_per_push": mean_reward_per_push(
-            env, lambda e, o: rng.uniform(-1, 1, 6).astype(np.float32), episodes
-        ),
-        "random_feasible_reward_per_push": mean_reward_per_push(
-            env, lambda e, o: random_feasible(e, filtered, tries), episodes
-        ),
-        "fsp_reward_per_push": mean_reward_per_push(env, lambda e, o: fsp.plan(e._scene, e.ooi), episodes),
+        "random": lambda e, o: rng.uniform(-1, 1, 6).astype(np.float32),
+        "random_feasible": lambda e, o: random_feasible(e, filtered, tries),
+        "fsp": lambda e, o: fsp.plan(e._scene, e.ooi),
+    }
+
+
+def baselines(env: PushEnv, episodes: int, tries: int = 17) -> dict[str, float]:
+    """Mean reward per push of :func:`baseline_choosers` on the evaluation heaps, as ``<name>_reward_per_push``."""
+    return {
+        f"{name}_reward_per_push": mean_reward_per_push(env, choose, episodes)
+        for name, choose in baseline_choosers(env, tries).items()
     }
 
 
@@ -75,13 +80,16 @@ def plugin_reward_per_push(env: PushEnv, policy: LearnedPushPolicy, episodes: in
     return mean_reward_per_push(env, lambda e, o: policy.plan(e._scene, e.ooi), episodes)
 
 
+def policy_reward_per_push(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> float:
+    """Mean reward per push of the learned policy's deterministic action, as trained (no wall check)."""
+    return mean_reward_per_push(env, lambda e, o: policy.act(o)[0], episodes)
+
+
 def random_feasible(env: PushEnv, rng: np.random.Generator, tries: int) -> np.ndarray:
     """A uniform random action, redrawn up to ``tries`` times until its push passes the bin-wall check."""
     for _ in range(tries):
         action = rng.uniform(-1, 1, 6).astype(np.float32)
-        start, direction, yaw = push_from_action(env._scene, env._centre, action, env.cfg.sim.transit_height)
-        end = start[:2] + env.cfg.fsp.distance * np.array([math.cos(direction), math.sin(direction)])
-        if hand_clear_of_bin(env._scene, (start[:2], end), yaw, float(start[2])):
+        if clear_push_from_action(env._scene, env._centre, action, env.cfg.sim.transit_height, env.cfg.fsp.distance):
             break
     return action
 
@@ -91,15 +99,13 @@ def compare(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> pd.DataFr
     per push (cm of free space, Eq. 1; an infeasible push costs ``push_env.infeasible_penalty``) and the
     standard error of that mean."""
     tries = 1 + policy.samples
-    choosers: dict[str, Callable[[PushEnv, np.ndarray], Any]] = {
+    choosers: dict[str, Chooser] = {
         f"learned + wall fallback ({policy.samples} draws)": lambda e, o: policy.plan(e._scene, e.ooi),
         "learned, deterministic": lambda e, o: policy.act(o)[0],
-        f"random, first of {tries} clear of the walls": (lambda rng: lambda e, o: random_feasible(e, rng, tries))(
-            np.random.default_rng(0)
-        ),
-        "random": (lambda rng: lambda e, o: rng.uniform(-1, 1, 6).astype(np.float32))(np.random.default_rng(0)),
-        "FSP": (lambda fsp: lambda e, o: fsp.plan(e._scene, e.ooi))(FreeSpacePushPolicy(env.cfg.fsp)),
     }
+    labels = {"random": "random", "random_feasible": f"random, first of {tries} clear of the walls", "fsp": "FSP"}
+    for name, choose in baseline_choosers(env, tries).items():
+        choosers[labels[name]] = choose
     rows = []
     for name, choose in choosers.items():
         result = push_rewards(env, choose, episodes)

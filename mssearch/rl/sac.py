@@ -130,7 +130,7 @@ def train_push(cfg: Any) -> Path:
 
     from mssearch.policies.learned_push import FALLBACK_SAMPLES, LearnedPushPolicy
     from mssearch.rl.push_env import PushEnv
-    from mssearch.rl.push_eval import baselines, plugin_reward_per_push
+    from mssearch.rl.push_eval import baselines, plugin_reward_per_push, policy_reward_per_push
 
     run = start_run(cfg)
     folder, train, device, config, threads = run.folder, run.train, run.device, run.config, run.threads
@@ -187,21 +187,16 @@ def train_push(cfg: Any) -> Path:
                 next_checkpoint += train.checkpoint_every
             if state["frames"] >= next_eval:
                 export_policy(modules, loss, folder / EXPORT, _export_meta(state, config))
+                samples = cfg.push.samples or FALLBACK_SAMPLES
                 plugin = LearnedPushPolicy(
-                    folder / EXPORT,
-                    cfg.push_env.height_scale,
-                    cfg.fsp.distance,
-                    cfg.sim.transit_height,
-                    cfg.push.samples or FALLBACK_SAMPLES,
+                    folder / EXPORT, cfg.push_env.height_scale, cfg.fsp.distance, cfg.sim.transit_height, samples
                 )
                 scores = {
-                    "policy_reward_per_push": evaluate_push(eval_env, modules, train.eval_episodes),
+                    "policy_reward_per_push": policy_reward_per_push(eval_env, plugin, train.eval_episodes),
                     "plugin_reward_per_push": plugin_reward_per_push(eval_env, plugin, train.eval_episodes),
                 }
                 if "random_feasible_reward_per_push" not in reference:  # a run resumed from before it existed
-                    reference.update(
-                        baselines(eval_env, train.eval_episodes, 1 + (cfg.push.samples or FALLBACK_SAMPLES))
-                    )
+                    reference.update(baselines(eval_env, train.eval_episodes, 1 + samples))
                 for name, value in {**scores, **reference}.items():
                     logger.log_scalar(f"eval_{name}", value, step=state["frames"])
                 plot_learning_curve(folder)
@@ -248,20 +243,3 @@ def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, state: d
         },
         folder / CHECKPOINT,
     )
-
-
-def evaluate_push(env: Any, modules: dict, episodes: int) -> float:
-    """Mean reward per push of the deterministic policy on the fixed evaluation heaps."""
-    from mssearch.rl.push_eval import mean_reward_per_push
-
-    def act(_: Any, observation: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            feature = modules["encoder"].module(torch.from_numpy(observation)[None].to(_device(modules)))
-            loc, _scale = modules["actor"].module[0].module(feature)
-        return torch.tanh(loc)[0].cpu().numpy()
-
-    return mean_reward_per_push(env, act, episodes)
-
-
-def _device(modules: dict) -> torch.device:
-    return next(modules["encoder"].parameters()).device
