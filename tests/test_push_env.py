@@ -110,3 +110,29 @@ def test_push_pixels_are_where_the_world_push_starts_and_ends(env: PushEnv) -> N
         end = start[:2] + 0.1 * np.array([math.cos(direction), math.sin(direction)])
         assert np.allclose(scene.world_point(*start_uv, depth)[:2], start[:2], atol=1e-6)
         assert np.allclose(scene.world_point(*end_uv, depth)[:2], end, atol=1e-3)
+
+
+def test_observation_shows_what_lies_outside_the_bin_floor_as_walls(env: PushEnv) -> None:
+    """Near a wall the crop reaches past the bin's floor: there the observation is 1 (a wall the full height of
+    the scale), where the plain height crop shows the table as empty floor; on the floor both agree."""
+    import cv2
+
+    from mssearch.perception.crops import OBSERVATION_SIZE, crop, crop_size_for
+    from mssearch.rl.push_env import height_crop, push_observation
+
+    env.world.arrange([(KINDS["tomato_soup_can"], [0.64, 0.19, 0.08], _yaw(0.0))])  # the bin's +x/+y corner
+    env.ooi = env.world.target
+    env._update(env._observe())
+    scene, scale = env._scene, env.cfg.push_env.height_scale
+    observed, plain = push_observation(scene, env._centre, scale)[0], height_crop(scene, env._centre, scale)[0]
+    size = crop_size_for(scene.depth.shape[1])
+    floor_share = cv2.resize(
+        crop(scene.bin_bottom.astype(np.float32), env._centre, size, 0.0),
+        (OBSERVATION_SIZE, OBSERVATION_SIZE),
+        interpolation=cv2.INTER_AREA,
+    )
+    outside, inside = floor_share == 0.0, floor_share == 1.0
+    assert outside.sum() > 100 and inside.sum() > 100  # the corner puts a good part of the crop off the floor
+    assert np.all(observed[outside] == 1.0) and plain[outside].min() < 0.5
+    assert np.array_equal(observed[inside], plain[inside])
+    assert np.array_equal(env._observation()[0], observed)

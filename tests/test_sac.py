@@ -177,6 +177,37 @@ def test_plug_in_falls_back_to_a_feasible_push_when_its_own_meets_a_wall(smoke_r
     assert policy.plan(scene, world.target) is None  # without the fallback: infeasible
 
 
+def test_plug_in_observes_what_its_policy_was_trained_on(smoke_run: Path, tmp_path: Path, world) -> None:
+    """An export names its observation; one from before the walls joined it (no name) gets the plain height
+    crop, an unknown name is a one-line error."""
+    import numpy as np
+
+    from mssearch.perception.crops import mask_centre
+    from mssearch.perception.scene import observe
+    from mssearch.policies.learned_push import LearnedPushPolicy
+    from mssearch.rl.push_env import OBSERVATION, height_crop, push_observation
+
+    from mssearch.sim.objects import builtin_kinds
+
+    payload = torch.load(smoke_run / "push_policy.pt", weights_only=False)
+    assert payload["observation"] == OBSERVATION
+    kind = next(kind for kind in builtin_kinds() if kind.name == "tomato_soup_can")
+    world.arrange([(kind, [0.64, 0.19, 0.08], [0.0, 0.0, 0.0, 1.0])])  # near a corner: the two crops differ
+    scene = observe(world, world.render(), 1)
+    centre = mask_centre(scene.masks[world.target])
+    current = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32)
+    assert np.array_equal(current.observation(scene, centre), push_observation(scene, centre, 0.3))
+    del payload["observation"]
+    torch.save(payload, tmp_path / "old.pt")
+    old = LearnedPushPolicy(tmp_path / "old.pt", 0.3, 0.1, 0.32)
+    assert np.array_equal(old.observation(scene, centre), height_crop(scene, centre, 0.3))
+    assert not np.array_equal(height_crop(scene, centre, 0.3), push_observation(scene, centre, 0.3))
+    payload["observation"] = "rgb"
+    torch.save(payload, tmp_path / "odd.pt")
+    with pytest.raises(ConfigError, match="observes 'rgb'"):
+        LearnedPushPolicy(tmp_path / "odd.pt", 0.3, 0.1, 0.32)
+
+
 def test_push_comparison_puts_every_policy_on_the_same_heaps(smoke_run: Path) -> None:
     from mssearch.policies.learned_push import LearnedPushPolicy
     from mssearch.rl.push_env import PushEnv

@@ -1,7 +1,7 @@
 """The learned push policy as a plug-in of the hierarchy (setups 2 and 4, paper §IV).
 
 Loads an exported ``push_policy.pt`` (inference weights of ``mssearch train push``) and runs it in plain torch:
-the OOI's 40x40 height crop -> encoder -> the actor's deterministic action tanh(loc) -> a push. Quality: the
+the OOI's 40x40 crop (the observation the export names, ``push_env.OBSERVATIONS``) -> encoder -> the actor's deterministic action tanh(loc) -> a push. Quality: the
 critic's value of that action squashed by a logistic, ``q = 1 / (1 + exp(-Q))``; Q is in the reward's units
 (centimetres of free space, paper Eq. 1), so 0.5 means no expected gain, as for the FSP.
 
@@ -32,7 +32,7 @@ from mssearch.perception.scene import SceneObservation
 from mssearch.policies.fsp import PlannedPush
 from mssearch.rl.files import load_file
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
-from mssearch.rl.push_env import clear_push_from_action, height_crop, push_pixels
+from mssearch.rl.push_env import OBSERVATIONS, clear_push_from_action, push_pixels
 
 POLICY_KIND = "mssearch-push-policy"
 FALLBACK_SAMPLES = 16  # the fallback's draws where it is measured (bench push_reward, training) and push.samples=0
@@ -61,6 +61,12 @@ class LearnedPushPolicy:
             ) from None
         for module in (self.encoder, self.actor, self.critic):
             module.eval()
+        observation = payload.get("observation", "heights")
+        if observation not in OBSERVATIONS:
+            raise ConfigError(
+                f"push.checkpoint={path} observes {observation!r}; this version knows {sorted(OBSERVATIONS)}"
+            )
+        self.observe = OBSERVATIONS[observation]
         self.height_scale, self.distance, self.transit_height = height_scale, distance, transit_height
         if samples < 0:
             raise ConfigError(f"push.samples={samples} is negative; valid: 0 (no fallback) or more")
@@ -68,6 +74,10 @@ class LearnedPushPolicy:
         # A generator seeded afresh would draw these same actions on every call: draw them once.
         self.draws = torch.rand((self.samples, 6), generator=torch.Generator().manual_seed(0)) * 2 - 1
         self.meta = payload.get("meta", {})
+
+    def observation(self, scene: SceneObservation, centre: tuple[float, float]) -> np.ndarray:
+        """The (1, 40, 40) crop around ``centre`` that this policy was trained to observe."""
+        return self.observe(scene, centre, self.height_scale)
 
     @torch.no_grad()
     def act(self, observation: np.ndarray) -> tuple[np.ndarray, float]:
@@ -92,7 +102,7 @@ class LearnedPushPolicy:
         if mask is None or not mask.any():
             return None
         centre = mask_centre(mask)
-        actions, values = self.candidates(height_crop(scene, centre, self.height_scale))
+        actions, values = self.candidates(self.observation(scene, centre))
         # The deterministic push, then the samples best first (a stable sort keeps ties in draw order).
         for index in [0, *(1 + np.argsort(-values[1:], kind="stable"))]:
             push = clear_push_from_action(scene, centre, actions[index], self.transit_height, self.distance)

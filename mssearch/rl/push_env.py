@@ -1,8 +1,9 @@
 """The push sub-POMDP of paper §IV-A as a Gymnasium environment, ``mssearch/Push-v0``.
 
 Each episode builds a heap of ``push_env.heap`` objects from a seed, picks one visible object of interest (OOI)
-and allows ``push_env.pushes`` pushes. Observation: the 40x40 crop of the height map (heights above the bin floor
-in metres / ``height_scale``, clipped to [0, 1]) centred on the OOI, shape (1, 40, 40), float32. Action
+and allows ``push_env.pushes`` pushes. Observation (:func:`push_observation`): the 40x40 crop of the height map
+(heights above the bin floor in metres / ``height_scale``, clipped to [0, 1]) centred on the OOI, with everything
+outside the bin's floor (walls, table, beyond the image) at 1, shape (1, 40, 40), float32. Action
 (x_rel, y_rel, sin a, cos a, sin phi, cos phi) in [-1, 1]^6: the push start relative to the crop, the push
 direction a and the gripper yaw phi (the fingers' closing axis), both as image-plane angles (u right, v down),
 converted to world angles through the camera; the start is deprojected at the height found there (the closed
@@ -31,6 +32,8 @@ from mssearch.sim import primitives
 from mssearch.sim.factory import make_world
 
 TRAIN_SEED_LIMIT = 1_000_000
+# What Push-v0 observes; exported with a trained policy, so the plug-in feeds it what it was trained on.
+OBSERVATION = "heights+walls"
 
 
 def decode_action(action: np.ndarray) -> tuple[float, float, float, float]:
@@ -48,6 +51,29 @@ def height_crop(scene: SceneObservation, centre: tuple[float, float], scale: flo
     window = np.clip((window - scene.floor_height) / scale, 0.0, 1.0).astype(np.float32)
     small = cv2.resize(window, (OBSERVATION_SIZE, OBSERVATION_SIZE), interpolation=cv2.INTER_AREA)
     return small[None].astype(np.float32)
+
+
+def push_observation(scene: SceneObservation, centre: tuple[float, float], scale: float) -> np.ndarray:
+    """The push env's (1, 40, 40) observation: :func:`height_crop` with every pixel outside the bin's floor (the
+    walls' slopes, the table, beyond the image) at 1, the top of the scale.
+
+    Why: the walls decide whether a push can be executed (60% of uniform pushes meet one), but in the plain height
+    crop a wall is a rim one cell wide with the table beyond it at 0, the value of empty floor; here the walls are
+    obstacles the full height of the scale. (Policies trained before this observe ``height_crop``; the exported
+    weights say which: ``OBSERVATIONS``.)
+    """
+    import cv2
+
+    size = crop_size_for(scene.depth.shape[1])
+    window = crop(scene.heights, centre, size, scene.floor_height)
+    window = np.clip((window - scene.floor_height) / scale, 0.0, 1.0).astype(np.float32)
+    window[~crop(scene.bin_bottom, centre, size, False)] = 1.0
+    small = cv2.resize(window, (OBSERVATION_SIZE, OBSERVATION_SIZE), interpolation=cv2.INTER_AREA)
+    return small[None].astype(np.float32)
+
+
+# Observation functions by the name a trained policy's export gives (exports without one observe "heights").
+OBSERVATIONS = {"heights": height_crop, OBSERVATION: push_observation}
 
 
 class PushEnv(gymnasium.Env):
@@ -138,7 +164,7 @@ class PushEnv(gymnasium.Env):
 
     def _observation(self) -> np.ndarray:
         assert self._scene is not None
-        return height_crop(self._scene, self._centre, self.cfg.push_env.height_scale)
+        return push_observation(self._scene, self._centre, self.cfg.push_env.height_scale)
 
     def _free_space(self, scene: SceneObservation) -> dict[int, float]:
         """FS (cm) of every visible object in the bin."""

@@ -82,7 +82,13 @@ def plugin_reward_per_push(env: PushEnv, policy: LearnedPushPolicy, episodes: in
 
 def policy_reward_per_push(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> float:
     """Mean reward per push of the learned policy's deterministic action, as trained (no wall check)."""
-    return mean_reward_per_push(env, lambda e, o: policy.act(o)[0], episodes)
+    return mean_reward_per_push(env, lambda e, o: deterministic(policy, e), episodes)
+
+
+def deterministic(policy: LearnedPushPolicy, env: PushEnv) -> np.ndarray:
+    """The policy's deterministic action for the env's OOI, on the observation the policy was trained on (an
+    export from before ``push_env.OBSERVATION`` observes the plain height crop, not the env's)."""
+    return policy.act(policy.observation(env._scene, env._centre))[0]
 
 
 def random_feasible(env: PushEnv, rng: np.random.Generator, tries: int) -> np.ndarray:
@@ -101,7 +107,7 @@ def compare(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> pd.DataFr
     tries = 1 + policy.samples
     choosers: dict[str, Chooser] = {
         f"learned + wall fallback ({policy.samples} draws)": lambda e, o: policy.plan(e._scene, e.ooi),
-        "learned, deterministic": lambda e, o: policy.act(o)[0],
+        "learned, deterministic": lambda e, o: deterministic(policy, e),
     }
     labels = {"random": "random", "random_feasible": f"random, first of {tries} clear of the walls", "fsp": "FSP"}
     for name, choose in baseline_choosers(env, tries).items():

@@ -105,7 +105,10 @@ def load_checkpoint(path: str | Path) -> dict:
 
 
 def export_policy(modules: dict[str, Any], loss: Any, path: Path, meta: dict) -> None:
-    """Inference weights only: encoder, actor head and the first critic head, plus metadata."""
+    """Inference weights only: encoder, actor head and the first critic head, the observation they were trained
+    on (``push_env.OBSERVATION``), plus metadata."""
+    from mssearch.rl.push_env import OBSERVATION
+
     # The loss holds the critics' parameters stacked (one row per critic), keyed like "module.net.0.weight".
     critic_state = {
         "net." + key.split("net.", 1)[1]: value.detach().clone()
@@ -114,6 +117,7 @@ def export_policy(modules: dict[str, Any], loss: Any, path: Path, meta: dict) ->
     save_atomic(
         {
             "kind": "mssearch-push-policy",
+            "observation": OBSERVATION,
             "encoder": modules["encoder"].module.state_dict(),
             "actor": modules["actor"].module[0].module.state_dict(),
             "critic": critic_state,
