@@ -186,7 +186,6 @@ def test_plug_in_observes_what_its_policy_was_trained_on(smoke_run: Path, tmp_pa
     from mssearch.perception.scene import observe
     from mssearch.policies.learned_push import LearnedPushPolicy
     from mssearch.rl.push_env import OBSERVATION, height_crop, push_observation
-
     from mssearch.sim.objects import builtin_kinds
 
     payload = torch.load(smoke_run / "push_policy.pt", weights_only=False)

@@ -1,9 +1,10 @@
 """The learned push policy as a plug-in of the hierarchy (setups 2 and 4, paper §IV).
 
 Loads an exported ``push_policy.pt`` (inference weights of ``mssearch train push``) and runs it in plain torch:
-the OOI's 40x40 crop (the observation the export names, ``push_env.OBSERVATIONS``) -> encoder -> the actor's deterministic action tanh(loc) -> a push. Quality: the
-critic's value of that action squashed by a logistic, ``q = 1 / (1 + exp(-Q))``; Q is in the reward's units
-(centimetres of free space, paper Eq. 1), so 0.5 means no expected gain, as for the FSP.
+the OOI's 40x40 crop (the observation the export names, ``push_env.OBSERVATIONS``) -> encoder -> the actor's
+deterministic action tanh(loc) -> a push. Quality: the critic's value of that action squashed by a logistic,
+``q = 1 / (1 + exp(-Q))``; Q is in the reward's units (centimetres of free space, paper Eq. 1), so 0.5 means no
+expected gain, as for the FSP.
 
 Feasibility: a push whose hand or fingers would meet a bin wall (``hand_clear_of_bin``, the check the FSP uses)
 is not proposed. When the deterministic push is such a push and ``samples`` > 0 (``push.samples``; 0 by default,
