@@ -307,7 +307,7 @@ def bench_push(cfg: Any) -> list[Row]:
     )
     updater = SoftUpdate(loss, tau=0.005)
     update_ms = 1000 * _median_seconds(
-        lambda: update(buffer, modules, loss, optimizer, updater, torch.device("cpu")), 20
+        lambda: update(buffer, modules, loss, optimizer, updater, torch.device("cpu"), 0.005), 20
     )
     rows.append(Row("SAC update, batch 256", update_ms, "ms", f"{torch.get_num_threads()} torch threads"))
     with tempfile.TemporaryDirectory() as folder:

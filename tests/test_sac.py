@@ -44,14 +44,59 @@ def test_encoder_gets_gradients_from_the_critic_loss_only_path() -> None:
         },
         batch_size=[8],
     )
-    losses = loss(encode_batch(modules["encoder"], batch))
+    losses = loss(encode_batch(modules, batch))
     encoder = modules["encoder"].module
     losses["loss_actor"].backward(retain_graph=True)
     assert all(p.grad is None or not p.grad.any() for p in encoder.parameters())
     losses["loss_qvalue"].backward()
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in encoder.parameters())
+    assert all(p.grad is None for p in modules["target_encoder"].parameters())
     # The collector's policy holds the very same encoder module.
     assert modules["policy"].module[0] is modules["encoder"]
+
+
+def test_td_targets_use_a_target_encoder_that_follows_the_encoder_by_tau() -> None:
+    """The next-state features come from the target encoder, which after an update has moved by ``tau`` of the
+    way to the updated encoder (and not at all without the update)."""
+    from tensordict import TensorDict
+    from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
+    from torchrl.objectives import SoftUpdate
+
+    from mssearch.rl.sac import encode_batch, make_loss, make_modules, update
+
+    cfg = compose_config(["command=train_push"])
+    modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
+    loss = make_loss(modules, cfg)
+    target, online = modules["target_encoder"], modules["encoder"].module
+    assert target is not online
+    for p in target.parameters():  # make the two differ, so that the features tell which one was used
+        p.data.add_(0.1)
+    batch = TensorDict(
+        {"observation": torch.rand(4, 1, 40, 40), ("next", "observation"): torch.rand(4, 1, 40, 40)}, batch_size=[4]
+    )
+    encoded = encode_batch(modules, batch)
+    assert torch.equal(encoded.get(("next", "feature")), target(batch.get(("next", "observation"))))
+    assert not torch.equal(encoded.get(("next", "feature")), online(batch.get(("next", "observation"))).detach())
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(16), batch_size=8)
+    buffer.extend(
+        TensorDict(
+            {
+                "observation": torch.rand(16, 1, 40, 40),
+                "action": torch.rand(16, 6) * 2 - 1,
+                ("next", "observation"): torch.rand(16, 1, 40, 40),
+                ("next", "reward"): torch.randn(16, 1),
+                ("next", "done"): torch.zeros(16, 1, dtype=torch.bool),
+                ("next", "terminated"): torch.zeros(16, 1, dtype=torch.bool),
+            },
+            batch_size=[16],
+        )
+    )
+    before = [p.detach().clone() for p in target.parameters()]
+    optimizer = torch.optim.Adam(list(online.parameters()) + list(loss.parameters()), lr=1e-3)
+    update(buffer, modules, loss, optimizer, SoftUpdate(loss, tau=0.25), torch.device("cpu"), 0.25)
+    for old, new, source in zip(before, target.parameters(), online.parameters()):
+        assert torch.allclose(new, 0.75 * old + 0.25 * source, atol=1e-6)
+    assert any(not torch.equal(old, new) for old, new in zip(before, target.parameters()))
 
 
 def test_smoke_run_writes_checkpoint_metrics_and_an_exported_policy(smoke_run: Path) -> None:

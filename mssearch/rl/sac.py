@@ -9,10 +9,17 @@ actor and the critics. Here the encoder is *outside* the loss: each update encod
 and ``("next", "feature")``), the critics and the actor read the feature, and :class:`FeatureSACLoss` detaches
 it in the actor loss, so the one encoder is trained by the critic loss (as in SAC-AE / DrQ) and is the very
 module the collector's policy uses. This is also the fast path (one encoder pass per batch, not one per head).
+
+The TD target's features, ``("next", "feature")``, come from a *target encoder*, a copy of the encoder soft-updated
+with the critics' target heads (``train.tau``), so that the target critics see the features of the encoder they
+lag behind, as in SAC-AE. With the online encoder there instead, the lagging target heads met features that had
+moved on, and the critics diverged: on a run of 3,000 steps their Q values reached 1-24 cm where returns are about
+-1 to 1, with no difference between pushes into a wall and free ones (docs/push_training/README.md).
 """
 
 from __future__ import annotations
 
+import copy
 import time
 from pathlib import Path
 from typing import Any
@@ -61,7 +68,8 @@ def make_env(config: dict, seed: int | None = None) -> Any:
 
 
 def make_modules(action_spec: Any) -> dict[str, Any]:
-    """Encoder, actor (reads ``feature``), critic (reads ``feature`` and ``action``), collection policy."""
+    """Encoder, its target copy, actor (reads ``feature``), critic (reads ``feature`` and ``action``), collection
+    policy."""
     from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 
     encoder = TensorDictModule(Encoder(1), in_keys=["observation"], out_keys=["feature"])
@@ -75,7 +83,8 @@ def make_modules(action_spec: Any) -> dict[str, Any]:
     )
     critic = ValueOperator(CriticHead(), in_keys=["feature", "action"])
     policy = TensorDictSequential(encoder, actor)
-    return {"encoder": encoder, "actor": actor, "critic": critic, "policy": policy}
+    target_encoder = copy.deepcopy(encoder.module).requires_grad_(False)
+    return {"encoder": encoder, "target_encoder": target_encoder, "actor": actor, "critic": critic, "policy": policy}
 
 
 def make_loss(modules: dict[str, Any], cfg: Any) -> Any:
@@ -91,12 +100,20 @@ def make_loss(modules: dict[str, Any], cfg: Any) -> Any:
     return loss
 
 
-def encode_batch(encoder: Any, batch: TensorDictBase) -> TensorDictBase:
-    """Add ``feature`` (with gradient) and ``("next", "feature")`` (without) to a sampled batch."""
-    batch.set("feature", encoder.module(batch.get("observation")))
+def encode_batch(modules: dict[str, Any], batch: TensorDictBase) -> TensorDictBase:
+    """Add ``feature`` (the encoder's, with gradient) and ``("next", "feature")`` (the target encoder's) to a
+    sampled batch."""
+    batch.set("feature", modules["encoder"].module(batch.get("observation")))
     with torch.no_grad():
-        batch.set(("next", "feature"), encoder.module(batch.get(("next", "observation"))))
+        batch.set(("next", "feature"), modules["target_encoder"](batch.get(("next", "observation"))))
     return batch
+
+
+@torch.no_grad()
+def soft_update(target: torch.nn.Module, source: torch.nn.Module, tau: float) -> None:
+    """target <- (1 - tau) target + tau source. By hand: TorchRL's SoftUpdate updates only a loss module's own
+    target parameters, and the encoder lives outside the loss (see the module docstring)."""
+    torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
 
 
 def load_checkpoint(path: str | Path) -> dict:
@@ -140,7 +157,7 @@ def train_push(cfg: Any) -> Path:
     folder, train, device, config, threads = run.folder, run.train, run.device, run.config, run.threads
     modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
     loss = make_loss(modules, cfg)
-    for module in (modules["encoder"], loss):
+    for module in (modules["encoder"], modules["target_encoder"], loss):
         module.to(device)
     parameters = list(modules["encoder"].parameters()) + list(loss.parameters())
     optimizer = torch.optim.Adam(parameters, lr=train.lr)
@@ -149,6 +166,8 @@ def train_push(cfg: Any) -> Path:
     if train.resume:
         checkpoint = load_checkpoint(train.resume)
         modules["encoder"].module.load_state_dict(checkpoint["encoder"])
+        # Checkpoints from before the target encoder existed resume with a fresh copy of the encoder.
+        modules["target_encoder"].load_state_dict(checkpoint.get("target_encoder", checkpoint["encoder"]))
         loss.load_state_dict(checkpoint["loss"], strict=False)
         optimizer.load_state_dict(checkpoint["optimizer"])
         state.update(checkpoint["counters"])
@@ -173,7 +192,7 @@ def train_push(cfg: Any) -> Path:
             state["episodes"] += int(batch.get(("next", "done")).sum())
             if state["frames"] >= train.init_random_steps and len(buffer) >= train.batch_size:
                 for _ in range(train.updates_per_step * batch.numel()):
-                    metrics = update(buffer, modules, loss, optimizer, updater, device)
+                    metrics = update(buffer, modules, loss, optimizer, updater, device, train.tau)
                     state["updates"] += 1
                 collector.update_policy_weights_()
                 for name, value in metrics.items():
@@ -217,10 +236,13 @@ def train_push(cfg: Any) -> Path:
     return folder
 
 
-def update(buffer: Any, modules: dict, loss: Any, optimizer: Any, updater: Any, device: torch.device) -> dict:
-    """One SAC update on a sampled batch; returns the loss values."""
+def update(
+    buffer: Any, modules: dict, loss: Any, optimizer: Any, updater: Any, device: torch.device, tau: float
+) -> dict:
+    """One SAC update on a sampled batch, then the target heads' and the target encoder's soft updates; returns
+    the loss values."""
     batch = buffer.sample().to(device)
-    batch = encode_batch(modules["encoder"], batch)
+    batch = encode_batch(modules, batch)
     losses = loss(batch)
     total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
     optimizer.zero_grad()
@@ -228,6 +250,7 @@ def update(buffer: Any, modules: dict, loss: Any, optimizer: Any, updater: Any, 
     torch.nn.utils.clip_grad_norm_([p for group in optimizer.param_groups for p in group["params"]], GRAD_CLIP)
     optimizer.step()
     updater.step()
+    soft_update(modules["target_encoder"], modules["encoder"].module, tau)
     return {key: float(value.detach()) for key, value in losses.items() if key.startswith("loss") or key == "alpha"}
 
 
@@ -240,6 +263,7 @@ def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, state: d
         {
             "kind": "mssearch-push-checkpoint",
             "encoder": modules["encoder"].module.state_dict(),
+            "target_encoder": modules["target_encoder"].state_dict(),
             "loss": loss_state(loss),
             "optimizer": optimizer.state_dict(),
             "counters": dict(state),
