@@ -243,6 +243,9 @@ class TrainConfig:
     # SAC's initial entropy weight. TorchRL's default 1.0 is large beside rewards of ~0.5 cm: the first push run
     # spent 2,500 of its 3,500 steps letting alpha decay to 0.05 (docs/push_training/); train/push.yaml sets 0.1.
     alpha_init: float = 1.0
+    # Push training: pushes that would meet a bin wall are replaced by clear perturbations of them and the executed
+    # action is stored (mssearch/rl/push_env.py:WallProjection).
+    wall_projection: bool = False
     workers: int = 2
     device: str = "auto"
     threads: int = 0

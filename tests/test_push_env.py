@@ -136,3 +136,49 @@ def test_observation_shows_what_lies_outside_the_bin_floor_as_walls(env: PushEnv
     assert np.all(observed[outside] == 1.0) and plain[outside].min() < 0.5
     assert np.array_equal(observed[inside], plain[inside])
     assert np.array_equal(env._observation()[0], observed)
+
+
+def test_wall_projection_replaces_a_push_into_a_wall_by_a_clear_one_and_reports_it() -> None:
+    from mssearch.rl.push_env import WallProjection, clear_push_from_action
+
+    projected = WallProjection(PushEnv())
+    env = projected.unwrapped
+    try:
+        projected.reset(seed=5)
+        env.world.arrange([(KINDS["tomato_soup_can"], [0.64, 0.19, 0.08], _yaw(0.0))])  # the bin's +x/+y corner
+        env.ooi = env.world.target
+        env._update(env._observe())
+
+        def clear(action: np.ndarray) -> bool:
+            return clear_push_from_action(env._scene, env._centre, action, 0.32, env.cfg.fsp.distance) is not None
+
+        actions = [  # crop-edge starts pushing outwards, and the same start pushing inwards
+            np.array([math.cos(a), math.sin(a), math.sin(a), math.cos(a), 0.0, 1.0], np.float32)
+            for a in np.linspace(-math.pi, math.pi, 8, endpoint=False)
+        ]
+        blocked = next(action for action in actions if not clear(action))
+        free = np.zeros(6, np.float32)
+        free[3] = free[5] = 1.0
+        assert clear(free) and np.array_equal(projected.project(free), free)
+        replaced = projected.project(blocked)
+        assert clear(replaced) and not np.array_equal(replaced, blocked)
+        assert np.all(np.abs(replaced) <= 1.0)
+        _, _, _, _, info = projected.step(blocked)
+        assert clear(info["executed_action"]) and info["reason"] != "bin_collision"
+    finally:
+        projected.close()
+
+
+def test_wall_projection_is_seeded_by_reset() -> None:
+    from mssearch.rl.push_env import WallProjection
+
+    projected = WallProjection(PushEnv())
+    try:
+        runs = []
+        for _ in range(2):
+            projected.reset(seed=11)
+            actions = np.random.default_rng(3).uniform(-1, 1, (3, 6)).astype(np.float32)
+            runs.append([projected.step(action)[4]["executed_action"] for action in actions])
+        assert all(np.array_equal(a, b) for a, b in zip(*runs))
+    finally:
+        projected.close()

@@ -164,3 +164,24 @@ def test_the_push_fallback_is_part_of_a_learned_push_setups_configuration(cfg) -
     assert config_id(comparable_config(off)) != config_id(comparable_config(on))
     fsp_off, fsp_on = (OmegaConf.merge(cfg, {"push": {"samples": n}}) for n in (0, 16))  # setup 1 uses the FSP
     assert comparable_config(fsp_off) == comparable_config(fsp_on)
+
+
+def test_success_by_target_kind_and_the_kinds_never_retrieved(tmp_path: Path) -> None:
+    """Per kind: episodes, success within 17 over all setups, per setup successes/episodes; a success after 18
+    actions does not count; a kind no episode retrieved is named with its share of the episodes."""
+    records = [
+        {**_record(1, 1, True, ["grasp"]), "target": "apple"},
+        {**_record(2, 1, True, ["grasp"] * 18), "target": "apple"},
+        {**_record(3, 1, False, ["push"]), "target": "tuna_fish_can"},
+        {**_record(1, 2, True, ["push", "grasp"]), "target": "apple"},
+        {**_record(2, 2, False, ["push"] * 25), "target": "tuna_fish_can"},
+    ]
+    _folder(tmp_path / "sweep", "setup1_heap10_0", records[:3], {**CONFIG})
+    _folder(tmp_path / "sweep", "setup2_heap10_1", records[3:], {**CONFIG, "setup.id": 2})
+    text = build_report([tmp_path / "sweep"], tmp_path / "out").read_text()
+    targets = pd.read_csv(tmp_path / "out" / "targets.csv").set_index("target")
+    assert list(targets.index) == ["tuna_fish_can", "apple"]  # hardest first
+    assert targets.loc["apple", "episodes"] == 3 and targets.loc["apple", "success ≤ 17"] == pytest.approx(2 / 3)
+    assert targets.loc["apple", "setup 1"] == "1/2" and targets.loc["apple", "setup 2"] == "1/1"
+    assert targets.loc["tuna_fish_can", "setup 1"] == "0/1" and targets.loc["tuna_fish_can", "success ≤ 17"] == 0
+    assert "No episode retrieved tuna_fish_can: 2 of 5 episodes (40%)" in text

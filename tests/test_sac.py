@@ -269,3 +269,27 @@ def test_push_comparison_puts_every_policy_on_the_same_heaps(smoke_run: Path) ->
     assert rows.loc["random, first of 17 clear of the walls", "executed"] >= rows.loc["random", "executed"]
     penalty = env.cfg.push_env.infeasible_penalty
     assert (rows["reward_per_push"] >= penalty).all()
+
+
+def test_with_the_wall_projection_the_executed_action_is_stored() -> None:
+    """The TorchRL env reads the executed action into ("next", "executed_action"), specs still check, and the
+    transitions stored carry it as their action."""
+    from torchrl.envs import check_env_specs
+
+    from mssearch.rl.sac import EXECUTED, make_env, store_executed
+
+    cfg = compose_config(["command=train_push", "train.wall_projection=true", "push_env.heap=4"])
+    from omegaconf import OmegaConf
+
+    env = make_env(OmegaConf.to_container(cfg, resolve=True), seed=3)
+    try:
+        check_env_specs(env)
+        rollout = env.rollout(3, break_when_any_done=False)
+    finally:
+        env.close()
+    executed = rollout.get(("next", EXECUTED)).clone()
+    stored = store_executed(rollout)
+    assert torch.equal(stored.get("action"), executed)
+    assert EXECUTED not in stored.keys() and ("next", EXECUTED) not in stored.keys(True)
+    plain = rollout.exclude(EXECUTED, ("next", EXECUTED))
+    assert store_executed(plain) is plain  # without the projection: stored as collected

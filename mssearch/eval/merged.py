@@ -9,6 +9,8 @@ Writes into one folder:
 - ``table3.{csv,md}`` (Table III): shares of executed grasps and pushes per setup;
 - ``planning_times.{csv,md}``: push planning (FSP vs learned; the paper: "seconds" vs "< 10 ms"), the grasp
   planner and the action selection, median and 95th percentile in ms;
+- ``targets.{csv,md}``: success within 17 actions by the target's kind, per setup (heaps pooled), hardest first,
+  and which kinds no episode retrieved: what the object set lets any policy reach;
 - ``runs.csv`` (one row per records folder: what produced it) and ``report.md`` putting it all together.
 
 Records of differing configurations are kept apart: each folder's ``provenance.json`` holds its comparable
@@ -207,6 +209,44 @@ def planning_times(records: list[dict]) -> pd.DataFrame:
     return drop_empty_config(pd.DataFrame(rows))
 
 
+def targets_table(records: list[dict]) -> pd.DataFrame:
+    """Success within 17 actions by target kind: one row per (config, target) with its episodes, the share over
+    all setups and heaps, and per setup "successes/episodes" (heaps pooled); hardest kinds first. Empty when the
+    records name no targets."""
+    rows = [
+        {
+            "config": record.get("config", ""),
+            "target": record["target"],
+            "setup": int(record["setup"]),
+            "success": bool(record["success"]) and int(record["n_actions"]) <= 17,
+        }
+        for record in records
+        if "target" in record
+    ]
+    if not rows:
+        return pd.DataFrame(columns=["config", "target", "episodes", "success ≤ 17"])
+    frame = pd.DataFrame(rows)
+    table = []
+    for (config, target), group in frame.groupby(["config", "target"], sort=True):
+        row = {"config": config, "target": target, "episodes": len(group), "success ≤ 17": group["success"].mean()}
+        for setup, mine in group.groupby("setup", sort=True):
+            row[f"setup {setup}"] = f"{int(mine['success'].sum())}/{len(mine)}"
+        table.append(row)
+    result = pd.DataFrame(table).sort_values(["config", "success ≤ 17", "target"], kind="stable")
+    setups = sorted(c for c in result.columns if c.startswith("setup "))
+    result = result[["config", "target", "episodes", "success ≤ 17", *setups]].fillna("-")
+    return drop_empty_config(result.reset_index(drop=True))
+
+
+def never_retrieved(targets: pd.DataFrame) -> tuple[list[str], int, int]:
+    """The target kinds with no success within 17 actions in ``targets_table``, the episodes that drew one, and all
+    episodes."""
+    if targets.empty:
+        return [], 0, 0
+    never = targets[targets["success ≤ 17"] == 0]
+    return sorted(set(never["target"])), int(never["episodes"].sum()), int(targets["episodes"].sum())
+
+
 def runs_frame(runs: list[RunRecords], labels: list[str]) -> pd.DataFrame:
     """What produced each records folder."""
     rows = []
@@ -252,6 +292,7 @@ def build_report(paths: list[str | Path], folder: Path) -> Path:
         "table1": table1(table),
         "table3": table3(records),
         "planning_times": planning_times(records),
+        "targets": targets_table(records),
         "runs": runs_frame(runs, labels),
         "summary": drop_empty_config(table),
     }
@@ -315,6 +356,16 @@ def _markdown(
     lines += ["## Planning times (ms, per executed action)", ""]
     lines += [frames["planning_times"].to_markdown(index=False, floatfmt=".3g")]
     lines += ["", 'The paper: FSP "multiple seconds" per push, the learned push policy "< 10 ms".', ""]
+    kinds, drew, total = never_retrieved(frames["targets"])
+    if total:
+        lines += ["## Success by target kind (within 17 actions; per setup, heaps pooled)", ""]
+        if kinds:
+            lines += [
+                f"No episode retrieved {', '.join(kinds)}: {drew} of {total} episodes ({drew / total:.0%}) drew one "
+                "of these targets.",
+                "",
+            ]
+        lines += [frames["targets"].to_markdown(index=False, floatfmt=".2f"), ""]
     lines += ["## Stops", ""]
     lines += [
         frames["summary"][[c for c in ("config", "setup", "heap", "stops") if c in frames["summary"]]].to_markdown(

@@ -174,6 +174,62 @@ class PushEnv(gymnasium.Env):
         }
 
 
+class WallProjection(gymnasium.Wrapper):
+    """The push env with the bin-wall check in the loop (``train.wall_projection``): an action whose push would
+    take the hand or the fingers through a wall (``clear_push_from_action``) is replaced by the first of its
+    Gaussian perturbations, of growing scale (``SCALES``, ``per_scale`` draws each, clipped to [-1, 1]), that
+    clears the check; with none clear the action goes through unchanged (and is refused and penalised by the env).
+    ``info["executed_action"]`` is the action sent to the env, which the trainer stores in place of the policy's.
+
+    Why: without it the critic has to learn from the crop alone which of the 6-d actions meet a wall (60% of
+    uniform ones), and it did not: on three runs its Q values did not tell those pushes from free ones, and as the
+    entropy weight fell the actor settled on pushes into walls (docs/push_training/README.md). With the projection
+    the critic learns the free-space reward of executed pushes, and the plug-in applies the same check at
+    inference (``mssearch/policies/learned_push.py``). The draws are seeded by ``reset(seed=...)``.
+    """
+
+    SCALES = (0.05, 0.1, 0.2, 0.4, 0.8, 1.6)
+
+    def __init__(self, env: gymnasium.Env, per_scale: int = 4) -> None:
+        super().__init__(env)
+        self.per_scale = per_scale
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        observation, info = self.env.reset(seed=seed, options=options)
+        if seed is not None:
+            self._rng = np.random.default_rng([seed, 1])
+        info["executed_action"] = np.zeros(self.action_space.shape, np.float32)
+        return observation, info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        executed = self.project(np.asarray(action, dtype=np.float32))
+        observation, reward, terminated, truncated, info = self.env.step(executed)
+        info["executed_action"] = executed
+        return observation, reward, terminated, truncated, info
+
+    def project(self, action: np.ndarray) -> np.ndarray:
+        """``action`` when its push clears the walls, else the first clear perturbation (see the class)."""
+        env: PushEnv = self.env.unwrapped  # type: ignore[assignment]
+        cfg = env.cfg
+
+        def clear(candidate: np.ndarray) -> bool:
+            assert env._scene is not None, "call reset() first"
+            push = clear_push_from_action(env._scene, env._centre, candidate, cfg.sim.transit_height, cfg.fsp.distance)
+            return push is not None
+
+        action = np.clip(action, -1.0, 1.0).astype(np.float32)
+        if clear(action):
+            return action
+        for scale in self.SCALES:
+            for _ in range(self.per_scale):
+                candidate = np.clip(action + scale * self._rng.standard_normal(action.shape), -1.0, 1.0)
+                candidate = candidate.astype(np.float32)
+                if clear(candidate):
+                    return candidate
+        return action
+
+
 def push_from_action(
     scene: SceneObservation, centre: tuple[float, float], action: np.ndarray, transit_height: float
 ) -> tuple[np.ndarray, float, float]:

@@ -36,6 +36,7 @@ from mssearch.rl.networks import ActorHead, CriticHead, Encoder
 from mssearch.rl.setup import make_collection, start_run
 
 CHECKPOINT = "checkpoint.pt"
+EXECUTED = "executed_action"
 GRAD_CLIP = 10.0  # gradient-norm clip of each update: keeps one bad batch from blowing up the critics
 EXPORT = "push_policy.pt"
 
@@ -56,12 +57,20 @@ def _feature_sac_loss() -> type:
 
 
 def make_env(config: dict, seed: int | None = None) -> Any:
-    """The push env wrapped for TorchRL (one PyBullet client per env, made in the process that steps it)."""
+    """The push env wrapped for TorchRL (one PyBullet client per env, made in the process that steps it); with
+    ``train.wall_projection`` inside :class:`~mssearch.rl.push_env.WallProjection`, whose executed action the
+    wrapper reads into ``("next", "executed_action")``."""
+    from torchrl.data import Unbounded
     from torchrl.envs import GymWrapper
+    from torchrl.envs.libs.gym import default_info_dict_reader
 
-    from mssearch.rl.push_env import PushEnv
+    from mssearch.rl.push_env import PushEnv, WallProjection
 
-    env = GymWrapper(PushEnv(config))
+    projected = bool(config.get("train", {}).get("wall_projection", False))
+    env = GymWrapper(WallProjection(PushEnv(config)) if projected else PushEnv(config))
+    if projected:
+        spec = Unbounded(shape=(6,), dtype=torch.float32)
+        env.set_info_dict_reader(default_info_dict_reader([EXECUTED], spec=[spec]))
     if seed is not None:
         env.set_seed(seed)
     return env
@@ -185,7 +194,7 @@ def train_push(cfg: Any) -> Path:
         for batch in collector if remaining else []:
             if state["frames"] == start_frames:
                 torch.set_num_threads(threads)  # the workers have started now
-            batch = batch.reshape(-1)
+            batch = store_executed(batch.reshape(-1))
             buffer.extend(batch.cpu())
             state["frames"] += batch.numel()
             rewards.extend(batch.get(("next", "reward")).flatten().tolist())
@@ -234,6 +243,15 @@ def train_push(cfg: Any) -> Path:
     plot_learning_curve(folder)
     print(f"trained {state['frames']} steps, {state['updates']} updates; checkpoint and {EXPORT} in {folder}")
     return folder
+
+
+def store_executed(batch: TensorDictBase) -> TensorDictBase:
+    """The transitions to store: with the wall projection, the action the env executed replaces the policy's (the
+    reward and the next observation are that action's); without it, the batch as collected."""
+    if ("next", EXECUTED) not in batch.keys(True):
+        return batch
+    batch.set("action", batch.get(("next", EXECUTED)))
+    return batch.exclude(EXECUTED, ("next", EXECUTED))
 
 
 def update(
