@@ -36,7 +36,7 @@ from mssearch.rl.networks import ActorHead, CriticHead, Encoder
 from mssearch.rl.setup import make_collection, start_run
 
 CHECKPOINT = "checkpoint.pt"
-EXECUTED = "executed_action"
+EXECUTED = "executed_action"  # the info key of push_env.WallProjection, read into ("next", EXECUTED)
 GRAD_CLIP = 10.0  # gradient-norm clip of each update: keeps one bad batch from blowing up the critics
 EXPORT = "push_policy.pt"
 
