@@ -256,14 +256,13 @@ def bench_push(cfg: Any) -> list[Row]:
 
     import torch
     from omegaconf import OmegaConf
-    from tensordict import TensorDict
     from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
     from torchrl.envs import ParallelEnv
     from torchrl.objectives import SoftUpdate
 
     from mssearch.perception.scene import observe
     from mssearch.policies.learned_push import LearnedPushPolicy
-    from mssearch.rl.sac import export_policy, make_env, make_loss, make_modules, update
+    from mssearch.rl.sac import export_policy, make_env, make_loss, make_modules, random_transitions, update
 
     rows: list[Row] = []
     config = OmegaConf.to_container(cfg, resolve=True)
@@ -291,20 +290,7 @@ def bench_push(cfg: Any) -> list[Row]:
     loss = make_loss(modules, cfg)
     optimizer = torch.optim.Adam(list(modules["encoder"].parameters()) + list(loss.parameters()), lr=3e-4)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(2048), batch_size=256)
-    size = 2048
-    buffer.extend(
-        TensorDict(
-            {
-                "observation": torch.rand(size, 1, 40, 40),
-                "action": torch.rand(size, 6) * 2 - 1,
-                ("next", "observation"): torch.rand(size, 1, 40, 40),
-                ("next", "reward"): torch.randn(size, 1),
-                ("next", "done"): torch.zeros(size, 1, dtype=torch.bool),
-                ("next", "terminated"): torch.zeros(size, 1, dtype=torch.bool),
-            },
-            batch_size=[size],
-        )
-    )
+    buffer.extend(random_transitions(2048))
     updater = SoftUpdate(loss, tau=0.005)
     update_ms = 1000 * _median_seconds(
         lambda: update(buffer, modules, loss, optimizer, updater, torch.device("cpu"), 0.005), 20

@@ -25,25 +25,14 @@ def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_encoder_gets_gradients_from_the_critic_loss_only_path() -> None:
-    from tensordict import TensorDict
     from torchrl.data import Bounded
 
-    from mssearch.rl.sac import encode_batch, make_loss, make_modules
+    from mssearch.rl.sac import encode_batch, make_loss, make_modules, random_transitions
 
     cfg = compose_config(["command=train_push"])
     modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
     loss = make_loss(modules, cfg)
-    batch = TensorDict(
-        {
-            "observation": torch.rand(8, 1, 40, 40),
-            "action": torch.rand(8, 6) * 2 - 1,
-            ("next", "observation"): torch.rand(8, 1, 40, 40),
-            ("next", "reward"): torch.randn(8, 1),
-            ("next", "done"): torch.zeros(8, 1, dtype=torch.bool),
-            ("next", "terminated"): torch.zeros(8, 1, dtype=torch.bool),
-        },
-        batch_size=[8],
-    )
+    batch = random_transitions(8)
     losses = loss(encode_batch(modules, batch))
     encoder = modules["encoder"].module
     losses["loss_actor"].backward(retain_graph=True)
@@ -62,7 +51,7 @@ def test_td_targets_use_a_target_encoder_that_follows_the_encoder_by_tau() -> No
     from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
     from torchrl.objectives import SoftUpdate
 
-    from mssearch.rl.sac import encode_batch, make_loss, make_modules, update
+    from mssearch.rl.sac import encode_batch, make_loss, make_modules, random_transitions, update
 
     cfg = compose_config(["command=train_push"])
     modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
@@ -78,19 +67,7 @@ def test_td_targets_use_a_target_encoder_that_follows_the_encoder_by_tau() -> No
     assert torch.equal(encoded.get(("next", "feature")), target(batch.get(("next", "observation"))))
     assert not torch.equal(encoded.get(("next", "feature")), online(batch.get(("next", "observation"))).detach())
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(16), batch_size=8)
-    buffer.extend(
-        TensorDict(
-            {
-                "observation": torch.rand(16, 1, 40, 40),
-                "action": torch.rand(16, 6) * 2 - 1,
-                ("next", "observation"): torch.rand(16, 1, 40, 40),
-                ("next", "reward"): torch.randn(16, 1),
-                ("next", "done"): torch.zeros(16, 1, dtype=torch.bool),
-                ("next", "terminated"): torch.zeros(16, 1, dtype=torch.bool),
-            },
-            batch_size=[16],
-        )
-    )
+    buffer.extend(random_transitions(16))
     before = [p.detach().clone() for p in target.parameters()]
     optimizer = torch.optim.Adam(list(online.parameters()) + list(loss.parameters()), lr=1e-3)
     update(buffer, modules, loss, optimizer, SoftUpdate(loss, tau=0.25), torch.device("cpu"), 0.25)

@@ -44,13 +44,7 @@ def decode_action(action: np.ndarray) -> tuple[float, float, float, float]:
 
 def height_crop(scene: SceneObservation, centre: tuple[float, float], scale: float) -> np.ndarray:
     """The (1, 40, 40) observation: heights above the bin floor around ``centre``, scaled and clipped."""
-    import cv2
-
-    size = crop_size_for(scene.depth.shape[1])
-    window = crop(scene.heights, centre, size, scene.floor_height)  # crop first: scaling the window is cheap
-    window = np.clip((window - scene.floor_height) / scale, 0.0, 1.0).astype(np.float32)
-    small = cv2.resize(window, (OBSERVATION_SIZE, OBSERVATION_SIZE), interpolation=cv2.INTER_AREA)
-    return small[None].astype(np.float32)
+    return _resized(_height_window(scene, centre, scale))
 
 
 def push_observation(scene: SceneObservation, centre: tuple[float, float], scale: float) -> np.ndarray:
@@ -62,12 +56,21 @@ def push_observation(scene: SceneObservation, centre: tuple[float, float], scale
     obstacles the full height of the scale. (Policies trained before this observe ``height_crop``; the exported
     weights say which: ``OBSERVATIONS``.)
     """
+    window = _height_window(scene, centre, scale)
+    window[~crop(scene.bin_bottom, centre, window.shape[0], False)] = 1.0
+    return _resized(window)
+
+
+def _height_window(scene: SceneObservation, centre: tuple[float, float], scale: float) -> np.ndarray:
+    """The full-resolution crop window of scaled heights (crop first: scaling the window is cheap)."""
+    window = crop(scene.heights, centre, crop_size_for(scene.depth.shape[1]), scene.floor_height)
+    return np.clip((window - scene.floor_height) / scale, 0.0, 1.0).astype(np.float32)
+
+
+def _resized(window: np.ndarray) -> np.ndarray:
+    """A crop window resized to the (1, 40, 40) observation (area averaging)."""
     import cv2
 
-    size = crop_size_for(scene.depth.shape[1])
-    window = crop(scene.heights, centre, size, scene.floor_height)
-    window = np.clip((window - scene.floor_height) / scale, 0.0, 1.0).astype(np.float32)
-    window[~crop(scene.bin_bottom, centre, size, False)] = 1.0
     small = cv2.resize(window, (OBSERVATION_SIZE, OBSERVATION_SIZE), interpolation=cv2.INTER_AREA)
     return small[None].astype(np.float32)
 
@@ -211,12 +214,13 @@ class WallProjection(gymnasium.Wrapper):
     def project(self, action: np.ndarray) -> np.ndarray:
         """``action`` when its push clears the walls, else the first clear perturbation (see the class)."""
         env: PushEnv = self.env.unwrapped  # type: ignore[assignment]
-        cfg = env.cfg
+        assert env._scene is not None, "call reset() first"
+        scene, centre, cfg = env._scene, env._centre, env.cfg
 
         def clear(candidate: np.ndarray) -> bool:
-            assert env._scene is not None, "call reset() first"
-            push = clear_push_from_action(env._scene, env._centre, candidate, cfg.sim.transit_height, cfg.fsp.distance)
-            return push is not None
+            return (
+                clear_push_from_action(scene, centre, candidate, cfg.sim.transit_height, cfg.fsp.distance) is not None
+            )
 
         action = np.clip(action, -1.0, 1.0).astype(np.float32)
         if clear(action):

@@ -109,6 +109,24 @@ def make_loss(modules: dict[str, Any], cfg: Any) -> Any:
     return loss
 
 
+def random_transitions(size: int) -> TensorDictBase:
+    """``size`` synthetic push transitions (random observations, actions and rewards, none terminal): what a
+    benchmark or test of the update needs, without an env."""
+    from tensordict import TensorDict
+
+    return TensorDict(
+        {
+            "observation": torch.rand(size, 1, 40, 40),
+            "action": torch.rand(size, 6) * 2 - 1,
+            ("next", "observation"): torch.rand(size, 1, 40, 40),
+            ("next", "reward"): torch.randn(size, 1),
+            ("next", "done"): torch.zeros(size, 1, dtype=torch.bool),
+            ("next", "terminated"): torch.zeros(size, 1, dtype=torch.bool),
+        },
+        batch_size=[size],
+    )
+
+
 def encode_batch(modules: dict[str, Any], batch: TensorDictBase) -> TensorDictBase:
     """Add ``feature`` (the encoder's, with gradient) and ``("next", "feature")`` (the target encoder's) to a
     sampled batch."""
