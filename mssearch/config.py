@@ -113,12 +113,17 @@ class SimConfig:
 
 @dataclass
 class ObjectsConfig:
-    """Which objects fill the heaps: the built-in YCB-like set, or every subfolder of ``root`` with a URDF."""
+    """Which objects fill the heaps: the built-in YCB-like set, or every subfolder of ``root`` with a URDF.
+
+    ``targets``: the kinds that may be the target. ``None`` keeps the set's own (the built-in set leaves out the
+    three kinds the Panda cannot grasp from above, ``mssearch.sim.objects.NOT_TARGETS``; a URDF folder: every
+    kind); ``[all]`` every kind; else a list of kind names."""
 
     source: ObjectSource = ObjectSource.builtin
     root: str | None = None
     scale: float = 1.0
     mass: float | None = None
+    targets: list[str] | None = None
 
 
 @dataclass
@@ -143,9 +148,13 @@ class GraspConfig:
     width_margin: float = 0.006
     finger_width: float = 0.02
     finger_thickness: float = 0.012
-    clearance: float = 0.004
+    # The fingertips and the hand's body may come 8 mm into what the height map shows under them (a neighbour's top
+    # gives way or is pushed aside in physics) and grasps may be 6 mm deep: on 12 training heaps of
+    # 20 this finds 30 grasps (26 lift in physics) where 4 mm clearance and 12 mm depth found 20 (18 lift); on the
+    # evaluation seeds it more than doubled every setup's success at heap 20 (docs/results.md).
+    clearance: float = -0.008
     max_depth: float = 0.03
-    min_depth: float = 0.012
+    min_depth: float = 0.006
     edge_sigma_px: float = 1.5
     seed: int = 0
 

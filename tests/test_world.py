@@ -10,7 +10,14 @@ import pybullet_data
 import pytest
 
 from mssearch.config import SimConfig
-from mssearch.sim.objects import ObjectSet, ObjectSetError, builtin_kinds, make_object_set, urdf_kinds
+from mssearch.sim.objects import (
+    NOT_TARGETS,
+    ObjectSet,
+    ObjectSetError,
+    builtin_kinds,
+    make_object_set,
+    urdf_kinds,
+)
 from mssearch.sim.world import World
 
 KINDS = {kind.name: kind for kind in builtin_kinds()}
@@ -46,6 +53,38 @@ def test_builtin_set_has_ycb_kinds_with_real_sizes() -> None:
     np.testing.assert_allclose(2 * KINDS["tomato_soup_can"].half_extents, [0.066, 0.066, 0.101], atol=1e-6)
     assert 0.17 < 2 * KINDS["banana"].half_extents.max() < 0.21
     assert 0.150 < 2 * KINDS["bowl"].half_extents[0] < 0.17
+
+
+def test_targets_are_uniform_over_the_graspable_kinds_and_other_draws_keep_their_heap() -> None:
+    graspable = make_object_set("builtin")
+    everything = graspable.with_targets(["all"])
+    assert everything.targets is None and graspable.targets == frozenset(KINDS) - set(NOT_TARGETS)
+    # Every NOT_TARGETS kind is too wide for the open pads in every pose (smallest horizontal extent > 78 mm).
+    for name in NOT_TARGETS:
+        assert 2 * np.sort(KINDS[name].half_extents)[1] > 0.078
+    counts: dict[str, int] = {}
+    moved = 0
+    for seed in range(600):
+        old = [k.name for k in everything.draw(np.random.default_rng(seed), 20)]
+        new = [k.name for k in graspable.draw(np.random.default_rng(seed), 20)]
+        assert sorted(old) == sorted(new) and new[0] not in NOT_TARGETS
+        if old[0] in NOT_TARGETS:
+            moved += 1
+            assert new == [new[0]] + [name for name in old if name != new[0]]  # the others keep their order
+        else:
+            assert new == old
+        counts[new[0]] = counts.get(new[0], 0) + 1
+    assert 30 < moved < 110  # 3 of 29 first draws, about 62 of 600
+    assert set(counts) == graspable.targets and max(counts.values()) < 3 * min(counts.values())
+
+
+def test_target_list_errors_name_the_value() -> None:
+    object_set = make_object_set("builtin")
+    assert object_set.with_targets(["apple", "mug"]).targets == {"apple", "mug"}
+    with pytest.raises(ObjectSetError, match="objects.targets=appel: not a kind.*valid: all or names"):
+        object_set.with_targets(["appel", "mug"])
+    with pytest.raises(ValueError, match="drew no kind that may be a target"):
+        ObjectSet(object_set.kinds, frozenset()).draw(np.random.default_rng(0), 5)
 
 
 def test_deprojection_matches_ray_casts_within_3mm(world: World) -> None:

@@ -269,7 +269,7 @@ def runs_frame(runs: list[RunRecords], labels: list[str]) -> pd.DataFrame:
                 )
                 or "-",
                 "objects": f"{objects.get('source', '-')} ({objects.get('count', '-')} kinds, "
-                f"{objects.get('names_sha256', '-')})"
+                f"{objects.get('targets', objects.get('count', '-'))} targets, {objects.get('names_sha256', '-')})"
                 if objects
                 else "-",
             }

@@ -110,7 +110,9 @@ def provenance(cfg: Any) -> dict[str, Any]:
         package = version("mssearch")
     except PackageNotFoundError:
         package = "unknown"
-    names = sorted(kind.name for kind in object_set_for(cfg).kinds)
+    object_set = object_set_for(cfg)
+    names = sorted(kind.name for kind in object_set.kinds)
+    targets = sorted(object_set.targets) if object_set.targets is not None else names
     return {
         "config_id": config_id(comparable),
         "git_commit": git_commit(),
@@ -121,6 +123,8 @@ def provenance(cfg: Any) -> dict[str, Any]:
             "root": comparable.get("objects.root"),
             "count": len(names),
             "names_sha256": hashlib.sha256("\n".join(names).encode()).hexdigest()[:12],
+            "targets": len(targets),
+            "targets_sha256": hashlib.sha256("\n".join(targets).encode()).hexdigest()[:12],
         },
         "checkpoints": {key: {"path": path, "sha256": shipped.sha256(path)} for key, path in checkpoints(cfg).items()},
         "config": comparable,

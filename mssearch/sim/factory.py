@@ -10,8 +10,9 @@ from mssearch.sim.world import World
 
 
 def object_set_for(cfg: Any) -> ObjectSet:
-    """The object set of ``cfg.objects`` (raises ``ObjectSetError`` with one line for a bad folder)."""
-    return make_object_set(ObjectSource(cfg.objects.source).value, cfg.objects.root)
+    """The object set of ``cfg.objects`` (raises ``ObjectSetError`` with one line for a bad folder or target name)."""
+    object_set = make_object_set(ObjectSource(cfg.objects.source).value, cfg.objects.root)
+    return object_set.with_targets(cfg.objects.get("targets"))
 
 
 def make_world(cfg: Any, object_set: ObjectSet | None = None) -> World:

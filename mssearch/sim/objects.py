@@ -92,14 +92,58 @@ class UrdfKind:
         return physics.load_urdf_object(self.path, position, orientation, scale, self.mass)
 
 
+# Built-in kinds that a top-down grasp of the Panda (78 mm between the finger pads open) cannot take in any
+# resting pose, so they are never the target (they still fill heaps as clutter). Measured: no episode of any setup
+# retrieved them in the 800 rollouts of 2026-12-12 (docs/results.md, "What the object set allows").
+NOT_TARGETS: dict[str, str] = {
+    "master_chef_can": "102 mm across in every pose",
+    "wood_block": "85 x 85 mm in cross-section, whichever face it lies on",
+    "tuna_fish_can": "85 mm across; it lies flat, 33 mm tall",
+}
+
+
 @dataclass
 class ObjectSet:
-    """The kinds that heaps draw from (without replacement), by name."""
+    """The kinds that heaps draw from (without replacement), by name; ``targets`` names the kinds that may be the
+    target (paper §VI-B: a random target, then random others), ``None`` for every kind."""
 
     kinds: list[ObjectKind | UrdfKind] = field(default_factory=list)
+    targets: frozenset[str] | None = None
 
     def __len__(self) -> int:
         return len(self.kinds)
+
+    def may_be_target(self, kind: ObjectKind | UrdfKind) -> bool:
+        return self.targets is None or kind.name in self.targets
+
+    def draw(self, rng: np.random.Generator, heap: int) -> list[ObjectKind | UrdfKind]:
+        """``heap`` distinct kinds in a random order, the target first: the first drawn kind that may be a target,
+        moved to the front. So the target is uniform over the possible targets, and a draw whose first kind may be
+        a target is the same heap whatever the target list."""
+        chosen = rng.choice(len(self.kinds), size=heap, replace=False)
+        kinds = [self.kinds[int(index)] for index in chosen]
+        first = next((i for i, kind in enumerate(kinds) if self.may_be_target(kind)), None)
+        if first is None:
+            raise ValueError(f"a heap of {heap} drew no kind that may be a target (objects.targets)")
+        kinds.insert(0, kinds.pop(first))
+        return kinds
+
+    def with_targets(self, targets: Sequence[str] | None) -> ObjectSet:
+        """This set with its targets chosen by ``objects.targets``: ``None`` keeps the set's own, ``[all]`` makes
+        every kind a possible target, a list of names exactly those kinds (an unknown name is an error)."""
+        if targets is None:
+            return self
+        names = [str(name) for name in targets]
+        if names == ["all"]:
+            return ObjectSet(self.kinds, None)
+        known = {kind.name for kind in self.kinds}
+        unknown = [name for name in names if name not in known]
+        if unknown or not names:
+            bad = ",".join(unknown) if unknown else "[]"
+            raise ObjectSetError(
+                f"objects.targets={bad}: not a kind of the object set; valid: all or names from {','.join(sorted(known))}"
+            )
+        return ObjectSet(self.kinds, frozenset(names))
 
 
 def _quaternion_matrix(quaternion: Sequence[float]) -> np.ndarray:
@@ -318,7 +362,8 @@ def urdf_kinds(root: str | Path) -> list[UrdfKind]:
 def make_object_set(source: str, root: str | None = None) -> ObjectSet:
     """The object set that ``objects.source`` names (``builtin`` or ``urdf_dir`` with ``root``)."""
     if source == "builtin":
-        return ObjectSet(list(builtin_kinds()))
+        kinds = builtin_kinds()
+        return ObjectSet(kinds, frozenset(kind.name for kind in kinds if kind.name not in NOT_TARGETS))
     if source == "urdf_dir":
         if not root:
             raise ObjectSetError("objects=urdf_dir needs objects.root=PATH")

@@ -166,14 +166,14 @@ class World:
     def new_trial(self, seed: int, heap: int) -> Trial:
         """Build the heap of ``seed`` (paper §VI-B): a random target, random others up to ``heap`` (without
         replacement), placed collision-free at increasing heights above the bin, dropped together, settled for
-        at most ``sim.settle_max_seconds`` (stopping early once every object is at rest)."""
+        at most ``sim.settle_max_seconds`` (stopping early once every object is at rest).
+        The target is the first kind of :meth:`ObjectSet.draw` (uniform over the kinds that may be targets)."""
         if heap > len(self.object_set):
             raise ValueError(f"heap={heap} exceeds the object set's {len(self.object_set)} kinds")
         start = time.perf_counter()
         self._build()
         rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(heap,)))
-        chosen = rng.choice(len(self.object_set), size=heap, replace=False)
-        kinds = [self.object_set.kinds[int(index)] for index in chosen]
+        kinds = self.object_set.draw(rng, heap)
         self.physics.set_solver_iterations(self.config.settle_solver_iterations)
         for order, kind in enumerate(kinds):
             body = self._place(kind, order, rng)
