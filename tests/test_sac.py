@@ -159,6 +159,57 @@ def _fix_action(policy, action) -> None:
         last.bias[:6] = torch.atanh(torch.as_tensor(action, dtype=torch.float32).clamp(-0.999, 0.999))
 
 
+def test_the_first_signal_only_flags_the_interruption_and_a_second_interrupts() -> None:
+    import os
+    import signal
+
+    from mssearch.rl.setup import Interruption
+
+    before = signal.getsignal(signal.SIGTERM)
+    interruption = Interruption()
+    os.kill(os.getpid(), signal.SIGTERM)
+    assert interruption.happened
+    with pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGINT)
+    assert signal.getsignal(signal.SIGTERM) is before  # the second signal restored the handlers
+    Interruption().restore()
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+@pytest.mark.slow
+def test_sigterm_writes_a_final_checkpoint_that_resumes(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    folder = tmp_path / "run"
+    command = [sys.executable, "-m", "mssearch.cli", "train", "push", "+experiment=smoke", "train.progress=false"]
+    # No periodic checkpoint or evaluation is due: only the interruption can write one.
+    settings = ["train.episodes=400", "train.checkpoint_every=100000", "train.eval_every=100000"]
+    process = subprocess.Popen(
+        [*command, *settings, f"hydra.run.dir={folder}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    rewards = folder / "logs" / "push" / "scalars" / "reward_per_push.csv"
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and process.poll() is None:
+        if rewards.is_file() and len(rewards.read_text().splitlines()) >= 25:
+            break
+        time.sleep(0.5)
+    assert process.poll() is None, process.communicate()[0][-2000:]
+    process.send_signal(signal.SIGTERM)
+    output = process.communicate(timeout=120)[0]
+    assert process.returncode == 130, output[-2000:]
+    checkpoint = torch.load(folder / "checkpoint.pt", weights_only=False)
+    frames = checkpoint["counters"]["frames"]
+    assert 25 <= frames < 2000 and checkpoint["counters"]["updates"] > 0
+    assert f"interrupted at step {frames}; resume with train.resume={folder / 'checkpoint.pt'}" in output
+    assert torch.load(folder / "push_policy.pt", weights_only=False)["kind"] == "mssearch-push-policy"
+    resumed = tmp_path / "resumed"
+    _smoke(resumed, f"train.resume={folder / 'checkpoint.pt'}", f"train.episodes={frames // 5 + 2}")
+    assert torch.load(resumed / "checkpoint.pt", weights_only=False)["counters"]["frames"] == (frames // 5 + 2) * 5
+
+
 def test_plug_in_falls_back_to_a_feasible_push_when_its_own_meets_a_wall(smoke_run: Path, world, cfg) -> None:
     import math
 

@@ -18,7 +18,7 @@ from mssearch.rl.curves import plot_learning_curve
 from mssearch.rl.files import loss_state, save_atomic
 from mssearch.rl.networks import QNetwork
 from mssearch.rl.sac import load_checkpoint
-from mssearch.rl.setup import make_collection, start_run
+from mssearch.rl.setup import Interruption, make_collection, shutdown, start_run
 
 CHECKPOINT = "checkpoint.pt"
 EXPORT = "asp_policy.pt"
@@ -114,6 +114,7 @@ def train_asp(cfg: Any) -> Path:
 
     next_checkpoint = state["frames"] + train.checkpoint_every
     start_frames = state["frames"]
+    interruption = Interruption()  # from here SIGTERM or Ctrl-C ends the loop after its batch
     try:
         for batch in collector if remaining else []:
             if state["frames"] == start_frames:
@@ -155,17 +156,22 @@ def train_asp(cfg: Any) -> Path:
             if state["frames"] >= next_eval:
                 evaluate_now()
                 next_eval += train.eval_every
-            if state["episodes"] >= train.episodes:  # the budget is episodes; frames only bound it from above
+            if state["episodes"] >= train.episodes or interruption.happened:  # the budget is episodes, not frames
                 break
-        if state["frames"] > evaluated[0]:  # the final policy is always evaluated
+        if state["frames"] > evaluated[0] and not interruption.happened:  # the final policy is always evaluated
             evaluate_now()
+    except Exception:
+        if not interruption.happened:  # after Ctrl-C a worker may fail first (it gets the signal too)
+            raise
     finally:
+        interruption.restore()
         progress.close()
-        collector.shutdown()
+        shutdown(collector, interruption.happened)
         eval_env.close()
     state["baselines"] = reference
     _checkpoint(folder, modules, loss, optimizer, state, config)
     plot_learning_curve(folder, experiment="asp", metric="episode_return", window=20, ylabel="episode return")
+    interruption.report(folder, state["frames"], CHECKPOINT)
     print(f"trained {state['frames']} steps, {state['updates']} updates; checkpoint and {EXPORT} in {folder}")
     return folder
 

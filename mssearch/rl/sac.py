@@ -33,7 +33,7 @@ from tqdm import tqdm
 from mssearch.rl.curves import plot_learning_curve
 from mssearch.rl.files import load_file, loss_state, save_atomic
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
-from mssearch.rl.setup import make_collection, start_run
+from mssearch.rl.setup import Interruption, make_collection, shutdown, start_run
 
 CHECKPOINT = "checkpoint.pt"
 EXECUTED = "executed_action"  # the info key of push_env.WallProjection, read into ("next", EXECUTED)
@@ -208,6 +208,7 @@ def train_push(cfg: Any) -> Path:
     next_checkpoint = state["frames"] + train.checkpoint_every
     next_eval = state["frames"] + train.eval_every
     clock, start_frames = time.perf_counter(), state["frames"]
+    interruption = Interruption()  # from here SIGTERM or Ctrl-C ends the loop after its batch
     try:
         for batch in collector if remaining else []:
             if state["frames"] == start_frames:
@@ -251,14 +252,21 @@ def train_push(cfg: Any) -> Path:
                     logger.log_scalar(f"eval_{name}", value, step=state["frames"])
                 plot_learning_curve(folder)
                 next_eval += train.eval_every
+            if interruption.happened:
+                break
+    except Exception:
+        if not interruption.happened:  # after Ctrl-C a worker may fail first (it gets the signal too)
+            raise
     finally:
+        interruption.restore()
         progress.close()
-        collector.shutdown()
+        shutdown(collector, interruption.happened)
         eval_env.close()
     state["baselines"] = reference
     _checkpoint(folder, modules, loss, optimizer, state, config)
     export_policy(modules, loss, folder / EXPORT, _export_meta(state, config))
     plot_learning_curve(folder)
+    interruption.report(folder, state["frames"], CHECKPOINT)
     print(f"trained {state['frames']} steps, {state['updates']} updates; checkpoint and {EXPORT} in {folder}")
     return folder
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import signal
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,6 +13,44 @@ import torch
 from omegaconf import OmegaConf
 
 from mssearch.io import output_dir
+
+
+class Interruption:
+    """From its creation until ``restore()``, the first SIGTERM or Ctrl-C only sets ``happened``; the trainer's loop
+    stops at the end of its batch and writes its final checkpoint and export as usual. A second one interrupts at
+    once. (SIGTERM is what a scheduler or ``timeout`` sends. Raising inside the loop instead would land mid-update,
+    where TorchRL's context managers turn a KeyboardInterrupt into unrelated errors.)"""
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def __init__(self) -> None:
+        self.happened = False
+        self._previous = {number: signal.signal(number, self._handle) for number in self.SIGNALS}
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.happened:
+            self.restore()
+            raise KeyboardInterrupt
+        self.happened = True
+
+    def restore(self) -> None:
+        for number, previous in self._previous.items():
+            signal.signal(number, previous)
+
+    def report(self, folder: Path, frames: int, checkpoint: str) -> None:
+        """After the final checkpoint: say where to resume and exit with 130 (the shell's code for Ctrl-C)."""
+        if self.happened:
+            print(f"interrupted at step {frames}; resume with train.resume={folder / checkpoint}")
+            raise SystemExit(130)
+
+
+def shutdown(collector: Any, interrupted: bool) -> None:
+    """Stop the collector's workers; after a Ctrl-C they may be gone already (it reaches them too)."""
+    try:
+        collector.shutdown()
+    except Exception:
+        if not interrupted:
+            raise
 
 
 @dataclass

@@ -140,8 +140,9 @@ class ObjectSet:
         unknown = [name for name in names if name not in known]
         if unknown or not names:
             bad = ",".join(unknown) if unknown else "[]"
+            valid = ",".join(sorted(known))
             raise ObjectSetError(
-                f"objects.targets={bad}: not a kind of the object set; valid: all or names from {','.join(sorted(known))}"
+                f"objects.targets={bad}: not a kind of the object set; valid: all or names from {valid}"
             )
         return ObjectSet(self.kinds, frozenset(names))
 
