@@ -130,6 +130,32 @@ def test_plug_in_quality_is_a_probability(smoke_run: Path) -> None:
     assert action.shape == (6,) and np.all(np.abs(action) <= 1.0) and np.isfinite(value)
 
 
+def test_plug_in_traced_forward_is_the_modules_arithmetic(smoke_run: Path) -> None:
+    """The traced candidates equal encoder -> actor -> critic run eagerly, for no draws and for all of them, and
+    follow the modules' parameters when they change (the trace shares them)."""
+    import numpy as np
+
+    from mssearch.policies.learned_push import LearnedPushPolicy
+
+    policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32, samples=16)
+    observation = np.random.default_rng(1).random((1, 40, 40), dtype=np.float32)
+
+    def eager(samples: int) -> tuple[np.ndarray, np.ndarray]:
+        with torch.no_grad():
+            feature = policy.encoder(torch.from_numpy(observation)[None])
+            actions = torch.cat([torch.tanh(policy.actor(feature)[0]), policy.draws[:samples]])
+            return actions.numpy(), policy.critic(feature.expand(len(actions), -1), actions)[:, 0].numpy()
+
+    for samples in (0, 16):
+        actions, values = policy.candidates(observation, samples)
+        assert actions.shape == (1 + samples, 6) and values.shape == (1 + samples,)
+        expected_actions, expected_values = eager(samples)
+        np.testing.assert_allclose(actions, expected_actions, atol=1e-6)
+        np.testing.assert_allclose(values, expected_values, rtol=1e-5, atol=1e-5)
+    _fix_action(policy, [0.5, -0.5, 0.0, 1.0, 0.0, 1.0])
+    np.testing.assert_allclose(policy.act(observation)[0], [0.5, -0.5, 0.0, 1.0, 0.0, 1.0], atol=2e-3)
+
+
 def test_missing_or_corrupt_checkpoints_are_one_line_errors(tmp_path: Path) -> None:
     from mssearch.policies.learned_push import load_push_policy
 

@@ -22,6 +22,7 @@ pushes refused.
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +43,20 @@ FALLBACK_SAMPLES = 16  # the fallback's draws where it is measured (bench push_r
 def load_push_policy(path: str | Path) -> dict:
     """The exported weights; a missing, corrupt or wrong-kind file is a one-line ConfigError naming it."""
     return load_file(path, "push.checkpoint", POLICY_KIND, "a push_policy.pt written by 'mssearch train push'")
+
+
+class _Candidates(torch.nn.Module):
+    """Encoder -> actor's tanh(loc), then the critic's values of it and of the given draws, in one forward."""
+
+    def __init__(self, encoder: Encoder, actor: ActorHead, critic: CriticHead) -> None:
+        super().__init__()
+        self.encoder, self.actor, self.critic = encoder, actor, critic
+
+    def forward(self, image: torch.Tensor, draws: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        feature = self.encoder(image)
+        loc, _ = self.actor(feature)
+        actions = torch.cat([torch.tanh(loc), draws])
+        return actions, self.critic(feature.expand(actions.shape[0], -1), actions)[:, 0]
 
 
 class LearnedPushPolicy:
@@ -75,6 +90,15 @@ class LearnedPushPolicy:
         # A generator seeded afresh would draw these same actions on every call: draw them once.
         self.draws = torch.rand((self.samples, 6), generator=torch.Generator().manual_seed(0)) * 2 - 1
         self.meta = payload.get("meta", {})
+        # Traced once: the same arithmetic on the same parameters as the modules (tests compare them), at about 60%
+        # of the eager forward's cost, since Python dispatch over ~20 small modules is most of it at batch 1
+        # (0.35 vs 0.50 ms on this machine's core). The trace keeps the draws' count dynamic (0 to samples).
+        # torch 2.13 marks TorchScript deprecated; torch.export's module measured 0.84 ms here, slower than eager,
+        # and torch.compile needs a C++ toolchain, so the trace stays (with its warning silenced) while it works.
+        with torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            example = (torch.zeros((1, 1, 40, 40)), torch.zeros((2, 6)))
+            self.forward = torch.jit.trace(_Candidates(self.encoder, self.actor, self.critic).eval(), example)
 
     def observation(self, scene: SceneObservation, centre: tuple[float, float]) -> np.ndarray:
         """The (1, 40, 40) crop around ``centre`` that this policy was trained to observe."""
@@ -92,10 +116,7 @@ class LearnedPushPolicy:
         default) of the fixed uniform draws from [-1, 1]^6, and their Q values: arrays (1 + samples, 6) and
         (1 + samples,)."""
         samples = self.samples if samples is None else samples
-        feature = self.encoder(torch.from_numpy(observation)[None])
-        loc, _ = self.actor(feature)
-        actions = torch.cat([torch.tanh(loc), self.draws[:samples]])
-        values = self.critic(feature.expand(len(actions), -1), actions)[:, 0]
+        actions, values = self.forward(torch.from_numpy(observation)[None], self.draws[:samples])
         return actions.numpy(), values.numpy()
 
     def plan(self, scene: SceneObservation, ooi: int) -> PlannedPush | None:
