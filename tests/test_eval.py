@@ -102,6 +102,38 @@ def test_two_workers_give_the_same_records_as_one(tmp_path: Path) -> None:
     assert (tmp_path / "two" / "outputs" / "summary.csv").exists()
 
 
+def test_episodes_run_on_one_torch_thread_and_restore_the_count(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Records must not depend on the process's torch thread count (a sweep job's workers get 1 thread, a plain
+    run as many as cores; multi-threaded kernels differ in the last bit, and physics amplifies it)."""
+    from types import SimpleNamespace
+
+    import torch
+
+    import mssearch.eval.evaluator as evaluator
+    import mssearch.policies.hierarchy as hierarchy
+    import mssearch.sim.factory as factory
+
+    seen = []
+
+    def episode(*args: object, **kwargs: object) -> SimpleNamespace:
+        seen.append(torch.get_num_threads())
+        return SimpleNamespace(record={"seed": args[2], "success": False}, steps=[])
+
+    monkeypatch.setattr(evaluator, "run_episode", episode)
+    monkeypatch.setattr(factory, "make_world", lambda cfg: SimpleNamespace(close=lambda: None))
+    monkeypatch.setattr(hierarchy, "make_policy", lambda cfg: None)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        records = list(evaluator._episodes(compose_config([]), [5, 6], tmp_path))
+        assert [record["seed"] for record in records] == [5, 6] and seen == [1, 1]
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_resume_runs_only_missing_seeds(tmp_path: Path) -> None:
     first = _run(tmp_path, "run", "eval.episodes=2", "eval.workers=1")
     assert len(first) == 2

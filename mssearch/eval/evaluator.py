@@ -58,10 +58,17 @@ def recorded_seeds(cfg: Any) -> set[int]:
 
 def _episodes(cfg: Any, seeds: list[int], folder: Path) -> Iterator[dict]:
     """Run ``seeds`` in one world; yield each record as its episode ends."""
+    import torch
+
     from mssearch.eval.recording import write_episode
     from mssearch.policies.hierarchy import make_policy
     from mssearch.sim.factory import make_world
 
+    # One core per worker (eval.workers counts cores), and one torch thread: torch's multi-threaded kernels are not
+    # bitwise equal to the single-threaded ones, and in physics a last-bit difference grows into another episode
+    # (measured: seed 1,000,000 of setup 4 at heap 20 diverged at its third push with 2 threads vs 1).
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
     world = make_world(cfg)
     policy = make_policy(cfg)
     recorded = recorded_seeds(cfg)
@@ -88,6 +95,7 @@ def _episodes(cfg: Any, seeds: list[int], folder: Path) -> Iterator[dict]:
             yield result.record
     finally:
         world.close()
+        torch.set_num_threads(threads)
 
 
 def _worker(config: dict, seeds: list[int], folder: str, queue: Any) -> None:
