@@ -305,8 +305,12 @@ def bench_push(cfg: Any) -> list[Row]:
             world.new_trial(BENCH_SEED, 20)
             scene = observe(world, world.render(), cfg.perception.min_target_pixels)
             torch.set_num_threads(1)
+            for ooi in scene.masks:  # warm-up: the first calls of a fresh process are slower
+                policy.plan(scene, ooi)
             times = []
-            for ooi in list(scene.masks) * 3:
+            # Ten passes over every visible object: on this shared 2-core machine a median of fewer samples moved
+            # by a third between runs of the same code.
+            for ooi in list(scene.masks) * 10:
                 start = time.perf_counter()
                 policy.plan(scene, ooi)
                 times.append(1000 * (time.perf_counter() - start))
