@@ -90,9 +90,9 @@ class LearnedPushPolicy:
         # A generator seeded afresh would draw these same actions on every call: draw them once.
         self.draws = torch.rand((self.samples, 6), generator=torch.Generator().manual_seed(0)) * 2 - 1
         self.meta = payload.get("meta", {})
-        # Traced once: the same arithmetic on the same parameters as the modules (tests compare them), at about 60%
-        # of the eager forward's cost, since Python dispatch over ~20 small modules is most of it at batch 1
-        # (0.35 vs 0.50 ms on this machine's core). The trace keeps the draws' count dynamic (0 to samples).
+        # Traced once: the same arithmetic on the same parameters as the modules (tests compare them), at about 75%
+        # of the eager forward's cost, since Python dispatch over ~20 small modules is much of it at batch 1
+        # (0.31 vs 0.40 ms on an idle core of this machine). The trace keeps the draws' count dynamic.
         # torch 2.13 marks TorchScript deprecated; torch.export's module measured 0.84 ms here, slower than eager,
         # and torch.compile needs a C++ toolchain, so the trace stays (with its warning silenced) while it works.
         with torch.no_grad(), warnings.catch_warnings():
