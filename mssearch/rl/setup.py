@@ -91,6 +91,13 @@ def make_collection(
 ) -> tuple[Any, Any, Any]:
     """Collector over ``run.workers`` envs (one step per env per batch), replay buffer and logger.
 
+    The workers step in lockstep, so a batch waits for the slower one; push steps are bimodal (an executed push
+    ~0.3 s, one refused at a wall ~0.02 s, a reset ~0.3 s), which is why two workers measured 5.5-7.2 steps/s
+    where two independent env processes ran at 11.7 together. TorchRL's asynchronous collection (one collector
+    process per env) was tried and measured slower on this 2-core machine, where the learner's updates take the
+    other core: 500 steps (the last 245 with 5 updates each) took 167 s (1 worker) and 175 s (2) in lockstep,
+    194 s and 183 s asynchronously.
+
     Worker seeds depend on the steps done, so a resumed run meets new heaps rather than the first ones again.
     """
     from torchrl.collectors import Collector
