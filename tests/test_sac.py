@@ -135,21 +135,18 @@ def test_plug_in_traced_forward_is_the_modules_arithmetic(smoke_run: Path) -> No
     follow the modules' parameters when they change (the trace shares them)."""
     import numpy as np
 
-    from mssearch.policies.learned_push import LearnedPushPolicy
+    from mssearch.policies.learned_push import LearnedPushPolicy, _Candidates
 
     policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32, samples=16)
     observation = np.random.default_rng(1).random((1, 40, 40), dtype=np.float32)
-
-    def eager(samples: int) -> tuple[np.ndarray, np.ndarray]:
-        with torch.no_grad():
-            feature = policy.encoder(torch.from_numpy(observation)[None])
-            actions = torch.cat([torch.tanh(policy.actor(feature)[0]), policy.draws[:samples]])
-            return actions.numpy(), policy.critic(feature.expand(len(actions), -1), actions)[:, 0].numpy()
+    eager = _Candidates(policy.encoder, policy.actor, policy.critic).eval()  # the module the plug-in traces, untraced
 
     for samples in (0, 16):
         actions, values = policy.candidates(observation, samples)
         assert actions.shape == (1 + samples, 6) and values.shape == (1 + samples,)
-        expected_actions, expected_values = eager(samples)
+        with torch.no_grad():
+            expected = eager(torch.from_numpy(observation)[None], policy.draws[:samples])
+        expected_actions, expected_values = (tensor.numpy() for tensor in expected)
         np.testing.assert_allclose(actions, expected_actions, atol=1e-6)
         np.testing.assert_allclose(values, expected_values, rtol=1e-5, atol=1e-5)
     _fix_action(policy, [0.5, -0.5, 0.0, 1.0, 0.0, 1.0])
