@@ -255,6 +255,9 @@ class TrainConfig:
     # Push training: pushes that would meet a bin wall are replaced by clear perturbations of them and the executed
     # action is stored (mssearch/rl/push_env.py:WallProjection).
     wall_projection: bool = False
+    # Push training: every replay sample mirrored or rotated by a random element of the crop's symmetry group D4,
+    # its action with it (mssearch/rl/symmetry.py).
+    symmetry: bool = False
     workers: int = 2
     device: str = "auto"
     threads: int = 0

@@ -34,6 +34,7 @@ from mssearch.rl.curves import plot_learning_curve
 from mssearch.rl.files import load_file, loss_state, save_atomic
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
 from mssearch.rl.setup import Interruption, make_collection, shutdown, start_run
+from mssearch.rl.symmetry import D4Augmentation
 
 CHECKPOINT = "checkpoint.pt"
 EXECUTED = "executed_action"  # the info key of push_env.WallProjection, read into ("next", EXECUTED)
@@ -201,6 +202,8 @@ def train_push(cfg: Any) -> Path:
     total = train.episodes * cfg.push_env.pushes
     remaining = max(0, total - state["frames"])
     collector, buffer, logger = make_collection(run, make_env, modules["policy"], state["frames"], total, "push")
+    if train.symmetry:
+        buffer.append_transform(D4Augmentation())
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train push", disable=not train.progress)
     rewards: list[float] = []
     eval_env = PushEnv(config)
