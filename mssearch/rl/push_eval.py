@@ -6,7 +6,8 @@ trained), random pushes (uniform actions, seeded) and the FSP (an FSP that finds
 infeasible push). :func:`compare` and :func:`plugin_reward_per_push` add the learned plug-in with its wall
 fallback (the deterministic push or, when that meets a wall, the critic's best feasible draw;
 mssearch/policies/learned_push.py) and, as its fair
-baseline, random pushes drawn until one passes the same wall check (as many tries as the plug-in has candidates).
+baseline, random pushes drawn until one passes the same wall check (as many tries as the plug-in has candidates),
+and the deterministic push projected clear of the walls as ``train.wall_projection`` does in training.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import pandas as pd
 from mssearch.eval.evaluator import EVAL_SEED_OFFSET
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.learned_push import LearnedPushPolicy
-from mssearch.rl.push_env import PushEnv, clear_push_from_action
+from mssearch.rl.push_env import PushEnv, WallProjection, clear_push_from_action
 
 
 def mean_reward_per_push(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], episodes: int) -> float:
@@ -105,9 +106,11 @@ def compare(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> pd.DataFr
     per push (cm of free space, Eq. 1; an infeasible push costs ``push_env.infeasible_penalty``) and the
     standard error of that mean."""
     tries = 1 + policy.samples
+    projection = WallProjection(env)  # its perturbations seeded at construction
     choosers: dict[str, Chooser] = {
         f"learned + wall fallback ({policy.samples} draws)": lambda e, o: policy.plan(e._scene, e.ooi),
         "learned, deterministic": lambda e, o: deterministic(policy, e),
+        "learned, projected clear of the walls (as trained)": lambda e, o: projection.project(deterministic(policy, e)),
     }
     labels = {"random": "random", "random_feasible": f"random, first of {tries} clear of the walls", "fsp": "FSP"}
     for name, choose in baseline_choosers(env, tries).items():
