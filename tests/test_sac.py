@@ -242,7 +242,7 @@ def test_plug_in_falls_back_to_a_feasible_push_when_its_own_meets_a_wall(smoke_r
     from mssearch.perception.scene import observe
     from mssearch.policies.geometry import hand_clear_of_bin
     from mssearch.policies.learned_push import LearnedPushPolicy
-    from mssearch.rl.push_env import push_from_action
+    from mssearch.rl.push_env import projection_offsets, push_from_action
     from mssearch.sim.objects import builtin_kinds
 
     kind = next(kind for kind in builtin_kinds() if kind.name == "tomato_soup_can")
@@ -270,7 +270,24 @@ def test_plug_in_falls_back_to_a_feasible_push_when_its_own_meets_a_wall(smoke_r
     )
     assert policy.plan(scene, world.target) == plan  # the same observation, the same push
     policy.samples = 0
+    assert policy.offsets is None  # the smoke policy was trained without the wall projection
     assert policy.plan(scene, world.target) is None  # without the fallback: infeasible
+    # A policy trained with the wall projection gets its push projected clear of the wall, as in training.
+    policy.offsets = projection_offsets()
+    projected = policy.plan(scene, world.target)
+    assert projected is not None and projected == policy.plan(scene, world.target)
+    end = np.add(projected.start[:2], [0.1 * math.cos(projected.direction), 0.1 * math.sin(projected.direction)])
+    assert hand_clear_of_bin(scene, (projected.start[:2], end), projected.yaw, projected.start[2])
+
+
+def test_an_export_trained_with_the_wall_projection_is_projected(smoke_run: Path, tmp_path: Path) -> None:
+    from mssearch.policies.learned_push import LearnedPushPolicy
+
+    payload = torch.load(smoke_run / "push_policy.pt", weights_only=False)
+    payload["meta"]["config"]["train"]["wall_projection"] = True
+    torch.save(payload, tmp_path / "projected.pt")
+    assert LearnedPushPolicy(tmp_path / "projected.pt", 0.3, 0.1, 0.32).offsets is not None
+    assert LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32).offsets is None
 
 
 def test_plug_in_observes_what_its_policy_was_trained_on(smoke_run: Path, tmp_path: Path, world) -> None:

@@ -7,7 +7,10 @@ deterministic action tanh(loc) -> a push. Quality: the critic's value of that ac
 expected gain, as for the FSP.
 
 Feasibility: a push whose hand or fingers would meet a bin wall (``hand_clear_of_bin``, the check the FSP uses)
-is not proposed. When the deterministic push is such a push and ``samples`` > 0 (``push.samples``; 0 by default,
+is not proposed. A policy trained with the wall projection (``train.wall_projection``, recorded in its export)
+has such a push replaced by the first clear one of a fixed set of perturbations of it, as in training
+(``push_env.project_action``), its quality the critic's value of the push executed. When the push is still one
+that meets a wall and ``samples`` > 0 (``push.samples``; 0 by default,
 see PushPolicyConfig for why), the plug-in falls back to ``samples`` uniform draws
 from the action space and proposes the feasible one the critic values most; with none feasible (or
 ``samples=0``) the push is infeasible (None, quality -1). The draws are fixed (seed 0, drawn once, relative to the
@@ -34,7 +37,7 @@ from mssearch.perception.scene import SceneObservation
 from mssearch.policies.fsp import PlannedPush
 from mssearch.rl.files import load_file
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
-from mssearch.rl.push_env import OBSERVATIONS, clear_push_from_action, push_pixels
+from mssearch.rl.push_env import OBSERVATIONS, clear_push_from_action, project_action, projection_offsets, push_pixels
 
 POLICY_KIND = "mssearch-push-policy"
 FALLBACK_SAMPLES = 16  # the fallback's draws where it is measured (bench push_reward, training) and push.samples=0
@@ -90,6 +93,10 @@ class LearnedPushPolicy:
         # A generator seeded afresh would draw these same actions on every call: draw them once.
         self.draws = torch.rand((self.samples, 6), generator=torch.Generator().manual_seed(0)) * 2 - 1
         self.meta = payload.get("meta", {})
+        # A policy trained with the wall projection (train.wall_projection) had its pushes into a wall replaced by
+        # the first clear perturbation: its actions mean that, so here they get the same (with fixed draws).
+        trained = self.meta.get("config", {}).get("train", {})
+        self.offsets = projection_offsets() if trained.get("wall_projection", False) else None
         # Traced once: the same arithmetic on the same parameters as the modules (tests compare them), at about 75%
         # of the eager forward's cost, since Python dispatch over ~20 small modules is much of it at batch 1
         # (0.31 vs 0.40 ms on an idle core of this machine). The trace keeps the draws' count dynamic.
@@ -124,7 +131,18 @@ class LearnedPushPolicy:
         if mask is None or not mask.any():
             return None
         centre = mask_centre(mask)
-        actions, values = self.candidates(self.observation(scene, centre))
+        observation = self.observation(scene, centre)
+        actions, values = self.candidates(observation)
+
+        def clear(action: np.ndarray) -> bool:
+            return clear_push_from_action(scene, centre, action, self.transit_height, self.distance) is not None
+
+        if self.offsets is not None and not clear(actions[0]):
+            projected = project_action(actions[0], clear, self.offsets)
+            if projected is not None:
+                with torch.no_grad():
+                    value = self.forward(torch.from_numpy(observation)[None], torch.from_numpy(projected)[None])[1][1]
+                actions[0], values[0] = projected, float(value)
         # The deterministic push, then the samples best first (a stable sort keeps ties in draw order).
         for index in [0, *(1 + np.argsort(-values[1:], kind="stable"))]:
             push = clear_push_from_action(scene, centre, actions[index], self.transit_height, self.distance)

@@ -17,6 +17,7 @@ push. Scene seeds are drawn below the evaluation seeds' offset, so training neve
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import gymnasium
@@ -223,15 +224,33 @@ class WallProjection(gymnasium.Wrapper):
             )
 
         action = np.clip(action, -1.0, 1.0).astype(np.float32)
-        if clear(action):
-            return action
-        for scale in self.SCALES:
-            for _ in range(self.per_scale):
-                candidate = np.clip(action + scale * self._rng.standard_normal(action.shape), -1.0, 1.0)
-                candidate = candidate.astype(np.float32)
-                if clear(candidate):
-                    return candidate
+        offsets = (
+            scale * self._rng.standard_normal(action.shape) for scale in self.SCALES for _ in range(self.per_scale)
+        )
+        projected = project_action(action, clear, offsets)
+        return action if projected is None else projected
+
+
+def projection_offsets(per_scale: int = 4, seed: int = 0) -> np.ndarray:
+    """A fixed set of the projection's perturbations, (len(SCALES) * per_scale, 6), smallest scale first: what the
+    plug-in uses, so that the same observation gives the same push."""
+    rng = np.random.default_rng(seed)
+    return np.concatenate([scale * rng.standard_normal((per_scale, 6)) for scale in WallProjection.SCALES])
+
+
+def project_action(
+    action: np.ndarray, clear: Callable[[np.ndarray], bool], offsets: Iterable[np.ndarray]
+) -> np.ndarray | None:
+    """``action`` when ``clear(action)``, else the first ``action + offset`` (clipped to [-1, 1]) that is clear,
+    else None."""
+    action = np.clip(action, -1.0, 1.0).astype(np.float32)
+    if clear(action):
         return action
+    for offset in offsets:
+        candidate = np.clip(action + offset, -1.0, 1.0).astype(np.float32)
+        if clear(candidate):
+            return candidate
+    return None
 
 
 def push_from_action(
