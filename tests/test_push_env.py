@@ -182,3 +182,15 @@ def test_wall_projection_is_seeded_by_reset() -> None:
         assert all(np.array_equal(a, b) for a, b in zip(*runs))
     finally:
         projected.close()
+
+
+def test_the_near_baseline_starts_its_clear_pushes_near_the_ooi(env: PushEnv) -> None:
+    from mssearch.rl.push_env import clear_push_from_action
+    from mssearch.rl.push_eval import NEAR_RADIUS, NEAR_TRIES, random_feasible
+
+    env.reset(seed=5)
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        action = random_feasible(env, rng, NEAR_TRIES, NEAR_RADIUS)
+        assert math.hypot(action[0], action[1]) < NEAR_RADIUS
+        assert clear_push_from_action(env._scene, env._centre, action, env.cfg.sim.transit_height, 0.1) is not None

@@ -331,7 +331,7 @@ def test_push_comparison_puts_every_policy_on_the_same_heaps(smoke_run: Path) ->
     finally:
         env.close()
     rows = table.set_index("policy")
-    assert len(rows) == 6 and (rows["heaps"] == 1).all() and rows["executed"].between(0, 1).all()
+    assert len(rows) == 7 and (rows["heaps"] == 1).all() and rows["executed"].between(0, 1).all()
     # Walls refuse pushes; the wall check lets the plug-in and the filtered random pushes through more often.
     assert rows.loc["learned + wall fallback (16 draws)", "executed"] >= rows.loc["learned, deterministic", "executed"]
     assert rows.loc["random, first of 17 clear of the walls", "executed"] >= rows.loc["random", "executed"]

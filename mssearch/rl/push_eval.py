@@ -7,7 +7,8 @@ infeasible push). :func:`compare` and :func:`plugin_reward_per_push` add the lea
 fallback (the deterministic push or, when that meets a wall, the critic's best feasible draw;
 mssearch/policies/learned_push.py) and, as its fair
 baseline, random pushes drawn until one passes the same wall check (as many tries as the plug-in has candidates),
-and the deterministic push projected clear of the walls as ``train.wall_projection`` does in training.
+and the deterministic push projected clear of the walls as ``train.wall_projection`` does in training. A stronger
+hand-made baseline: random clear pushes that start near the OOI (``NEAR_RADIUS``).
 """
 
 from __future__ import annotations
@@ -54,16 +55,22 @@ def push_rewards(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], epi
 
 
 Chooser = Callable[[PushEnv, np.ndarray], Any]
+# A hand-made baseline a learned policy should beat: random clear pushes that start near the OOI. On 2,868 random
+# clear pushes of training heaps, those starting within 0.6 (relative units; the crop's half-width is 1) earned
+# +0.18 cm per push, those from farther out +0.00 (scripts/push_reward_fit.py's data; docs/push_training/).
+NEAR_RADIUS = 0.6
+NEAR_TRIES = 200
 
 
 def baseline_choosers(env: PushEnv, tries: int) -> dict[str, Chooser]:
     """Random pushes, random pushes filtered by the wall check (the first of ``tries`` that clears it; the
     learned plug-in's own candidate count) and the FSP, each with its own seeded generator."""
-    rng, filtered = np.random.default_rng(0), np.random.default_rng(0)
+    rng, filtered, near = np.random.default_rng(0), np.random.default_rng(0), np.random.default_rng(0)
     fsp = FreeSpacePushPolicy(env.cfg.fsp)
     return {
         "random": lambda e, o: rng.uniform(-1, 1, 6).astype(np.float32),
         "random_feasible": lambda e, o: random_feasible(e, filtered, tries),
+        "random_near": lambda e, o: random_feasible(e, near, NEAR_TRIES, NEAR_RADIUS),
         "fsp": lambda e, o: fsp.plan(e._scene, e.ooi),
     }
 
@@ -92,10 +99,13 @@ def deterministic(policy: LearnedPushPolicy, env: PushEnv) -> np.ndarray:
     return policy.act(policy.observation(env._scene, env._centre))[0]
 
 
-def random_feasible(env: PushEnv, rng: np.random.Generator, tries: int) -> np.ndarray:
-    """A uniform random action, redrawn up to ``tries`` times until its push passes the bin-wall check."""
+def random_feasible(env: PushEnv, rng: np.random.Generator, tries: int, radius: float | None = None) -> np.ndarray:
+    """A uniform random action, redrawn up to ``tries`` times until its push passes the bin-wall check (and, with
+    ``radius``, starts within ``radius`` of the crop's centre, the OOI, in the action's relative units)."""
     for _ in range(tries):
         action = rng.uniform(-1, 1, 6).astype(np.float32)
+        if radius is not None and math.hypot(action[0], action[1]) >= radius:
+            continue
         if clear_push_from_action(env._scene, env._centre, action, env.cfg.sim.transit_height, env.cfg.fsp.distance):
             break
     return action
@@ -112,7 +122,12 @@ def compare(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> pd.DataFr
         "learned, deterministic": lambda e, o: deterministic(policy, e),
         "learned, projected clear of the walls (as trained)": lambda e, o: projection.project(deterministic(policy, e)),
     }
-    labels = {"random": "random", "random_feasible": f"random, first of {tries} clear of the walls", "fsp": "FSP"}
+    labels = {
+        "random": "random",
+        "random_feasible": f"random, first of {tries} clear of the walls",
+        "random_near": f"random, clear of the walls, starting within {NEAR_RADIUS} of the OOI",
+        "fsp": "FSP",
+    }
     for name, choose in baseline_choosers(env, tries).items():
         choosers[labels[name]] = choose
     rows = []
