@@ -263,6 +263,7 @@ def bench_push(cfg: Any) -> list[Row]:
     from mssearch.perception.scene import observe
     from mssearch.policies.learned_push import LearnedPushPolicy
     from mssearch.rl.sac import export_policy, make_env, make_loss, make_modules, random_transitions, update
+    from mssearch.rl.symmetry import D4Augmentation
 
     rows: list[Row] = []
     config = OmegaConf.to_container(cfg, resolve=True)
@@ -296,6 +297,13 @@ def bench_push(cfg: Any) -> list[Row]:
         lambda: update(buffer, modules, loss, optimizer, updater, torch.device("cpu"), 0.005), 20
     )
     rows.append(Row("SAC update, batch 256", update_ms, "ms", f"{torch.get_num_threads()} torch threads"))
+    buffer.append_transform(D4Augmentation())
+    augmented_ms = 1000 * _median_seconds(
+        lambda: update(buffer, modules, loss, optimizer, updater, torch.device("cpu"), 0.005), 20
+    )
+    rows.append(
+        Row("SAC update, batch 256, train.symmetry", augmented_ms, "ms", "the D4 augmentation of each sample included")
+    )
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "push_policy.pt"
         export_policy(modules, loss, path, {})

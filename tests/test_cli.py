@@ -77,3 +77,12 @@ def test_console_script_error_has_no_traceback(tmp_path: Path) -> None:
     assert result.returncode == USAGE_ERROR
     assert "Traceback" not in result.stderr and result.stderr.strip().count("\n") == 0
     assert "setup=9" in result.stderr
+
+
+def test_an_atomic_write_makes_its_folder(tmp_path: Path) -> None:
+    """``bench.output=sub/bench.json`` once lost a finished suite's figures to a missing folder."""
+    from mssearch.io import atomic_write_text
+
+    atomic_write_text(tmp_path / "sub" / "deeper" / "bench.json", "[]")
+    assert (tmp_path / "sub" / "deeper" / "bench.json").read_text() == "[]"
+    assert [path.name for path in (tmp_path / "sub" / "deeper").iterdir()] == ["bench.json"]  # no temporary left
