@@ -64,7 +64,8 @@ NEAR_TRIES = 200
 
 def baseline_choosers(env: PushEnv, tries: int) -> dict[str, Chooser]:
     """Random pushes, random pushes filtered by the wall check (the first of ``tries`` that clears it; the
-    learned plug-in's own candidate count) and the FSP, each with its own seeded generator."""
+    learned plug-in's own candidate count), random clear pushes starting near the OOI (``NEAR_RADIUS``) and the
+    FSP, each with its own seeded generator."""
     rng, filtered, near = np.random.default_rng(0), np.random.default_rng(0), np.random.default_rng(0)
     fsp = FreeSpacePushPolicy(env.cfg.fsp)
     return {
