@@ -8,10 +8,12 @@ chirality, so r(g s, g a) ~ r(s, a) for the eight elements g of the square's sym
 transition gets one g drawn uniformly, applied alike to its observation, its next observation and its action, so
 the TD target stays that of the transformed transition.
 
-Why: on 2,868 random pushes that cleared the walls (heaps of 10), the encoder + critic architecture fitted to
-the one-step reward did not generalise without it (held-out correlation -0.05 to 0.10 after 10-60 epochs: the
-encoder memorises the crops) and did with it (held-out correlation 0.26-0.31, R^2 0.06-0.09; the pushes it ranked
-in its top fifth earned +0.24-0.28 cm against +0.06 for all). By hand because it acts on the action too:
+Why (``scripts/push_reward_fit.py``; docs/push_training/README.md): on 2,868 random pushes that cleared the walls
+(heaps of 10), the encoder + critic architecture fitted to the one-step reward did not generalise without it
+(held-out R^2 -0.02 to -0.23 over 10-60 epochs, correlation +0.08 to +0.09: the encoder memorises the crops) and
+did with it (R^2 +0.01 to +0.09, correlation up to +0.31; from 30 epochs on, the held-out pushes it ranked in its
+top fifth earned +0.26 to +0.33 cm against +0.06 for all). It did not make SAC's policy better within 6,678 steps.
+By hand because it acts on the action too:
 TorchRL's image transforms know nothing of a spatial action. Applied as a replay-buffer transform
 (``TensorDictReplayBuffer.append_transform``), so the stored transitions stay as collected.
 
