@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -331,7 +332,7 @@ def test_push_comparison_puts_every_policy_on_the_same_heaps(smoke_run: Path) ->
     finally:
         env.close()
     rows = table.set_index("policy")
-    assert len(rows) == 7 and (rows["heaps"] == 1).all() and rows["executed"].between(0, 1).all()
+    assert len(rows) == 8 and (rows["heaps"] == 1).all() and rows["executed"].between(0, 1).all()
     # Walls refuse pushes; the wall check lets the plug-in and the filtered random pushes through more often.
     assert rows.loc["learned + wall fallback (16 draws)", "executed"] >= rows.loc["learned, deterministic", "executed"]
     assert rows.loc["random, first of 17 clear of the walls", "executed"] >= rows.loc["random", "executed"]
@@ -339,6 +340,45 @@ def test_push_comparison_puts_every_policy_on_the_same_heaps(smoke_run: Path) ->
     assert projected >= rows.loc["learned, deterministic", "executed"]
     penalty = env.cfg.push_env.infeasible_penalty
     assert (rows["reward_per_push"] >= penalty).all()
+
+
+def test_the_critic_planner_picks_the_clear_draw_it_values_most(smoke_run: Path) -> None:
+    """push_eval.critic_best: of its fresh uniform draws, the clear one with the highest Q (here a stand-in critic
+    that prefers pushes starting near the OOI), never one that meets a wall; the policy's ``values`` are the
+    critic's Q of the given actions, as in ``candidates``."""
+    from mssearch.policies.learned_push import LearnedPushPolicy
+    from mssearch.rl.push_env import PushEnv, clear_push_from_action
+    from mssearch.rl.push_eval import critic_best
+
+    policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32, samples=8)
+    observation = np.random.default_rng(0).random((1, 40, 40), dtype=np.float32)
+    _, values = policy.candidates(observation)
+    assert np.allclose(policy.values(observation, policy.draws.numpy()), values[1:], atol=1e-5)
+
+    env = PushEnv(push_env={"heap": 6})
+    height, distance = env.cfg.sim.transit_height, env.cfg.fsp.distance
+
+    class NearFirst:
+        """Values a push that meets a wall most of all (so only the wall check keeps it out), else nearness."""
+
+        def observation(self, scene, centre):
+            return observation
+
+        def values(self, observation, actions):
+            blocked = [clear_push_from_action(env._scene, env._centre, a, height, distance) is None for a in actions]
+            return np.where(blocked, 100.0, -np.hypot(actions[:, 0], actions[:, 1]))
+
+    try:
+        env.reset(seed=3)
+        chosen = critic_best(NearFirst(), np.random.default_rng(5), 32)(env, observation)
+        draws = np.random.default_rng(5).uniform(-1, 1, (32, 6)).astype(np.float32)
+        clear = [clear_push_from_action(env._scene, env._centre, a, height, distance) is not None for a in draws]
+        assert 0 < sum(clear) < 32  # the heap has both kinds of draw, so the filter is exercised
+        assert clear_push_from_action(env._scene, env._centre, chosen, height, distance) is not None
+        radius = np.hypot(draws[:, 0], draws[:, 1])
+        assert np.allclose(chosen, draws[np.asarray(clear)][np.argmin(radius[np.asarray(clear)])])
+    finally:
+        env.close()
 
 
 def test_with_the_wall_projection_the_executed_action_is_stored() -> None:

@@ -126,6 +126,11 @@ class LearnedPushPolicy:
         actions, values = self.forward(torch.from_numpy(observation)[None], self.draws[:samples])
         return actions.numpy(), values.numpy()
 
+    @torch.no_grad()
+    def values(self, observation: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """The critic's Q of each of ``actions`` (N, 6) for one (1, 40, 40) observation: (N,)."""
+        return self.forward(torch.from_numpy(observation)[None], torch.from_numpy(actions))[1].numpy()[1:]
+
     def plan(self, scene: SceneObservation, ooi: int) -> PlannedPush | None:
         mask = scene.masks.get(ooi)
         if mask is None or not mask.any():

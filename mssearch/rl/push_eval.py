@@ -8,7 +8,8 @@ fallback (the deterministic push or, when that meets a wall, the critic's best f
 mssearch/policies/learned_push.py) and, as its fair
 baseline, random pushes drawn until one passes the same wall check (as many tries as the plug-in has candidates),
 and the deterministic push projected clear of the walls as ``train.wall_projection`` does in training. A stronger
-hand-made baseline: random clear pushes that start near the OOI (``NEAR_RADIUS``).
+hand-made baseline: random clear pushes that start near the OOI (``NEAR_RADIUS``). And the critic alone as a
+planner (:func:`critic_best`), which tells what the critic learned apart from what the actor made of it.
 """
 
 from __future__ import annotations
@@ -112,6 +113,28 @@ def random_feasible(env: PushEnv, rng: np.random.Generator, tries: int, radius: 
     return action
 
 
+# The critic alone, as a planner: its best of this many uniform draws that clear the walls (fresh draws per push).
+CRITIC_DRAWS = 64
+
+
+def critic_best(policy: LearnedPushPolicy, rng: np.random.Generator, draws: int = CRITIC_DRAWS) -> Chooser:
+    """A chooser that plans with the learned critic alone: of ``draws`` uniform actions, the clear one (wall check)
+    whose Q is highest; the first draw when none is clear. Separates what the critic knows from what the actor
+    learned of it."""
+
+    def choose(env: PushEnv, observation: np.ndarray) -> np.ndarray:
+        actions = rng.uniform(-1, 1, (draws, 6)).astype(np.float32)
+        height, distance = env.cfg.sim.transit_height, env.cfg.fsp.distance
+        clear = [clear_push_from_action(env._scene, env._centre, a, height, distance) is not None for a in actions]
+        if not any(clear):
+            return actions[0]
+        candidates = actions[np.asarray(clear)]
+        values = policy.values(policy.observation(env._scene, env._centre), candidates)
+        return candidates[int(np.argmax(values))]
+
+    return choose
+
+
 def compare(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> pd.DataFrame:
     """One row per push policy on the same ``episodes`` evaluation heaps: pushes, executed share, mean reward
     per push (cm of free space, Eq. 1; an infeasible push costs ``push_env.infeasible_penalty``) and the
@@ -122,6 +145,9 @@ def compare(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> pd.DataFr
         f"learned + wall fallback ({policy.samples} draws)": lambda e, o: policy.plan(e._scene, e.ooi),
         "learned, deterministic": lambda e, o: deterministic(policy, e),
         "learned, projected clear of the walls (as trained)": lambda e, o: projection.project(deterministic(policy, e)),
+        f"learned critic's best of {CRITIC_DRAWS} random draws clear of the walls": critic_best(
+            policy, np.random.default_rng(1)
+        ),
     }
     labels = {
         "random": "random",
