@@ -251,6 +251,8 @@ def test_plug_in_falls_back_to_a_feasible_push_when_its_own_meets_a_wall(smoke_r
     scene = observe(world, world.render(), 1)
     centre = mask_centre(scene.masks[world.target])
     policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32, samples=16)
+    assert policy.offsets is not None  # trained with the wall projection (the default)
+    policy.offsets = None  # first, as a policy trained without it: the fallback alone
     blocked = None
     for angle in np.linspace(-math.pi, math.pi, 8, endpoint=False):  # crop-edge starts, pushing outwards
         action = np.array([math.cos(angle), math.sin(angle), math.sin(angle), math.cos(angle), 0.0, 1.0])
@@ -271,7 +273,6 @@ def test_plug_in_falls_back_to_a_feasible_push_when_its_own_meets_a_wall(smoke_r
     )
     assert policy.plan(scene, world.target) == plan  # the same observation, the same push
     policy.samples = 0
-    assert policy.offsets is None  # the smoke policy was trained without the wall projection
     assert policy.plan(scene, world.target) is None  # without the fallback: infeasible
     # A policy trained with the wall projection gets its push projected clear of the wall, as in training.
     policy.offsets = projection_offsets()
@@ -285,10 +286,11 @@ def test_an_export_trained_with_the_wall_projection_is_projected(smoke_run: Path
     from mssearch.policies.learned_push import LearnedPushPolicy
 
     payload = torch.load(smoke_run / "push_policy.pt", weights_only=False)
-    payload["meta"]["config"]["train"]["wall_projection"] = True
-    torch.save(payload, tmp_path / "projected.pt")
-    assert LearnedPushPolicy(tmp_path / "projected.pt", 0.3, 0.1, 0.32).offsets is not None
-    assert LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32).offsets is None
+    assert payload["meta"]["config"]["train"]["wall_projection"]  # the default of train push
+    payload["meta"]["config"]["train"]["wall_projection"] = False
+    torch.save(payload, tmp_path / "unprojected.pt")
+    assert LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32).offsets is not None
+    assert LearnedPushPolicy(tmp_path / "unprojected.pt", 0.3, 0.1, 0.32).offsets is None
 
 
 def test_plug_in_observes_what_its_policy_was_trained_on(smoke_run: Path, tmp_path: Path, world) -> None:
