@@ -284,7 +284,8 @@ def bench_push(cfg: Any) -> list[Row]:
                 f"push env steps/s, {workers} worker(s)",
                 rates[workers],
                 "steps/s",
-                f"random actions, heap {cfg.push_env.heap}, {cfg.push_env.width}x{cfg.push_env.height}",
+                f"random actions{', wall-projected' if cfg.train.wall_projection else ''}, heap {cfg.push_env.heap}, "
+                f"{cfg.push_env.width}x{cfg.push_env.height}",
             )
         )
     modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
@@ -306,7 +307,9 @@ def bench_push(cfg: Any) -> list[Row]:
     )
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "push_policy.pt"
-        export_policy(modules, loss, path, {})
+        # Trained as train push is configured (by default with the wall projection, whose pushes into a wall the
+        # plug-in projects): the planning measured is that of such a policy.
+        export_policy(modules, loss, path, {"config": {"train": {"wall_projection": bool(cfg.train.wall_projection)}}})
         policy = LearnedPushPolicy(path, cfg.push_env.height_scale, cfg.fsp.distance, cfg.sim.transit_height)
         world = make_world(cfg)
         try:
@@ -333,13 +336,16 @@ def bench_push(cfg: Any) -> list[Row]:
         )
     )
     budget = cfg.train.episodes * cfg.push_env.pushes
-    per_step = 1.0 / rates[2] + cfg.train.updates_per_step * update_ms / 1000.0
+    # The first train.init_random_steps steps collect without updates; each later one runs updates_per_step.
+    updated = max(0, budget - cfg.train.init_random_steps)
+    step_ms = augmented_ms if cfg.train.symmetry else update_ms
+    seconds = budget / rates[2] + updated * cfg.train.updates_per_step * step_ms / 1000.0
     rows.append(
         Row(
             "paper budget (12k episodes x 5 pushes, 5 updates/step), 2 workers",
-            budget * per_step / 3600.0,
+            seconds / 3600.0,
             "hours",
-            f"{budget} steps at 1/{rates[2]:.2f} s + {cfg.train.updates_per_step} x {update_ms:.0f} ms",
+            f"{budget} steps at 1/{rates[2]:.2f} s + {updated} x {cfg.train.updates_per_step} x {step_ms:.0f} ms",
         )
     )
     return rows
