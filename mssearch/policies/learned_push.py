@@ -145,9 +145,7 @@ class LearnedPushPolicy:
         if self.offsets is not None and not clear(actions[0]):
             projected = project_action(actions[0], clear, self.offsets)
             if projected is not None:
-                with torch.no_grad():
-                    value = self.forward(torch.from_numpy(observation)[None], torch.from_numpy(projected)[None])[1][1]
-                actions[0], values[0] = projected, float(value)
+                actions[0], values[0] = projected, float(self.values(observation, projected[None])[0])
         # The deterministic push, then the samples best first (a stable sort keeps ties in draw order).
         for index in [0, *(1 + np.argsort(-values[1:], kind="stable"))]:
             push = clear_push_from_action(scene, centre, actions[index], self.transit_height, self.distance)

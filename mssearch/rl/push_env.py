@@ -155,6 +155,13 @@ class PushEnv(gymnasium.Env):
     def close(self) -> None:
         self.world.close()
 
+    def clears_walls(self, action: np.ndarray) -> bool:
+        """Whether ``action``'s push, in the current scene, keeps the hand and fingers clear of the bin walls
+        (``clear_push_from_action``, the check of the wall projection, the plug-in and the baselines)."""
+        assert self._scene is not None, "call reset() first"
+        scene, cfg = self._scene, self.cfg
+        return clear_push_from_action(scene, self._centre, action, cfg.sim.transit_height, cfg.fsp.distance) is not None
+
     # ----------------------------------------------------------------- helpers
     def _observe(self) -> SceneObservation:
         return observe(self.world, self.world.render(), min_target_pixels=1)
@@ -215,19 +222,11 @@ class WallProjection(gymnasium.Wrapper):
     def project(self, action: np.ndarray) -> np.ndarray:
         """``action`` when its push clears the walls, else the first clear perturbation (see the class)."""
         env: PushEnv = self.env.unwrapped  # type: ignore[assignment]
-        assert env._scene is not None, "call reset() first"
-        scene, centre, cfg = env._scene, env._centre, env.cfg
-
-        def clear(candidate: np.ndarray) -> bool:
-            return (
-                clear_push_from_action(scene, centre, candidate, cfg.sim.transit_height, cfg.fsp.distance) is not None
-            )
-
         action = np.clip(action, -1.0, 1.0).astype(np.float32)
         offsets = (
             scale * self._rng.standard_normal(action.shape) for scale in self.SCALES for _ in range(self.per_scale)
         )
-        projected = project_action(action, clear, offsets)
+        projected = project_action(action, env.clears_walls, offsets)
         return action if projected is None else projected
 
 

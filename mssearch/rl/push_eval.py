@@ -24,7 +24,7 @@ import pandas as pd
 from mssearch.eval.evaluator import EVAL_SEED_OFFSET
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.learned_push import LearnedPushPolicy
-from mssearch.rl.push_env import PushEnv, WallProjection, clear_push_from_action
+from mssearch.rl.push_env import PushEnv, WallProjection
 
 
 def mean_reward_per_push(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], episodes: int) -> float:
@@ -108,7 +108,7 @@ def random_feasible(env: PushEnv, rng: np.random.Generator, tries: int, radius: 
         action = rng.uniform(-1, 1, 6).astype(np.float32)
         if radius is not None and math.hypot(action[0], action[1]) >= radius:
             continue
-        if clear_push_from_action(env._scene, env._centre, action, env.cfg.sim.transit_height, env.cfg.fsp.distance):
+        if env.clears_walls(action):
             break
     return action
 
@@ -124,11 +124,10 @@ def critic_best(policy: LearnedPushPolicy, rng: np.random.Generator, draws: int 
 
     def choose(env: PushEnv, observation: np.ndarray) -> np.ndarray:
         actions = rng.uniform(-1, 1, (draws, 6)).astype(np.float32)
-        height, distance = env.cfg.sim.transit_height, env.cfg.fsp.distance
-        clear = [clear_push_from_action(env._scene, env._centre, a, height, distance) is not None for a in actions]
-        if not any(clear):
+        clear = np.array([env.clears_walls(action) for action in actions])
+        if not clear.any():
             return actions[0]
-        candidates = actions[np.asarray(clear)]
+        candidates = actions[clear]
         values = policy.values(policy.observation(env._scene, env._centre), candidates)
         return candidates[int(np.argmax(values))]
 
