@@ -275,6 +275,10 @@ class TrainConfig:
     eps_init: float = 1.0
     eps_end: float = 0.05
     eps_steps: int = 2000
+    # Action selection: who acts in the first init_random_steps steps (no updates yet). "random": uniform actions
+    # (TorchRL's init_random_frames). "heuristic": the heuristic ASP (asp.grasp_threshold / asp.push_threshold),
+    # epsilon-greedy at eps_init, with the epsilon schedule starting after it (mssearch/rl/dqn.py).
+    asp_warmup: str = "random"
 
 
 @dataclass
@@ -329,6 +333,7 @@ def register_configs() -> None:
 
 BENCH_SUITES = ("sim", "policies", "push", "push_reward", "asp", "sweep")
 SWEEP_LAUNCHERS = ("basic", "joblib", "submitit_local")
+ASP_WARMUPS = ("random", "heuristic")
 
 
 def validate(cfg: Any, object_count: int | None = None) -> None:
@@ -367,6 +372,8 @@ def validate(cfg: Any, object_count: int | None = None) -> None:
         raise ConfigError(
             f"bench.sweep_launcher={cfg.bench.sweep_launcher} is not a launcher; valid: {', '.join(SWEEP_LAUNCHERS)}"
         )
+    if cfg.train.asp_warmup not in ASP_WARMUPS:
+        raise ConfigError(f"train.asp_warmup={cfg.train.asp_warmup} is not a warm-up; valid: {', '.join(ASP_WARMUPS)}")
     if cfg.bench.suite not in BENCH_SUITES:
         raise ConfigError(f"bench.suite={cfg.bench.suite} is not a suite; valid: {', '.join(BENCH_SUITES)}")
     if cfg.objects.source == ObjectSource.urdf_dir and not cfg.objects.root:

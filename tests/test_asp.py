@@ -161,6 +161,36 @@ def test_learned_asp_runs_setups_3_and_4(trained: dict[str, Path], tmp_path: Pat
     assert record["setup"] == int(setup)
 
 
+def test_heuristic_warmup_acts_as_the_heuristic_asp_and_then_hands_over() -> None:
+    from tensordict import TensorDict
+    from torchrl.data import OneHot
+
+    from mssearch.config import AspConfig, TrainConfig
+    from mssearch.rl.dqn import make_modules
+
+    train = TrainConfig(eps_init=0.0, eps_end=0.0)  # no exploration: the actions are the modules' own
+    modules = make_modules(OneHot(3), train, AspConfig(grasp_threshold=0.25, push_threshold=0.3))
+    # q_grasp, q_push at scalars 2 and 3: grasp (0.9 >= 0.25), push (0.1 < 0.25, 0.5 >= 0.3), skip (both below)
+    scalars = torch.tensor([[0.0, 0.0, 0.9, 0.9, 1.0], [0.0, 0.0, 0.1, 0.5, 0.0], [0.0, 0.0, 0.1, 0.1, 0.0]])
+    batch = TensorDict({"image": torch.rand(3, 2, 40, 40), "scalars": scalars}, [3])
+    modules["warmup"].active = True
+    assert modules["policy"](batch.clone())["action"].argmax(-1).tolist() == [1, 2, 0]
+    modules["warmup"].active = False
+    handed = modules["policy"](batch.clone())
+    assert torch.equal(handed["action"].argmax(-1), handed["action_value"].argmax(-1))  # the Q-network's greedy
+
+
+def test_heuristic_warmup_holds_epsilon_and_updates_until_it_ends(tmp_path: Path) -> None:
+    overrides = ["train.asp_warmup=heuristic", "train.init_random_steps=1000", "train.eps_init=0.5"]
+    assert (
+        main(["train", "asp", "+experiment=smoke", "train.progress=false", *overrides, f"hydra.run.dir={tmp_path}"])
+        == 0
+    )
+    checkpoint = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    assert checkpoint["counters"]["frames"] > 0 and checkpoint["counters"]["updates"] == 0
+    assert checkpoint["epsilon"] == pytest.approx(0.5)  # the schedule starts after the warm-up
+
+
 def test_resume_continues_counters_and_epsilon(trained: dict[str, Path], tmp_path: Path) -> None:
     before = torch.load(trained["asp"] / "checkpoint.pt", weights_only=False)
     assert (

@@ -74,6 +74,7 @@ def test_bad_overrides_fail_while_composing(override: str, fragment: str) -> Non
         ("eval.workers=-2", "eval.workers=-2"),
         ("sim.time_step=0.5", "sim.time_step"),
         ("bench.suite=fast", "fast"),
+        ("train.asp_warmup=heuristc", "heuristc"),
     ],
 )
 def test_validation_rejects_bad_values(override: str, fragment: str) -> None:

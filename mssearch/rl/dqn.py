@@ -3,6 +3,13 @@
 TorchRL's ``DQNLoss`` (double DQN, a delayed target network updated softly), a ``QValueActor`` with an
 ``EGreedyModule`` (epsilon annealed over ``train.eps_steps`` environment steps), a replay buffer and a collector
 over ``train.workers`` simulation processes; ``train.updates_per_step`` updates per collected step.
+
+Warm-up (``train.asp_warmup``): the first ``train.init_random_steps`` steps fill the replay buffer before the first
+update, with uniform random actions (``random``, the default) or with the heuristic ASP's choices explored
+epsilon-greedily at ``train.eps_init`` (``heuristic``; the epsilon schedule starts after it). Not in the paper: on
+heaps of 20 random choices rarely retrieve the target, so the first replay holds almost no +20 to learn from,
+where the heuristic ASP retrieves 40% of the targets with the learned push (docs/results.md); DQN is off-policy,
+so its targets stay those of the greedy policy.
 """
 
 from __future__ import annotations
@@ -12,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from tensordict.nn import TensorDictModuleBase
 from tqdm import tqdm
 
 from mssearch.rl.curves import plot_learning_curve
@@ -36,8 +44,38 @@ def make_env(config: dict, seed: int | None = None) -> Any:
     return env
 
 
-def make_modules(action_spec: Any, train: Any) -> dict[str, Any]:
-    """Q-network, greedy Q actor, epsilon-greedy exploration and the collection policy."""
+class HeuristicWarmup(TensorDictModuleBase):
+    """While ``active``, replaces the Q actor's ``action`` by the heuristic ASP's choice for the observation's
+    (q_grasp, q_push) (its scalars 2 and 3), one-hot. Written by hand: a rule over two observation entries, which no
+    TorchRL module expresses; the rule itself is ``HeuristicAsp.select``."""
+
+    in_keys = ["scalars", "action"]
+    out_keys = ["action"]
+
+    def __init__(self, grasp_threshold: float, push_threshold: float) -> None:
+        super().__init__()
+        from mssearch.policies.hierarchy import HeuristicAsp
+
+        self.asp = HeuristicAsp(grasp_threshold, push_threshold)
+        self.active = False
+
+    def forward(self, tensordict: Any) -> Any:
+        if not self.active:
+            return tensordict
+        from mssearch.policies.hierarchy import ACTIONS
+
+        action = tensordict.get("action")
+        scalars = tensordict.get("scalars").reshape(-1, tensordict.get("scalars").shape[-1])
+        chosen = torch.zeros_like(action).reshape(-1, action.shape[-1])
+        for row, values in enumerate(scalars.tolist()):
+            chosen[row, ACTIONS.index(self.asp.select(None, 0, values[2], values[3]))] = 1
+        tensordict.set("action", chosen.reshape(action.shape))
+        return tensordict
+
+
+def make_modules(action_spec: Any, train: Any, asp: Any = None) -> dict[str, Any]:
+    """Q-network, greedy Q actor, the warm-up's heuristic (thresholds of ``asp``, the root config's ``asp``
+    section; the heuristic ASP's defaults without it), epsilon-greedy exploration and the collection policy."""
     from tensordict.nn import TensorDictModule, TensorDictSequential
     from torchrl.modules import EGreedyModule, QValueActor
 
@@ -50,7 +88,17 @@ def make_modules(action_spec: Any, train: Any) -> dict[str, Any]:
     greedy = EGreedyModule(
         action_spec, eps_init=train.eps_init, eps_end=train.eps_end, annealing_num_steps=train.eps_steps
     )
-    return {"network": network, "actor": actor, "greedy": greedy, "policy": TensorDictSequential(actor, greedy)}
+    from mssearch.config import AspConfig
+
+    thresholds = asp if asp is not None else AspConfig()
+    warmup = HeuristicWarmup(thresholds.grasp_threshold, thresholds.push_threshold)
+    return {
+        "network": network,
+        "actor": actor,
+        "warmup": warmup,
+        "greedy": greedy,
+        "policy": TensorDictSequential(actor, warmup, greedy),
+    }
 
 
 def make_loss(modules: dict, train: Any) -> Any:
@@ -79,7 +127,9 @@ def train_asp(cfg: Any) -> Path:
     checkpoint = load_checkpoint(train.resume) if train.resume else None
     if checkpoint is not None:
         state.update(checkpoint["counters"])
-    modules = make_modules(OneHot(3), train)
+    modules = make_modules(OneHot(3), train, cfg.asp)
+    heuristic_warmup = train.asp_warmup == "heuristic"
+    modules["warmup"].active = heuristic_warmup and state["frames"] < train.init_random_steps
     loss = make_loss(modules, train)
     loss.to(device)
     optimizer = torch.optim.Adam(loss.parameters(), lr=train.lr)
@@ -91,7 +141,9 @@ def train_asp(cfg: Any) -> Path:
         modules["greedy"].eps.copy_(torch.as_tensor(checkpoint["epsilon"]))
     total = train.episodes * train.asp_max_steps  # at most; episodes end early on the rollout's stops
     remaining = max(0, total - state["frames"]) if state["episodes"] < train.episodes else 0
-    collector, buffer, logger = make_collection(run, make_env, modules["policy"], state["frames"], total, "asp")
+    collector, buffer, logger = make_collection(
+        run, make_env, modules["policy"], state["frames"], total, "asp", random_warmup=not heuristic_warmup
+    )
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train asp", disable=not train.progress)
     returns: list[float] = []
     episode_return = np.zeros(workers)
@@ -122,7 +174,9 @@ def train_asp(cfg: Any) -> Path:
             batch = batch.reshape(-1)
             buffer.extend(batch.cpu())
             state["frames"] += batch.numel()
-            modules["greedy"].step(batch.numel())
+            if not modules["warmup"].active:  # a heuristic warm-up explores at eps_init; the schedule starts after
+                modules["greedy"].step(batch.numel())
+            modules["warmup"].active = heuristic_warmup and state["frames"] < train.init_random_steps
             rewards = batch.get(("next", "reward")).flatten().numpy()
             dones = batch.get(("next", "done")).flatten().numpy()
             for index, (reward, done) in enumerate(zip(rewards, dones)):

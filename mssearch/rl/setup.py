@@ -87,7 +87,13 @@ def start_run(cfg: Any) -> Run:
 
 
 def make_collection(
-    run: Run, make_env: Callable[..., Any], policy: Any, frames_done: int, total: int, experiment: str
+    run: Run,
+    make_env: Callable[..., Any],
+    policy: Any,
+    frames_done: int,
+    total: int,
+    experiment: str,
+    random_warmup: bool = True,
 ) -> tuple[Any, Any, Any]:
     """Collector over ``run.workers`` envs (one step per env per batch), replay buffer and logger.
 
@@ -99,6 +105,8 @@ def make_collection(
     194 s and 183 s asynchronously.
 
     Worker seeds depend on the steps done, so a resumed run meets new heaps rather than the first ones again.
+    With ``random_warmup`` the first ``train.init_random_steps`` steps take uniform random actions (TorchRL's
+    ``init_random_frames``); without it ``policy`` acts from the first step (it may carry its own warm-up).
     """
     from torchrl.collectors import Collector
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -117,7 +125,7 @@ def make_collection(
         policy,
         frames_per_batch=run.workers,
         total_frames=remaining or run.workers,
-        init_random_frames=max(0, train.init_random_steps - frames_done),
+        init_random_frames=max(0, train.init_random_steps - frames_done) if random_warmup else 0,
         auto_register_policy_transforms=False,
     )
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(train.buffer_size), batch_size=train.batch_size)
