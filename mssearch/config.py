@@ -187,10 +187,14 @@ class AspConfig:
     """The heuristic action selection policy's thresholds (Mechanical Search): grasp if q_grasp >= grasp,
     else push if q_push >= push, else skip."""
 
-    # The grasp planner's robust quality is a success share; 0.25 admits grasps that survive a quarter of the
-    # perturbations. The FSP's quality is 0.5 for no predicted free-space gain; 0.3 admits small predicted
-    # losses, since in deep heaps any push that moves the OOI can uncover others.
-    grasp_threshold: float = 0.25
+    # The grasp planner's robust quality is the share of perturbed grasps that stay feasible; 0.0 takes every
+    # feasible grasp (-1 is infeasible). Measured: attempted grasps of quality below 0.25 lifted 57-75% of the
+    # time in the benchmark's records (n=58), and on 40 validation heaps of 20 (seeds 900,000-900,039, outside
+    # the evaluation seeds) 0.0 beat the former 0.25 within 17 actions in setup 2 (24 vs 22) and setup 1 (17
+    # vs 15), turning no success into a failure (docs/results.md). The FSP's quality is 0.5 for no predicted
+    # free-space gain; 0.3 admits small predicted losses, since in deep heaps any push that moves the OOI can
+    # uncover others.
+    grasp_threshold: float = 0.0
     push_threshold: float = 0.3
     # The learned ASP (setups 3 and 4): an exported asp_policy.pt from mssearch train asp.
     checkpoint: str | None = None

@@ -108,6 +108,16 @@ def test_heuristic_asp_at_its_thresholds(q_grasp: float, q_push: float, expected
     assert HeuristicAsp(0.25, 0.3).select(None, 0, q_grasp, q_push) == expected
 
 
+def test_the_default_heuristic_takes_every_feasible_grasp_and_never_an_infeasible_one() -> None:
+    from mssearch.config import AspConfig
+
+    defaults = AspConfig()
+    asp = HeuristicAsp(defaults.grasp_threshold, defaults.push_threshold)
+    assert asp.select(None, 0, 0.0, 0.9) == "grasp"  # a feasible grasp of quality 0 still lifts more often than not
+    assert asp.select(None, 0, -1.0, 0.9) == "push"  # -1: no feasible grasp
+    assert asp.select(None, 0, -1.0, -1.0) == "skip"
+
+
 class _Fixed:
     def __init__(self, plan: object) -> None:
         self.value = plan
