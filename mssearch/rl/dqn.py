@@ -64,8 +64,8 @@ class HeuristicWarmup(TensorDictModuleBase):
             return tensordict
         from mssearch.policies.hierarchy import ACTIONS
 
-        action = tensordict.get("action")
-        scalars = tensordict.get("scalars").reshape(-1, tensordict.get("scalars").shape[-1])
+        action, scalars = tensordict.get("action"), tensordict.get("scalars")
+        scalars = scalars.reshape(-1, scalars.shape[-1])
         chosen = torch.zeros_like(action).reshape(-1, action.shape[-1])
         for row, values in enumerate(scalars.tolist()):
             chosen[row, ACTIONS.index(self.asp.select(None, 0, values[2], values[3]))] = 1
