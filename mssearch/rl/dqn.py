@@ -8,7 +8,7 @@ Warm-up (``train.asp_warmup``): the first ``train.init_random_steps`` steps fill
 update, with uniform random actions (``random``, the default) or with the heuristic ASP's choices explored
 epsilon-greedily at ``train.eps_init`` (``heuristic``; the epsilon schedule starts after it). Not in the paper: on
 heaps of 20 random choices rarely retrieve the target, so the first replay holds almost no +20 to learn from,
-where the heuristic ASP retrieves 40% of the targets with the learned push (docs/results.md); DQN is off-policy,
+where the heuristic ASP retrieves over 40% of the targets with the learned push (docs/results.md); DQN is off-policy,
 so its targets stay those of the greedy policy.
 """
 
@@ -54,21 +54,16 @@ class HeuristicWarmup(TensorDictModuleBase):
 
     def __init__(self, grasp_threshold: float, push_threshold: float) -> None:
         super().__init__()
-        from mssearch.policies.hierarchy import HeuristicAsp
-
-        self.asp = HeuristicAsp(grasp_threshold, push_threshold)
+        self.choose = heuristic_index(grasp_threshold, push_threshold)
         self.active = False
 
     def forward(self, tensordict: Any) -> Any:
         if not self.active:
             return tensordict
-        from mssearch.policies.hierarchy import ACTIONS
-
         action, scalars = tensordict.get("action"), tensordict.get("scalars")
-        scalars = scalars.reshape(-1, scalars.shape[-1])
         chosen = torch.zeros_like(action).reshape(-1, action.shape[-1])
-        for row, values in enumerate(scalars.tolist()):
-            chosen[row, ACTIONS.index(self.asp.select(None, 0, values[2], values[3]))] = 1
+        for row, values in enumerate(scalars.reshape(-1, scalars.shape[-1]).tolist()):
+            chosen[row, self.choose(values)] = 1
         tensordict.set("action", chosen.reshape(action.shape))
         return tensordict
 
@@ -129,7 +124,11 @@ def train_asp(cfg: Any) -> Path:
         state.update(checkpoint["counters"])
     modules = make_modules(OneHot(3), train, cfg.asp)
     heuristic_warmup = train.asp_warmup == "heuristic"
-    modules["warmup"].active = heuristic_warmup and state["frames"] < train.init_random_steps
+
+    def warming_up() -> bool:
+        return heuristic_warmup and state["frames"] < train.init_random_steps
+
+    modules["warmup"].active = warming_up()
     loss = make_loss(modules, train)
     loss.to(device)
     optimizer = torch.optim.Adam(loss.parameters(), lr=train.lr)
@@ -176,7 +175,7 @@ def train_asp(cfg: Any) -> Path:
             state["frames"] += batch.numel()
             if not modules["warmup"].active:  # a heuristic warm-up explores at eps_init; the schedule starts after
                 modules["greedy"].step(batch.numel())
-            modules["warmup"].active = heuristic_warmup and state["frames"] < train.init_random_steps
+            modules["warmup"].active = warming_up()
             rewards = batch.get(("next", "reward")).flatten().numpy()
             dones = batch.get(("next", "done")).flatten().numpy()
             for index, (reward, done) in enumerate(zip(rewards, dones)):
@@ -260,13 +259,18 @@ def greedy_choice(network: Any) -> Any:
     return choose
 
 
-def heuristic_choice(cfg: Any) -> Any:
+def heuristic_index(grasp_threshold: float, push_threshold: float) -> Any:
+    """``choose(scalars) -> action index``: the heuristic ASP's choice for an observation's scalars (q_grasp and
+    q_push at 2 and 3)."""
     from mssearch.policies.hierarchy import ACTIONS, HeuristicAsp
 
-    asp = HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold)
-    return lambda env, observation: ACTIONS.index(
-        asp.select(None, 0, float(observation["scalars"][2]), float(observation["scalars"][3]))
-    )
+    asp = HeuristicAsp(grasp_threshold, push_threshold)
+    return lambda scalars: ACTIONS.index(asp.select(None, 0, float(scalars[2]), float(scalars[3])))
+
+
+def heuristic_choice(cfg: Any) -> Any:
+    choose = heuristic_index(cfg.asp.grasp_threshold, cfg.asp.push_threshold)
+    return lambda env, observation: choose(observation["scalars"])
 
 
 def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, state: dict, config: dict) -> None:
