@@ -1,8 +1,9 @@
 """``mssearch bench``: speed figures of the simulation, printed as a table and saved as JSON.
 
 Suite ``policies`` (issue 3): see :func:`bench_policies`. Suites ``push``, ``push_reward``, ``asp`` (issues 4,
-5) and ``sweep`` (issue 6): see their functions. ``push_reward`` is the one suite that measures quality, not
-speed: the push policies' mean reward per push on the fixed evaluation heaps.
+5) and ``sweep`` (issue 6): see their functions. Two suites measure quality, not speed:
+``push_reward`` (the push policies' mean reward per push on the fixed evaluation heaps) and ``graspable`` (how
+often the grasp planner and the physics deliver each kind of the object set alone in the bin).
 
 Suite ``sim`` (issue 2): heap build + settle seconds (10 and 20 objects), render ms at 640x480 and 320x240,
 physics step ms with 20 objects, and push / grasp wall seconds on 20-object heaps (one observation included),
@@ -383,6 +384,59 @@ def bench_push_reward(cfg: Any) -> list[Row]:
     ]
 
 
+def bench_graspable(cfg: Any) -> list[Row]:
+    """The ``graspable`` suite: each kind of the object set (``objects``) alone on the empty bin's floor, dropped
+    ``bench.repeats`` times from a random orientation (drop i: seed BENCH_SEED + i), observed, planned by the grasp
+    planner (``grasp``) and grasped in physics. One row per kind: the share of drops whose target was lifted and
+    delivered to the drop region, with how often a grasp was planned and lifted. A kind that rarely rests in a pose
+    the Panda's top-down grasp can take is a target no policy retrieves often; in a heap its neighbours can also
+    prop it into a graspable pose (or block the hand), so this is a property of the kind, not a bound."""
+    from mssearch.perception.scene import observe
+    from mssearch.policies.grasp import AntipodalGraspPlanner
+    from mssearch.sim.world import random_quaternion
+
+    world = make_world(cfg)
+    planner = AntipodalGraspPlanner(cfg.grasp)
+    centre = (world.bin.inner.low + world.bin.inner.high) / 2.0
+    rows = []
+    try:
+        for kind in world.object_set.kinds:
+            planned = lifted = delivered = 0
+            for index in range(cfg.bench.repeats):
+                rng = np.random.default_rng(BENCH_SEED + index)
+                offset = rng.uniform(-0.05, 0.05, size=2)
+                drop = [float(centre[0] + offset[0]), float(centre[1] + offset[1]), world.bin.floor_top + 0.2]
+                world.arrange([(kind, drop, random_quaternion(rng))])
+                plan = planner.plan(observe(world, world.render(), cfg.perception.min_target_pixels), world.target)
+                if plan is None:
+                    continue
+                planned += 1
+                outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
+                lifted += bool(outcome.lifted)
+                delivered += bool(outcome.delivered and world.target_in_drop_region())
+            target = "" if world.object_set.may_be_target(kind) else ", not a target"
+            rows.append(
+                Row(
+                    f"alone in the bin: {kind.name}",
+                    delivered / cfg.bench.repeats,
+                    "delivered",
+                    f"planned {planned}/{cfg.bench.repeats}, lifted {lifted}/{cfg.bench.repeats}{target}",
+                )
+            )
+    finally:
+        world.close()
+    shares = [row.value for row in rows]
+    rows.append(
+        Row(
+            "kinds delivered in at least half of their drops",
+            float(sum(share >= 0.5 for share in shares)),
+            "kinds",
+            f"of {len(shares)}; {sum(share == 0 for share in shares)} never",
+        )
+    )
+    return rows
+
+
 def bench_asp(cfg: Any) -> list[Row]:
     """The ``asp`` suite (issue 5): action-selection env steps/s (random choices, heaps of 20, planning and
     execution included), DQN update ms at batch 128, and the learned ASP's decision ms."""
@@ -530,6 +584,7 @@ SUITES: dict[str, Callable[[Any], list[Row]]] = {
     "push_reward": bench_push_reward,
     "asp": bench_asp,
     "sweep": bench_sweep,
+    "graspable": bench_graspable,
 }
 
 

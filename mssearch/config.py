@@ -153,6 +153,12 @@ class GraspConfig:
     # 20 this finds 30 grasps (26 lift in physics) where 4 mm clearance and 12 mm depth found 20 (18 lift); on the
     # evaluation seeds it more than doubled every setup's success at heap 20 (docs/results.md).
     clearance: float = -0.008
+    # The hand's body (208 x 60 mm, from 35 mm above the pads' centre) is not checked against the height map by
+    # default (null), as GQ-CNN, which the paper uses, does not check it: where it meets a taller neighbour, physics
+    # decides (the neighbour gives way, or the hand stops higher and the grasp may fail). On the 40 validation heaps of
+    # 20 this took setup 1 from 17 to 23 and setup 2 from 24 to 27 successes within 17 actions against the check at
+    # the fingers' -8 mm (docs/results.md). A number checks it with that clearance (m; negative: may come that far in).
+    hand_clearance: float | None = None
     max_depth: float = 0.03
     min_depth: float = 0.006
     edge_sigma_px: float = 1.5
@@ -335,7 +341,7 @@ def register_configs() -> None:
     store.store(name="base_config", node=Config)
 
 
-BENCH_SUITES = ("sim", "policies", "push", "push_reward", "asp", "sweep")
+BENCH_SUITES = ("sim", "policies", "push", "push_reward", "asp", "sweep", "graspable")
 SWEEP_LAUNCHERS = ("basic", "joblib", "submitit_local")
 ASP_WARMUPS = ("random", "heuristic")
 

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from omegaconf import OmegaConf
 
 from mssearch.perception.masks import Perception
 from mssearch.perception.scene import SceneObservation, observe
@@ -161,3 +162,22 @@ def test_a_low_hand_must_fit_between_the_walls() -> None:
     assert not hand_clear_of_bin(scene, path, 0.0, 0.05)  # closing axis along x: 0.60 + 0.104 > 0.7
     assert hand_clear_of_bin(scene, path, math.pi / 2, 0.05)  # across the push: the hand's 2 cm thickness fits
     assert not hand_clear_of_bin(scene, ((0.5, 0.0), (0.695, 0.0)), math.pi / 2, 0.05)  # ... but not here
+
+
+def test_the_hand_body_is_left_to_physics_by_default(world: World, cfg) -> None:
+    # A golf ball ringed by four standing soup cans (101 mm tall, 70 mm away): the open fingers fit between them,
+    # the 208 mm hand above the fingers does not, at any closing angle.
+    upright = [0.0, 0.0, 0.0, 1.0]
+    ring = [
+        (KINDS["tomato_soup_can"], [0.5 + 0.07 * math.cos(a), 0.07 * math.sin(a), 0.08], upright)
+        for a in (0, 1.5708, 3.1416, 4.7124)
+    ]
+    world.arrange([(KINDS["golf_ball"], [0.5, 0.0, 0.05], upright), *ring])
+    scene = _scene(world)
+    checked = dataclasses.replace(OmegaConf.to_object(cfg.grasp), hand_clearance=-0.008)
+    assert AntipodalGraspPlanner(checked).plan(scene, world.target) is None  # the check refuses every candidate
+    plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)  # the default (None) leaves it to physics
+    assert plan is not None
+    outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
+    assert outcome.lifted and outcome.delivered  # the hand pressed the cans aside and took the ball
+    assert all(world.in_bin(body) for body in world.objects if body != world.target)

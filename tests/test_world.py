@@ -200,9 +200,9 @@ def test_urdf_loader_errors_name_the_folder_and_the_file(tmp_path: Path) -> None
         world.close()
 
 
-def test_random_quaternions_are_unit() -> None:
-    from mssearch.sim.world import _random_quaternion
+def testrandom_quaternions_are_unit() -> None:
+    from mssearch.sim.world import random_quaternion
 
     rng = np.random.default_rng(0)
     for _ in range(20):
-        assert math.isclose(float(np.linalg.norm(_random_quaternion(rng))), 1.0, rel_tol=1e-9)
+        assert math.isclose(float(np.linalg.norm(random_quaternion(rng))), 1.0, rel_tol=1e-9)

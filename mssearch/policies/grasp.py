@@ -4,16 +4,17 @@ The paper uses a pretrained Dex-Net 2.0 GQ-CNN, which cannot be downloaded here.
 structure: sample antipodal grasp candidates on the OOI's mask, reject the infeasible ones, and score each by
 robustness under perturbation.
 
-A candidate is a grasp centre on the OOI's mask and an image-plane axis angle. Along the axis, the two contacts
-are where the axis leaves the OOI's mask; their inward surface normals (the gradient of the smoothed mask, i.e.
-of the object's depth edges seen from above) must lie inside the friction cone around the closing direction
-(antipodal). It is feasible when the object's width there fits the Panda's 77.8 mm pad gap minus a margin, the
-pads' centre can go at least ``min_depth`` below the local top (for a thin object: the fingertips past its
-mid-height) while both open fingers descend without touching
-anything (their footprints on the height map stay below the fingertips), the hand's body clears the height map,
-and where the hand would be lower than the bin walls, both its ends stay inside the bin. The robust quality in
-[0, 1] is the share of ``perturbations`` draws (centre, angle, friction coefficient) that stay antipodal, feasible
-and collision-free; the best nominal candidates are scored this way and the most robust one is returned.
+A candidate is a grasp centre on the OOI's mask and an image-plane axis angle. Along the axis, the two contacts are
+where the axis leaves the OOI's mask; their inward surface normals (the gradient of the smoothed mask, i.e. of the
+object's depth edges seen from above) must lie inside the friction cone around the closing direction (antipodal). It
+is feasible when the object's width there fits the Panda's 77.8 mm pad gap minus a margin, the pads' centre can go
+at least ``min_depth`` below the local top (for a thin object: the fingertips past its mid-height) while both open
+fingers descend without touching anything (their footprints on the height map stay below the fingertips), and where
+the hand would be lower than the bin walls, both its ends stay inside the bin. Like GQ-CNN, it does not check the
+hand's body above the fingers against the neighbours by default (``grasp.hand_clearance``): physics decides what a
+neighbour in its way does. The robust quality in [0, 1] is the share of ``perturbations`` draws (centre, angle,
+friction coefficient) that stay antipodal, feasible and collision-free; the best nominal candidates are scored this
+way and the most robust one is returned.
 """
 
 from __future__ import annotations
@@ -155,10 +156,11 @@ class AntipodalGraspPlanner:
         if top - pad_height < config.min_depth and tips_below_top < (top - context.scene.floor_height) / 2.0:
             return None
         hand_bottom = pad_height + HAND_ABOVE_PADS
-        span, sides = context.hand_span, context.hand_sides
-        hand = middle + span[:, None, None] * direction + sides[None, :, None] * across
-        if context.heights_at(hand.reshape(-1, 2)).max() > hand_bottom - config.clearance:
-            return None
+        span = context.hand_span
+        if config.hand_clearance is not None:
+            hand = middle + span[:, None, None] * direction + context.hand_sides[None, :, None] * across
+            if context.heights_at(hand.reshape(-1, 2)).max() > hand_bottom - config.hand_clearance:
+                return None
         if hand_bottom < context.scene.wall_height + config.clearance:
             for end in (middle + span[0] * direction, middle + span[-1] * direction):
                 point = context.scene.world_point(end[0], end[1], context.depth_at_centre)

@@ -241,7 +241,7 @@ class World:
         body = -1
         for attempt in range(60):
             position = [*rng.uniform(low, high), height + (attempt // 15) * config.spawn_layer_height]
-            orientation = _random_quaternion(rng)
+            orientation = random_quaternion(rng)
             if body < 0:
                 body = kind.spawn(self.physics, position, orientation, self.object_scale)
                 self._set_dynamics(body)
@@ -363,7 +363,7 @@ class World:
         return {body: int(counts[body]) if body < len(counts) else 0 for body in self.objects}
 
 
-def _random_quaternion(rng: np.random.Generator) -> list[float]:
+def random_quaternion(rng: np.random.Generator) -> list[float]:
     """A uniformly random rotation (xyzw), Shoemake's method."""
     u1, u2, u3 = rng.uniform(size=3)
     return [
