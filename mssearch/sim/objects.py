@@ -92,9 +92,10 @@ class UrdfKind:
         return physics.load_urdf_object(self.path, position, orientation, scale, self.mass)
 
 
-# Built-in kinds that a top-down grasp of the Panda (78 mm between the finger pads open) cannot take in any
-# resting pose, so they are never the target (they still fill heaps as clutter). Measured: no episode of any setup
-# retrieved them in the 800 rollouts of 2026-12-12 (docs/results.md, "What the object set allows").
+# Built-in kinds that a top-down grasp of the Panda (78 mm between the finger pads open) cannot take as they lie in
+# a heap, so they are never the target (they still fill heaps as clutter). Measured: no episode of any setup
+# retrieved them in the 800 rollouts of 2026-12-12. Alone in the bin (`mssearch bench graspable`) the chef can and
+# the wood block are never planned; the tuna fish can, resting on its side in half of the drops, is then grasped.
 NOT_TARGETS: dict[str, str] = {
     "master_chef_can": "102 mm across in every pose",
     "wood_block": "85 x 85 mm in cross-section, whichever face it lies on",
