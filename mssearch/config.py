@@ -148,10 +148,10 @@ class GraspConfig:
     width_margin: float = 0.006
     finger_width: float = 0.02
     finger_thickness: float = 0.012
-    # The fingertips and the hand's body may come 8 mm into what the height map shows under them (a neighbour's top
-    # gives way or is pushed aside in physics) and grasps may be 6 mm deep: on 12 training heaps of
-    # 20 this finds 30 grasps (26 lift in physics) where 4 mm clearance and 12 mm depth found 20 (18 lift); on the
-    # evaluation seeds it more than doubled every setup's success at heap 20 (docs/results.md).
+    # The fingertips (and, before hand_clearance, the hand's body) may come 8 mm into what the height map shows under
+    # them (a neighbour's top gives way or is pushed aside in physics) and grasps may be 6 mm deep: on 12 training
+    # heaps of 20 this finds 30 grasps (26 lift in physics) where 4 mm clearance and 12 mm depth found 20 (18 lift);
+    # on the evaluation seeds it more than doubled every setup's success at heap 20 (docs/results.md).
     clearance: float = -0.008
     # The hand's body (208 x 60 mm, from 35 mm above the pads' centre) is not checked against the height map by
     # default (null), as GQ-CNN, which the paper uses, does not check it: where it meets a taller neighbour, physics
