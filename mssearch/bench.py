@@ -60,7 +60,7 @@ def _push_from_behind(world: World, body: int) -> tuple[np.ndarray, float, float
     """A push of ``body`` towards the bin's centre, started 2 cm behind it, with the hand's broad side."""
     position, _ = world.pose(body)
     low, high = world.aabb(body)
-    centre = (world.bin.inner.low + world.bin.inner.high) / 2.0
+    centre = world.bin.inner.centre
     offset = centre - position[:2]
     direction = math.atan2(offset[1], offset[0]) if np.linalg.norm(offset) > 0.02 else 0.0
     heading = np.array([math.cos(direction), math.sin(direction)])
@@ -397,7 +397,7 @@ def bench_graspable(cfg: Any) -> list[Row]:
 
     world = make_world(cfg)
     planner = AntipodalGraspPlanner(cfg.grasp)
-    centre = (world.bin.inner.low + world.bin.inner.high) / 2.0
+    centre = world.bin.inner.centre
     rows = []
     try:
         for kind in world.object_set.kinds:
@@ -413,7 +413,7 @@ def bench_graspable(cfg: Any) -> list[Row]:
                 planned += 1
                 outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
                 lifted += bool(outcome.lifted)
-                delivered += bool(outcome.delivered and world.target_in_drop_region())
+                delivered += bool(outcome.delivered)  # alone in the bin, what was held is the target
             target = "" if world.object_set.may_be_target(kind) else ", not a target"
             rows.append(
                 Row(

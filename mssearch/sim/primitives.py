@@ -344,10 +344,10 @@ def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float
     """Bring the held object over its destination and open the fingers there (the drop runs in physics)."""
     config = world.config
     if destination == "drop_region":
-        target_xy = (world.drop_region.low + world.drop_region.high) / 2.0
+        target_xy = world.drop_region.centre
         release_height = 0.12
     else:
-        target_xy = (world.secondary_bin.inner.low + world.secondary_bin.inner.high) / 2.0
+        target_xy = world.secondary_bin.inner.centre
         release_height = world.secondary_bin.wall_top + 0.12
     tool_position, _ = world.panda.tool_pose()
     object_position, object_orientation = world.pose(body)

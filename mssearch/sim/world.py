@@ -62,6 +62,10 @@ class Box2D:
     low: np.ndarray
     high: np.ndarray
 
+    @property
+    def centre(self) -> np.ndarray:
+        return (self.low + self.high) / 2.0
+
     def contains(self, point: Sequence[float], tolerance: float = 0.0) -> bool:
         return bool(
             np.all(np.asarray(point[:2]) >= self.low - tolerance)
