@@ -207,6 +207,18 @@ class AspConfig:
 
 
 @dataclass
+class HierarchyConfig:
+    """How the hierarchy composes its policies (mssearch/policies/hierarchy.py)."""
+
+    # Not in the paper: after an executed push that left its OOI where it was (the OOI's visible mask after it
+    # overlaps the one before by at least this IoU), no push is planned for that object again until its mask
+    # changes (it moved, or a neighbour covered or uncovered it); failed grasps may be retried. Without it, a deterministic
+    # policy facing the same scene repeats the same action: in the sweep of 2026-12-15, setup 2 at heap 20 pushed a
+    # racquetball against the wall 25 times with no motion (IoU 1.0 over 16 pushes). null: off (always re-plan).
+    repeat_iou: float | None = 0.95
+
+
+@dataclass
 class PushEnvConfig:
     """The push sub-POMDP (paper §IV-A): heaps of ``heap`` objects, one OOI, ``pushes`` pushes per episode.
 
@@ -328,6 +340,7 @@ class Config:
     fsp: FspConfig = field(default_factory=FspConfig)
     asp: AspConfig = field(default_factory=AspConfig)
     push: PushPolicyConfig = field(default_factory=PushPolicyConfig)
+    hierarchy: HierarchyConfig = field(default_factory=HierarchyConfig)
     push_env: PushEnvConfig = field(default_factory=PushEnvConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
@@ -395,3 +408,6 @@ def validate(cfg: Any, object_count: int | None = None) -> None:
         raise ConfigError(f"sim.time_step={cfg.sim.time_step} is outside (0, 0.01]; 1/240 is the default")
     if cfg.objects.scale <= 0:
         raise ConfigError(f"objects.scale={cfg.objects.scale} must be positive")
+    repeat_iou = cfg.hierarchy.repeat_iou
+    if repeat_iou is not None and not 0.0 < repeat_iou <= 1.0:
+        raise ConfigError(f"hierarchy.repeat_iou={repeat_iou} is outside (0, 1]; null turns the guard off")

@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -14,7 +16,8 @@ from mssearch.eval.evaluator import EVAL_SEED_OFFSET, evaluate, evaluation_seeds
 from mssearch.eval.records import RecordWriter, read_records
 from mssearch.eval.report import success_vs_actions, summary, wilson_interval, write_reports
 from mssearch.eval.rollout import play, timing_free
-from mssearch.policies.hierarchy import HeuristicAsp, HierarchicalPolicy, make_policy
+from mssearch.policies.fsp import PlannedPush
+from mssearch.policies.hierarchy import Decision, HeuristicAsp, HierarchicalPolicy, RepeatGuard, make_policy
 from mssearch.sim.objects import builtin_kinds
 from mssearch.sim.world import World
 
@@ -60,6 +63,46 @@ def test_max_actions_counts_executed_actions_only(world: World, cfg) -> None:
     record = play(world, policy, max_actions=2, min_target_pixels=50).record
     assert record["stop"] == "max_actions" and record["n_actions"] == 2
     assert all(action["type"] == "push" for action in record["actions"])
+
+
+class _PushBeside:
+    """The same push every time, through the free space beside the OOI: executed, it moves nothing."""
+
+    def plan(self, scene: object, ooi: int) -> PlannedPush:
+        return PlannedPush((0.45, 0.12, 0.04), 0.0, 0.0, 0.05, 0.9, (0.0, 0.0), (0.0, 0.0))
+
+
+@pytest.mark.parametrize("repeat_iou", [None, 0.95])
+def test_an_action_that_moved_nothing_is_not_repeated(world: World, repeat_iou: float | None) -> None:
+    world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0))])
+    policy = make_policy(compose_config([f"hierarchy.repeat_iou={'null' if repeat_iou is None else repeat_iou}"]))
+    policy.push_policy, policy.asp = _PushBeside(), _AlwaysPush()
+    record = play(world, policy, max_actions=4, min_target_pixels=50).record
+    if repeat_iou is None:  # the paper's hierarchy plans the same push in the same scene, until the limit
+        assert record["stop"] == "max_actions" and record["n_actions"] == 4 and record["n_blocked"] == 0
+    else:  # the guard blocks it: nothing else to do, so the episode ends at once
+        assert record["stop"] == "no_action" and record["n_actions"] == 1 and record["n_blocked"] == 1
+    assert all(action["type"] == "push" for action in record["actions"])
+
+
+def test_the_repeat_guard_blocks_a_futile_push_until_the_object_moved() -> None:
+    still = np.zeros((40, 40), bool)
+    still[10:20, 10:20] = True
+    moved = np.roll(still, 4, axis=1)  # IoU 0.43 with ``still``
+    guard = RepeatGuard(0.95)
+    decision = Decision(7, "push", -1.0, 0.9, None, None, 0.0, 0.0, 0.0)
+    scene = SimpleNamespace(masks={7: still})
+    guard.update(decision, scene, scene)
+    assert not guard.allows(scene, 7, "push") and guard.allows(scene, 7, "grasp") and guard.allows(scene, 8, "push")
+    assert guard.allows(SimpleNamespace(masks={7: moved}), 7, "push")
+    assert guard.allows(scene, 7, "push")  # the block is gone: it belonged to the scene before the move
+    guard.update(decision, scene, SimpleNamespace(masks={7: moved}))
+    assert guard.allows(SimpleNamespace(masks={7: moved}), 7, "push") and guard.blocked == 1
+    grasp = Decision(7, "grasp", 0.5, -1.0, None, None, 0.0, 0.0, 0.0)
+    guard.update(grasp, scene, scene)  # a failed grasp nudges its object; a retry may lift it
+    assert guard.allows(scene, 7, "grasp")
+    guard.reset()
+    assert guard.blocked == 0
 
 
 def test_target_that_left_the_bin_ends_the_episode(world: World, cfg) -> None:

@@ -75,12 +75,16 @@ def play(
     decisions = refused = 0
     kept: list[Step] = []
     stop = None
+    last: tuple[Decision, SceneObservation] | None = None
+    policy.begin_episode()
     while stop is None:
         stop = _stop_reason(world, len(actions), max_actions)
         if stop is not None:
             break
         frame = world.render()
         scene = observe(world, frame, min_target_pixels)
+        if last is not None:
+            policy.executed(last[0], last[1], scene)
         acted = False
         for ooi in policy.ranking(scene):
             decision = policy.decide(scene, ooi)
@@ -96,6 +100,7 @@ def play(
                 refused += 1
                 continue
             actions.append(_action_record(world, decision, outcome))
+            last = (decision, scene)
             acted = True
             break
         if not acted:
@@ -106,6 +111,7 @@ def play(
         "n_actions": len(actions),
         "n_decisions": decisions,
         "n_refused": refused,
+        "n_blocked": policy.repeat_guard.blocked if policy.repeat_guard is not None else 0,
         "actions": actions,
         "faults": world.faults(),
     }

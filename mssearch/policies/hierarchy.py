@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
+
+import numpy as np
 
 from mssearch.config import ConfigError
 from mssearch.perception.scene import SceneObservation
@@ -61,6 +63,56 @@ class HeuristicAsp:
         return "skip"
 
 
+def mask_iou(first: np.ndarray, second: np.ndarray) -> float:
+    """Intersection over union of two boolean masks (0 for two empty masks)."""
+    union = np.count_nonzero(first | second)
+    return np.count_nonzero(first & second) / union if union else 0.0
+
+
+class RepeatGuard:
+    """Keeps a deterministic hierarchy from repeating a push that did nothing (not in the paper).
+
+    After an executed push, :meth:`update` compares the OOI's visible mask before and after it: when they overlap
+    by at least ``iou`` the object did not move, and pushing that object is *blocked*: the hierarchy plans no push
+    for it (quality -1, as infeasible) while its mask stays within ``iou`` of the mask after the futile push. Once
+    the object moved, or a neighbour covered or uncovered part of it, the block lifts. Facing the same scene, the
+    same push policy plans the same push again (a ball against the wall, pushed 25 times), where moving on to the
+    next ranked object changes the scene. Grasps are not guarded: a failed grasp nudges its object, and a retry
+    often lifts it (on the validation heaps, a foam brick's sixth grasp); guarding them cost setup 4 three
+    successes in 40 heaps of 20 (docs/results.md).
+    """
+
+    GUARDED = ("push",)
+
+    def __init__(self, iou: float) -> None:
+        self.iou = iou
+        self._futile: dict[tuple[int, str], np.ndarray] = {}
+        self.blocked = 0
+
+    def reset(self) -> None:
+        self._futile.clear()
+        self.blocked = 0
+
+    def update(self, decision: Decision, before: SceneObservation, after: SceneObservation) -> None:
+        if decision.action not in self.GUARDED:
+            return
+        old, new = before.masks.get(decision.ooi), after.masks.get(decision.ooi)
+        if old is not None and new is not None and mask_iou(old, new) >= self.iou:
+            self._futile[(decision.ooi, decision.action)] = new
+
+    def allows(self, scene: SceneObservation, ooi: int, action: str) -> bool:
+        """False while ``action`` on ``ooi`` is blocked (see the class docstring); counts the blocks."""
+        futile = self._futile.get((ooi, action))
+        if futile is None:
+            return True
+        mask = scene.masks.get(ooi)
+        if mask is not None and mask_iou(futile, mask) >= self.iou:
+            self.blocked += 1
+            return False
+        del self._futile[(ooi, action)]
+        return True
+
+
 @dataclass
 class Decision:
     """What the hierarchy decided for one OOI, with both plans, their qualities and planning times (ms)."""
@@ -84,13 +136,28 @@ class HierarchicalPolicy:
     push_policy: PushPolicy
     asp: ActionSelection
     ranking: Callable[[SceneObservation], list[int]] = rank_objects
+    repeat_guard: RepeatGuard | None = field(default=None)
+
+    def begin_episode(self) -> None:
+        """Forget what earlier episodes did (the repeat guard's blocks)."""
+        if self.repeat_guard is not None:
+            self.repeat_guard.reset()
+
+    def executed(self, decision: Decision, before: SceneObservation, after: SceneObservation) -> None:
+        """Tell the hierarchy what an executed decision did: the scenes observed before and after it."""
+        if self.repeat_guard is not None:
+            self.repeat_guard.update(decision, before, after)
+
+    def _allows(self, scene: SceneObservation, ooi: int, action: str) -> bool:
+        return self.repeat_guard is None or self.repeat_guard.allows(scene, ooi, action)
 
     def decide(self, scene: SceneObservation, ooi: int) -> Decision:
-        """Plan both primitives for ``ooi`` and let the ASP choose; an infeasible choice becomes skip."""
+        """Plan both primitives for ``ooi`` (but not a push the repeat guard blocks) and let the ASP choose; an
+        infeasible choice becomes skip."""
         start = time.perf_counter()
         grasp = self.grasp_policy.plan(scene, ooi)
         planned = time.perf_counter()
-        push = self.push_policy.plan(scene, ooi)
+        push = self.push_policy.plan(scene, ooi) if self._allows(scene, ooi, "push") else None
         pushed = time.perf_counter()
         q_grasp = grasp.quality if grasp is not None else INFEASIBLE
         q_push = push.quality if push is not None else INFEASIBLE
@@ -154,8 +221,10 @@ def make_policy(cfg: Any, asp: ActionSelection | None = None) -> HierarchicalPol
     replaces the setup's ASP (the ASP's training env, where the agent being trained chooses)."""
     asp_name = getattr(cfg.setup.asp, "value", cfg.setup.asp)
     push_name = getattr(cfg.setup.push, "value", cfg.setup.push)
+    repeat_iou = cfg.hierarchy.repeat_iou
     return HierarchicalPolicy(
         grasp_policy=AntipodalGraspPlanner(cfg.grasp),
         push_policy=PUSH_POLICIES[push_name](cfg),
         asp=asp if asp is not None else ACTION_SELECTIONS[asp_name](cfg),
+        repeat_guard=RepeatGuard(repeat_iou) if repeat_iou is not None else None,
     )

@@ -81,6 +81,7 @@ class ActionSelectionEnv(gymnasium.Env):
         scene_seed = int(fixed) if fixed is not None else int(self._rng.integers(0, TRAIN_SEED_LIMIT))
         trial = self.world.new_trial(scene_seed, self.cfg.heap)
         self.steps = self.actions = 0
+        self.policy.begin_episode()
         self._observe_and_rank()
         return self._observation(), {"scene_seed": scene_seed, "target": trial.target_name}
 
@@ -111,7 +112,8 @@ class ActionSelectionEnv(gymnasium.Env):
             elif self.world.target_left_bin():
                 stop = "target_left_bin"
             else:
-                self._observe_and_rank()
+                before = self._scene
+                self._observe_and_rank(decision, before)
         else:
             self._ranked.pop(0)  # a skip (chosen, infeasible or refused) moves on to the next object
             if self._ranked:
@@ -141,8 +143,12 @@ class ActionSelectionEnv(gymnasium.Env):
             return 0.0
         return STEP_REWARD * max(0, self.cfg.train.asp_max_steps - self.steps)
 
-    def _observe_and_rank(self) -> None:
+    def _observe_and_rank(self, executed: Decision | None = None, before: SceneObservation | None = None) -> None:
+        """Observe the scene and decide for the first ranked object; ``executed`` (with the scene ``before`` it)
+        is the decision just executed, for the hierarchy's repeat guard."""
         self._scene = observe(self.world, self.world.render(), self.cfg.perception.min_target_pixels)
+        if executed is not None and before is not None:
+            self.policy.executed(executed, before, self._scene)
         self._ranked = self.policy.ranking(self._scene)
         if self._ranked:
             self._decide()
