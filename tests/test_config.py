@@ -75,6 +75,8 @@ def test_bad_overrides_fail_while_composing(override: str, fragment: str) -> Non
         ("sim.time_step=0.5", "sim.time_step"),
         ("bench.suite=fast", "fast"),
         ("train.asp_warmup=heuristc", "heuristc"),
+        ("hierarchy.repeat_iou=1.5", "hierarchy.repeat_iou=1.5"),
+        ("hierarchy.repeat_iou=0", "hierarchy.repeat_iou=0"),
     ],
 )
 def test_validation_rejects_bad_values(override: str, fragment: str) -> None:
