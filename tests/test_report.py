@@ -156,6 +156,14 @@ def test_the_comparable_config_ignores_what_does_not_change_an_episode(cfg) -> N
     assert config_id(comparable_config(changed)) != config_id(comparable_config(cfg))
 
 
+def test_the_repeat_guard_is_part_of_the_configuration(cfg) -> None:
+    from omegaconf import OmegaConf
+
+    off = OmegaConf.merge(cfg, {"hierarchy": {"repeat_iou": None}})
+    assert config_id(comparable_config(off)) != config_id(comparable_config(cfg))
+    assert differing_keys([comparable_config(off), comparable_config(cfg)]) == ["hierarchy.repeat_iou"]
+
+
 def test_the_push_fallback_is_part_of_a_learned_push_setups_configuration(cfg) -> None:
     from omegaconf import OmegaConf
 

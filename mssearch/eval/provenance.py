@@ -28,7 +28,7 @@ from mssearch.io import atomic_write_text
 from mssearch.policies import shipped
 
 PROVENANCE = "provenance.json"
-EPISODE_SECTIONS = ("sim", "objects", "perception", "grasp", "fsp", "push_env")
+EPISODE_SECTIONS = ("sim", "objects", "perception", "grasp", "fsp", "hierarchy", "push_env")
 SWEPT = ("setup.id", "setup.asp", "setup.push", "heap")
 
 
