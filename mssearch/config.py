@@ -212,9 +212,10 @@ class HierarchyConfig:
 
     # Not in the paper: after an executed push that left its OOI where it was (the OOI's visible mask after it
     # overlaps the one before by at least this IoU), no push is planned for that object again until its mask
-    # changes (it moved, or a neighbour covered or uncovered it); failed grasps may be retried. Without it, a deterministic
-    # policy facing the same scene repeats the same action: in the sweep of 2026-12-15, setup 2 at heap 20 pushed a
-    # racquetball against the wall 25 times with no motion (IoU 1.0 over 16 pushes). null: off (always re-plan).
+    # changes (it moved, or a neighbour covered or uncovered it); failed grasps may be retried. Without it, a
+    # deterministic policy facing the same scene repeats the same action: in the sweep of 2026-12-15, setup 2 at
+    # heap 20 pushed a racquetball against the wall 25 times, with no motion over the last 16 pushes (IoU 1.0).
+    # On the 40 validation heaps and the 8 x 100 sweep it raised or kept every cell (docs/results.md). null: off.
     repeat_iou: float | None = 0.95
 
 

@@ -108,6 +108,34 @@ def test_without_the_end_cost_giving_up_costs_one_step(env: ActionSelectionEnv) 
         env.cfg.train.asp_end_cost = True
 
 
+class _ScriptedEnv:
+    """Three steps per episode: the target with a feasible grasp, the target without one, an occluder with one
+    (scalars x_rel, y_rel, q_grasp, q_push, is_target); the third step ends the episode."""
+
+    SCALARS = ([0, 0, 0.4, 0.6, 1], [0, 0, -1, 0.6, 1], [0, 0, 0.9, 0.6, 0])
+
+    def reset(self, seed: int, options: dict) -> tuple[dict, dict]:
+        self.index = 0
+        return self._observation(), {}
+
+    def step(self, action: int) -> tuple[dict, float, bool, bool, dict]:
+        self.index += 1
+        done = self.index == len(self.SCALARS)
+        return self._observation(), -1.0, done, False, {"stop": "no_action" if done else None}
+
+    def _observation(self) -> dict:
+        return {"scalars": np.array(self.SCALARS[min(self.index, 2)], np.float32)}
+
+
+@pytest.mark.parametrize("choice, rate", [(1, 1.0), (2, 0.0)])
+def test_the_periodic_evaluation_measures_how_often_a_graspable_target_is_grasped(choice: int, rate: float) -> None:
+    from mssearch.rl.dqn import evaluate_asp
+
+    scores = evaluate_asp(_ScriptedEnv(), lambda env, observation: choice, episodes=2)
+    # Only the first step of each episode counts: the target with a feasible grasp.
+    assert scores == {"success_rate": 0.0, "return": -3.0, "target_grasp_rate": rate}
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     asp = tmp_path_factory.mktemp("asp")
@@ -133,7 +161,14 @@ def test_smoke_training_writes_checkpoint_and_policy(trained: dict[str, Path]) -
     for name, tensor in checkpoint["network"].items():
         assert torch.equal(exported["network"][name], tensor)
     scalars = trained["asp"] / "logs" / "asp" / "scalars"
-    for name in ("episode_return", "epsilon", "loss", "eval_policy_success_rate", "eval_heuristic_success_rate"):
+    for name in (
+        "episode_return",
+        "epsilon",
+        "loss",
+        "eval_policy_success_rate",
+        "eval_heuristic_success_rate",
+        "eval_policy_target_grasp_rate",
+    ):
         assert (scalars / f"{name}.csv").exists()
 
 

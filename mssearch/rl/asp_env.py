@@ -45,6 +45,7 @@ from mssearch.sim.factory import make_world
 
 SUCCESS_REWARD, INFEASIBLE_REWARD, STEP_REWARD = 20.0, -10.0, -1.0
 SCALARS = 5  # x_rel, y_rel, q_grasp, q_push, is_target
+SCALAR_Q_GRASP, SCALAR_IS_TARGET = 2, 4
 
 
 class ActionSelectionEnv(gymnasium.Env):

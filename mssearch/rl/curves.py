@@ -35,17 +35,17 @@ def plot_learning_curve(
             label="training (rolling)",
             alpha=0.7,
         )
-    rates = axis.twinx() if any(scalars.glob("eval_*success_rate.csv")) else None
+    rates = axis.twinx() if any(scalars.glob("eval_*_rate.csv")) else None
     for path in sorted(scalars.glob("eval_*.csv")):
         curve = read_scalar(scalars, path.stem)
         if not len(curve):
             continue
         name = path.stem.removeprefix("eval_")
         style = "o-" if name.startswith("policy") else "--"
-        target = rates if rates is not None and name.endswith("success_rate") else axis
+        target = rates if rates is not None and name.endswith("_rate") else axis
         target.plot(curve["step"], curve["value"], style, label="evaluation: " + name.replace("_", " "))
     if rates is not None:
-        rates.set_ylabel("evaluation success rate")
+        rates.set_ylabel("evaluation rates (success, target grasp)")
         rates.set_ylim(0, 1)
         rates.legend(fontsize=8, loc="lower right")
     axis.set_xlabel("environment steps")

@@ -231,19 +231,33 @@ def train_asp(cfg: Any) -> Path:
 
 def evaluate_asp(env: Any, choose: Any, episodes: int) -> dict[str, float]:
     """Success rate and mean return of ``choose(env, observation) -> action index`` on fixed evaluation heaps
-    (scene seeds from the evaluation offset, disjoint from training)."""
+    (scene seeds from the evaluation offset, disjoint from training), and ``target_grasp_rate``: of the choices
+    for the perceived target while its grasp was feasible (is_target 1, q_grasp >= 0), the share that grasped
+    (the heuristic ASP at grasp threshold 0: 1.0; 0 when no such choice came up). A learned ASP that pushes or skips
+    a graspable target throws away the one action that can end the episode (docs/results.md)."""
     from mssearch.eval.evaluator import EVAL_SEED_OFFSET
+    from mssearch.policies.hierarchy import ACTIONS
+    from mssearch.rl.asp_env import SCALAR_IS_TARGET, SCALAR_Q_GRASP
 
-    successes, total = 0, 0.0
+    successes, total, feasible, grasped = 0, 0.0, 0, 0
     for episode in range(episodes):
         observation, _ = env.reset(seed=episode, options={"scene_seed": EVAL_SEED_OFFSET + episode})
         done, info = False, {}
         while not done:
-            observation, reward, terminated, truncated, info = env.step(choose(env, observation))
+            action = choose(env, observation)
+            scalars = observation["scalars"]
+            if scalars[SCALAR_IS_TARGET] > 0.5 and scalars[SCALAR_Q_GRASP] >= 0.0:
+                feasible += 1
+                grasped += ACTIONS[action] == "grasp"
+            observation, reward, terminated, truncated, info = env.step(action)
             total += reward
             done = terminated or truncated
         successes += info.get("stop") == "success"
-    return {"success_rate": successes / max(1, episodes), "return": total / max(1, episodes)}
+    return {
+        "success_rate": successes / max(1, episodes),
+        "return": total / max(1, episodes),
+        "target_grasp_rate": grasped / feasible if feasible else 0.0,
+    }
 
 
 def greedy_choice(network: Any) -> Any:
