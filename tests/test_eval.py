@@ -93,14 +93,14 @@ def test_the_repeat_guard_blocks_a_futile_push_until_the_object_moved() -> None:
     decision = Decision(7, "push", -1.0, 0.9, None, None, 0.0, 0.0, 0.0)
     scene = SimpleNamespace(masks={7: still})
     guard.update(decision, scene, scene)
-    assert not guard.allows(scene, 7, "push") and guard.allows(scene, 7, "grasp") and guard.allows(scene, 8, "push")
-    assert guard.allows(SimpleNamespace(masks={7: moved}), 7, "push")
-    assert guard.allows(scene, 7, "push")  # the block is gone: it belonged to the scene before the move
+    assert not guard.allows_push(scene, 7) and guard.allows_push(scene, 8)
+    assert guard.allows_push(SimpleNamespace(masks={7: moved}), 7)
+    assert guard.allows_push(scene, 7)  # the block is gone: it belonged to the scene before the move
     guard.update(decision, scene, SimpleNamespace(masks={7: moved}))
-    assert guard.allows(SimpleNamespace(masks={7: moved}), 7, "push") and guard.blocked == 1
+    assert guard.allows_push(SimpleNamespace(masks={7: moved}), 7) and guard.blocked == 1
     grasp = Decision(7, "grasp", 0.5, -1.0, None, None, 0.0, 0.0, 0.0)
-    guard.update(grasp, scene, scene)  # a failed grasp nudges its object; a retry may lift it
-    assert guard.allows(scene, 7, "grasp")
+    guard.update(grasp, scene, scene)  # a failed grasp nudges its object; a retry may lift it: nothing is blocked
+    assert guard.allows_push(scene, 7) and guard.blocked == 1
     guard.reset()
     assert guard.blocked == 0
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -82,11 +82,9 @@ class RepeatGuard:
     successes in 40 heaps of 20 (docs/results.md).
     """
 
-    GUARDED = ("push",)
-
     def __init__(self, iou: float) -> None:
         self.iou = iou
-        self._futile: dict[tuple[int, str], np.ndarray] = {}
+        self._futile: dict[int, np.ndarray] = {}  # OOI -> its mask after a push that did not move it
         self.blocked = 0
 
     def reset(self) -> None:
@@ -94,22 +92,22 @@ class RepeatGuard:
         self.blocked = 0
 
     def update(self, decision: Decision, before: SceneObservation, after: SceneObservation) -> None:
-        if decision.action not in self.GUARDED:
+        if decision.action != "push":
             return
         old, new = before.masks.get(decision.ooi), after.masks.get(decision.ooi)
         if old is not None and new is not None and mask_iou(old, new) >= self.iou:
-            self._futile[(decision.ooi, decision.action)] = new
+            self._futile[decision.ooi] = new
 
-    def allows(self, scene: SceneObservation, ooi: int, action: str) -> bool:
-        """False while ``action`` on ``ooi`` is blocked (see the class docstring); counts the blocks."""
-        futile = self._futile.get((ooi, action))
+    def allows_push(self, scene: SceneObservation, ooi: int) -> bool:
+        """False while pushing ``ooi`` is blocked (see the class docstring); counts the blocks."""
+        futile = self._futile.get(ooi)
         if futile is None:
             return True
         mask = scene.masks.get(ooi)
         if mask is not None and mask_iou(futile, mask) >= self.iou:
             self.blocked += 1
             return False
-        del self._futile[(ooi, action)]
+        del self._futile[ooi]
         return True
 
 
@@ -136,7 +134,7 @@ class HierarchicalPolicy:
     push_policy: PushPolicy
     asp: ActionSelection
     ranking: Callable[[SceneObservation], list[int]] = rank_objects
-    repeat_guard: RepeatGuard | None = field(default=None)
+    repeat_guard: RepeatGuard | None = None
 
     def begin_episode(self) -> None:
         """Forget what earlier episodes did (the repeat guard's blocks)."""
@@ -148,16 +146,14 @@ class HierarchicalPolicy:
         if self.repeat_guard is not None:
             self.repeat_guard.update(decision, before, after)
 
-    def _allows(self, scene: SceneObservation, ooi: int, action: str) -> bool:
-        return self.repeat_guard is None or self.repeat_guard.allows(scene, ooi, action)
-
     def decide(self, scene: SceneObservation, ooi: int) -> Decision:
         """Plan both primitives for ``ooi`` (but not a push the repeat guard blocks) and let the ASP choose; an
         infeasible choice becomes skip."""
         start = time.perf_counter()
         grasp = self.grasp_policy.plan(scene, ooi)
         planned = time.perf_counter()
-        push = self.push_policy.plan(scene, ooi) if self._allows(scene, ooi, "push") else None
+        guarded = self.repeat_guard is not None and not self.repeat_guard.allows_push(scene, ooi)
+        push = None if guarded else self.push_policy.plan(scene, ooi)
         pushed = time.perf_counter()
         q_grasp = grasp.quality if grasp is not None else INFEASIBLE
         q_push = push.quality if push is not None else INFEASIBLE

@@ -113,8 +113,7 @@ class ActionSelectionEnv(gymnasium.Env):
             elif self.world.target_left_bin():
                 stop = "target_left_bin"
             else:
-                before = self._scene
-                self._observe_and_rank(decision, before)
+                self._observe_and_rank(decision, self._scene)
         else:
             self._ranked.pop(0)  # a skip (chosen, infeasible or refused) moves on to the next object
             if self._ranked:
