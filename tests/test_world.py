@@ -83,8 +83,24 @@ def test_target_list_errors_name_the_value() -> None:
     assert object_set.with_targets(["apple", "mug"]).targets == {"apple", "mug"}
     with pytest.raises(ObjectSetError, match="objects.targets=appel: not a kind.*valid: all or names"):
         object_set.with_targets(["appel", "mug"])
-    with pytest.raises(ValueError, match="drew no kind that may be a target"):
+    with pytest.raises(ValueError, match="has no kind that may be a target"):
         ObjectSet(object_set.kinds, frozenset()).draw(np.random.default_rng(0), 5)
+
+
+def test_a_short_target_list_puts_a_target_in_every_heap() -> None:
+    # objects.targets=[mug]: most heaps of 5 from 29 kinds draw no mug; the last kind drawn gives way to one.
+    mugs = make_object_set("builtin").with_targets(["mug"])
+    everything = mugs.with_targets(["all"])
+    replaced = 0
+    for seed in range(60):
+        heap = [kind.name for kind in mugs.draw(np.random.default_rng(seed), 5)]
+        assert heap[0] == "mug" and len(set(heap)) == 5
+        assert heap == [kind.name for kind in mugs.draw(np.random.default_rng(seed), 5)]  # a seed is a heap
+        drawn = [kind.name for kind in everything.draw(np.random.default_rng(seed), 5)]
+        if "mug" not in drawn:
+            replaced += 1
+            assert heap[1:] == drawn[:4]  # the first four drawn keep their order
+    assert replaced > 40  # about 5 of 6 heaps of 5 draw no mug
 
 
 def test_deprojection_matches_ray_casts_within_3mm(world: World) -> None:

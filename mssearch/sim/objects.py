@@ -119,13 +119,18 @@ class ObjectSet:
 
     def draw(self, rng: np.random.Generator, heap: int) -> list[ObjectKind | UrdfKind]:
         """``heap`` distinct kinds in a random order, the target first: the first drawn kind that may be a target,
-        moved to the front. So the target is uniform over the possible targets, and a draw whose first kind may be
-        a target is the same heap whatever the target list."""
+        moved to the front. When none may be (a short ``objects.targets`` list), the last drawn kind is replaced by
+        a random one of the targets. So the target is uniform over the possible targets, and a draw whose first
+        kind may be a target is the same heap whatever the target list."""
         chosen = rng.choice(len(self.kinds), size=heap, replace=False)
         kinds = [self.kinds[int(index)] for index in chosen]
         first = next((i for i, kind in enumerate(kinds) if self.may_be_target(kind)), None)
         if first is None:
-            raise ValueError(f"a heap of {heap} drew no kind that may be a target (objects.targets)")
+            targets = [kind for kind in self.kinds if self.may_be_target(kind)]  # none of them was drawn
+            if not targets:
+                raise ValueError("the object set has no kind that may be a target (objects.targets)")
+            first = len(kinds) - 1
+            kinds[first] = targets[int(rng.integers(len(targets)))]
         kinds.insert(0, kinds.pop(first))
         return kinds
 
