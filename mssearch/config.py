@@ -138,6 +138,11 @@ class GraspConfig:
     """The analytic antipodal grasp planner (mssearch/policies/grasp.py); lengths in metres."""
 
     centres: int = 8
+    # Up to this many more centres on the mask's parts narrower than the open hand, 8 mm apart (a mug's handle beside
+    # its 80 mm body, which the deep centres never reach): alone in the bin the mug went from 0 to 6 of 10 drops
+    # delivered, the mustard bottle from 7 to 10 (docs/results.md). 0 turns them off.
+    thin_centres: int = 8
+    thin_spacing: float = 0.008
     angles: int = 10
     friction: float = 0.8
     friction_low: float = 0.5
@@ -387,6 +392,7 @@ def validate(cfg: Any, object_count: int | None = None) -> None:
         "train.episodes": cfg.train.episodes,
         "train.workers": cfg.train.workers,
         "train.batch_size": cfg.train.batch_size,
+        "grasp.thin_centres": cfg.grasp.thin_centres,
         "seed": cfg.seed,
     }
     for name, value in counts.items():
@@ -409,6 +415,8 @@ def validate(cfg: Any, object_count: int | None = None) -> None:
         raise ConfigError(f"sim.time_step={cfg.sim.time_step} is outside (0, 0.01]; 1/240 is the default")
     if cfg.objects.scale <= 0:
         raise ConfigError(f"objects.scale={cfg.objects.scale} must be positive")
+    if cfg.grasp.thin_spacing <= 0:
+        raise ConfigError(f"grasp.thin_spacing={cfg.grasp.thin_spacing} must be positive (m between thin-part centres)")
     repeat_iou = cfg.hierarchy.repeat_iou
     if repeat_iou is not None and not 0.0 < repeat_iou <= 1.0:
         raise ConfigError(f"hierarchy.repeat_iou={repeat_iou} is outside (0, 1]; null turns the guard off")

@@ -77,6 +77,8 @@ def test_bad_overrides_fail_while_composing(override: str, fragment: str) -> Non
         ("train.asp_warmup=heuristc", "heuristc"),
         ("hierarchy.repeat_iou=1.5", "hierarchy.repeat_iou=1.5"),
         ("hierarchy.repeat_iou=0", "hierarchy.repeat_iou=0"),
+        ("grasp.thin_centres=-1", "grasp.thin_centres=-1"),
+        ("grasp.thin_spacing=0", "grasp.thin_spacing=0"),
     ],
 )
 def test_validation_rejects_bad_values(override: str, fragment: str) -> None:

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
+from mssearch.config import GraspConfig
 from mssearch.perception.masks import Perception
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.geometry import hand_clear_of_bin
-from mssearch.policies.grasp import AntipodalGraspPlanner
+from mssearch.policies.grasp import AntipodalGraspPlanner, _Context
 from mssearch.policies.hierarchy import HeuristicAsp, HierarchicalPolicy, rank_objects
 from mssearch.sim import primitives
 from mssearch.sim.objects import builtin_kinds
@@ -54,6 +55,40 @@ def test_a_thin_object_lying_flat_is_grasped(world: World, cfg) -> None:
 def test_object_wider_than_the_gripper_has_no_grasp(world: World, cfg) -> None:
     world.arrange([(KINDS["master_chef_can"], [0.5, 0.0, 0.1], _yaw(0.0))])  # 102 mm across, standing
     assert AntipodalGraspPlanner(cfg.grasp).plan(_scene(world), world.target) is None
+
+
+def test_a_standing_mug_is_grasped_by_its_handle(world: World, cfg) -> None:
+    # The mug is 80 mm across, wider than the open pads; its handle (12 mm thick, out to 67 mm from the axis along
+    # +x here) is the only part a top-down grasp fits, and only the thin-part centres reach it.
+    world.arrange([(KINDS["mug"], [0.5, 0.0, 0.07], _yaw(0.0))])
+    scene = _scene(world)
+    deep_only = dataclasses.replace(OmegaConf.to_object(cfg.grasp), thin_centres=0)
+    assert AntipodalGraspPlanner(deep_only).plan(scene, world.target) is None
+    plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)
+    assert plan is not None
+    position, _ = world.pose(world.target)
+    assert math.dist(plan.centre[:2], position[:2]) > 0.045  # beyond the body's 40 mm radius: on the handle
+    assert plan.width < 0.04  # across the handle's thickness, not the body
+    outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
+    assert outcome.lifted and outcome.delivered
+
+
+def test_thin_centres_lie_on_the_parts_narrower_than_the_hand() -> None:
+    # A 60 px disc with a 10 x 30 px bar on its right; at 1 mm per px, a 40 mm opening fits only the bar.
+    mask = np.zeros((100, 140), dtype=bool)
+    rows, cols = np.ogrid[:100, :140]
+    mask[(rows - 50) ** 2 + (cols - 50) ** 2 <= 30**2] = True
+    mask[45:55, 78:110] = True
+    scene = dataclasses.replace(
+        _synthetic_scene({}, target=None), depth=np.full(mask.shape, 0.001, np.float32), heights=np.zeros(mask.shape)
+    )
+    context = _Context(scene, mask, GraspConfig())
+    assert math.isclose(context.metres_per_pixel, 0.001, rel_tol=1e-6)
+    centres = context.thin_centres(8, max_width=0.04, spacing=0.008)
+    assert 2 <= len(centres) <= 4  # the bar's 28 px beyond the disc hold three or four centres 8 px apart
+    assert all(80 <= u <= 110 and 46 <= v <= 54 for u, v in centres)
+    assert all(math.dist(a, b) >= 8 for i, a in enumerate(centres) for b in centres[i + 1 :])
+    assert context.thin_centres(8, max_width=0.2, spacing=0.008)  # an opening wider than the disc: all is thin
 
 
 def test_grasp_qualities_lie_in_range_on_a_heap(world: World, cfg) -> None:

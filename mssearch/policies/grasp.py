@@ -4,17 +4,18 @@ The paper uses a pretrained Dex-Net 2.0 GQ-CNN, which cannot be downloaded here.
 structure: sample antipodal grasp candidates on the OOI's mask, reject the infeasible ones, and score each by
 robustness under perturbation.
 
-A candidate is a grasp centre on the OOI's mask and an image-plane axis angle. Along the axis, the two contacts are
-where the axis leaves the OOI's mask; their inward surface normals (the gradient of the smoothed mask, i.e. of the
-object's depth edges seen from above) must lie inside the friction cone around the closing direction (antipodal). It
-is feasible when the object's width there fits the Panda's 77.8 mm pad gap minus a margin, the pads' centre can go
-at least ``min_depth`` below the local top (for a thin object: the fingertips past its mid-height) while both open
-fingers descend without touching anything (their footprints on the height map stay below the fingertips), and where
-the hand would be lower than the bin walls, both its ends stay inside the bin. Like GQ-CNN, it does not check the
-hand's body above the fingers against the neighbours by default (``grasp.hand_clearance``): physics decides what a
-neighbour in its way does. The robust quality in [0, 1] is the share of ``perturbations`` draws (centre, angle,
-friction coefficient) that stay antipodal, feasible and collision-free; the best nominal candidates are scored this
-way and the most robust one is returned.
+A candidate is a grasp centre on the OOI's mask and an image-plane axis angle. Centres lie deep inside the mask,
+plus up to ``grasp.thin_centres`` on its parts narrower than the open hand (a mug's handle beside its body). Along
+the axis, the two contacts are where the axis leaves the OOI's mask; their inward surface normals (the gradient of
+the smoothed mask, i.e. of the object's depth edges seen from above) must lie inside the friction cone around the
+closing direction (antipodal). It is feasible when the object's width there fits the Panda's 77.8 mm pad gap minus a
+margin, the pads' centre can go at least ``min_depth`` below the local top (for a thin object: the fingertips past
+its mid-height) while both open fingers descend without touching anything (their footprints on the height map stay
+below the fingertips), and where the hand would be lower than the bin walls, both its ends stay inside the bin. Like
+GQ-CNN, it does not check the hand's body above the fingers against the neighbours by default
+(``grasp.hand_clearance``): physics decides what a neighbour in its way does. The robust quality in [0, 1] is the
+share of ``perturbations`` draws (centre, angle, friction coefficient) that stay antipodal, feasible and
+collision-free; the best nominal candidates are scored this way and the most robust one is returned.
 """
 
 from __future__ import annotations
@@ -77,7 +78,10 @@ class AntipodalGraspPlanner:
         context = _Context(scene, mask, self.config)
         rng = np.random.default_rng(self.config.seed)
         nominal = []
-        for centre in context.centres(self.config.centres):
+        centres = context.centres(self.config.centres)
+        if self.config.thin_centres > 0:
+            centres += context.thin_centres(self.config.thin_centres, self.max_width, self.config.thin_spacing)
+        for centre in centres:
             for index in range(self.config.angles):
                 angle = math.pi * index / self.config.angles
                 candidate = self._evaluate(context, centre, angle, self.config.friction)
@@ -212,6 +216,30 @@ class _Context:
         pool = order[: max(count, len(order) // 3)]
         picks = pool[np.linspace(0, len(pool) - 1, min(count, len(pool))).astype(int)]
         return [np.array([float(cols[i]), float(rows[i])]) for i in picks]
+
+    def thin_centres(self, count: int, max_width: float, spacing: float) -> list[np.ndarray]:
+        """Up to ``count`` centres on the parts of the mask narrower than ``max_width`` (m): a mug's handle
+        beside its body, which the deep centres of :meth:`centres` never reach. Those parts are what a
+        morphological opening with a disc of radius ``max_width / 2`` removes (computed with two distance
+        transforms: erode = distance > r, dilate = distance to the eroded set <= r). Deepest first, at least
+        ``spacing`` (m) apart, and at least 2 px from the edge (not the slivers an opening leaves at corners)."""
+        radius = max_width / 2.0 / self.metres_per_pixel
+        eroded = (self.distance <= radius).astype(np.uint8)  # zeros where the disc fits
+        if eroded.all():
+            opened = np.zeros(self.shape, dtype=bool)
+        else:
+            opened = cv2.distanceTransform(eroded, cv2.DIST_L2, 3) <= radius
+        rows, cols = np.nonzero(self.mask & ~opened & (self.distance >= 2.0))
+        order = np.argsort(-self.distance[rows, cols], kind="stable")
+        gap = spacing / self.metres_per_pixel
+        kept: list[np.ndarray] = []
+        for index in order:
+            point = np.array([float(cols[index]), float(rows[index])])
+            if all(math.hypot(*(point - other)) >= gap for other in kept):
+                kept.append(point)
+                if len(kept) == count:
+                    break
+        return kept
 
     def _index(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cols = np.rint(points[:, 0]).astype(np.intp)
