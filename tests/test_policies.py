@@ -88,7 +88,8 @@ def test_thin_centres_lie_on_the_parts_narrower_than_the_hand() -> None:
     assert 2 <= len(centres) <= 4  # the bar's 28 px beyond the disc hold three or four centres 8 px apart
     assert all(80 <= u <= 110 and 46 <= v <= 54 for u, v in centres)
     assert all(math.dist(a, b) >= 8 for i, a in enumerate(centres) for b in centres[i + 1 :])
-    assert context.thin_centres(8, max_width=0.2, spacing=0.008)  # an opening wider than the disc: all is thin
+    # No part too wide for a 0.2 m opening: the deep centres already cover the mask, none are added.
+    assert context.thin_centres(8, max_width=0.2, spacing=0.008) == []
 
 
 def test_grasp_qualities_lie_in_range_on_a_heap(world: World, cfg) -> None:

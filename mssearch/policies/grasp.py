@@ -218,17 +218,18 @@ class _Context:
         return [np.array([float(cols[i]), float(rows[i])]) for i in picks]
 
     def thin_centres(self, count: int, max_width: float, spacing: float) -> list[np.ndarray]:
-        """Up to ``count`` centres on the parts of the mask narrower than ``max_width`` (m): a mug's handle
-        beside its body, which the deep centres of :meth:`centres` never reach. Those parts are what a
-        morphological opening with a disc of radius ``max_width / 2`` removes (computed with two distance
-        transforms: erode = distance > r, dilate = distance to the eroded set <= r). Deepest first, at least
-        ``spacing`` (m) apart, and at least 2 px from the edge (not the slivers an opening leaves at corners)."""
+        """Up to ``count`` centres on the parts of the mask narrower than ``max_width`` (m) beside a part too wide for
+        it: a mug's handle beside its body, which the deep centres of :meth:`centres` never reach (none for a
+        mask that is narrower everywhere, whose deep centres already lie on what the hand fits). Those parts
+        are what a morphological opening with a disc of radius ``max_width / 2`` removes (computed with two
+        distance transforms: erode = distance > r, dilate = distance to the eroded set <= r). Deepest first,
+        at least ``spacing`` (m) apart, and at least 2 px from the edge (not the slivers an opening leaves at
+        corners)."""
         radius = max_width / 2.0 / self.metres_per_pixel
         eroded = (self.distance <= radius).astype(np.uint8)  # zeros where the disc fits
         if eroded.all():
-            opened = np.zeros(self.shape, dtype=bool)
-        else:
-            opened = cv2.distanceTransform(eroded, cv2.DIST_L2, 3) <= radius
+            return []  # no part is too wide: the deep centres already lie on what the hand fits
+        opened = cv2.distanceTransform(eroded, cv2.DIST_L2, 3) <= radius
         rows, cols = np.nonzero(self.mask & ~opened & (self.distance >= 2.0))
         order = np.argsort(-self.distance[rows, cols], kind="stable")
         gap = spacing / self.metres_per_pixel
