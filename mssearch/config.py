@@ -139,8 +139,8 @@ class GraspConfig:
 
     centres: int = 8
     # Up to this many more centres, 8 mm apart, on the parts of a mask narrower than the open hand beside a part too
-    # wide for it (a mug's handle beside its 80 mm body, which the deep centres never reach): alone in the bin the mug went from 0 to 6 of 10 drops
-    # delivered, the mustard bottle from 7 to 10 (docs/results.md). 0 turns them off.
+    # wide for it (a mug's handle beside its 80 mm body, which the deep centres never reach): alone in the bin the
+    # mug went from 0 to 6 of 10 drops delivered, the mustard bottle from 7 to 10 (docs/results.md). 0: none.
     thin_centres: int = 8
     thin_spacing: float = 0.008
     angles: int = 10
