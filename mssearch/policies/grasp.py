@@ -5,17 +5,17 @@ structure: sample antipodal grasp candidates on the OOI's mask, reject the infea
 robustness under perturbation.
 
 A candidate is a grasp centre on the OOI's mask and an image-plane axis angle. Centres lie deep inside the mask,
-plus up to ``grasp.thin_centres`` on its parts narrower than the open hand (a mug's handle beside its body). Along
-the axis, the two contacts are where the axis leaves the OOI's mask; their inward surface normals (the gradient of
-the smoothed mask, i.e. of the object's depth edges seen from above) must lie inside the friction cone around the
-closing direction (antipodal). It is feasible when the object's width there fits the Panda's 77.8 mm pad gap minus a
-margin, the pads' centre can go at least ``min_depth`` below the local top (for a thin object: the fingertips past
-its mid-height) while both open fingers descend without touching anything (their footprints on the height map stay
-below the fingertips), and where the hand would be lower than the bin walls, both its ends stay inside the bin. Like
-GQ-CNN, it does not check the hand's body above the fingers against the neighbours by default
-(``grasp.hand_clearance``): physics decides what a neighbour in its way does. The robust quality in [0, 1] is the
-share of ``perturbations`` draws (centre, angle, friction coefficient) that stay antipodal, feasible and
-collision-free; the best nominal candidates are scored this way and the most robust one is returned.
+plus, where part of the mask is too wide for the open hand, up to ``grasp.thin_centres`` on its narrower parts (a
+mug's handle beside its body). Along the axis, the two contacts are where the axis leaves the OOI's mask; their
+inward surface normals (the gradient of the smoothed mask, i.e. of the object's depth edges seen from above) must
+lie inside the friction cone around the closing direction (antipodal). It is feasible when the object's width there
+fits the Panda's 77.8 mm pad gap minus a margin, the pads' centre can go at least ``min_depth`` below the local top
+(for a thin object: the fingertips past its mid-height) while both open fingers descend without touching anything
+(their footprints on the height map stay below the fingertips), and where the hand would be lower than the bin
+walls, both its ends stay inside the bin. Like GQ-CNN, it does not check the hand's body above the fingers against
+the neighbours by default (``grasp.hand_clearance``): physics decides what a neighbour in its way does. The robust
+quality in [0, 1] is the share of ``perturbations`` draws (centre, angle, friction coefficient) that stay antipodal,
+feasible and collision-free; the best nominal candidates are scored this way and the most robust one is returned.
 """
 
 from __future__ import annotations
