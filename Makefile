@@ -37,6 +37,7 @@ bench: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/pip install --quiet ruff
 	$(BIN)/ruff check mssearch tests
+	$(BIN)/ruff format --check mssearch tests
 
 clean:
 	rm -rf $(VENV) build *.egg-info
