@@ -197,6 +197,7 @@ class _Context:
         self.mask = mask
         self.shape = mask.shape
         rows, cols = np.nonzero(mask)
+        self.box = (int(rows.min()), int(rows.max()) + 1, int(cols.min()), int(cols.max()) + 1)
         self.depth_at_centre = float(np.median(scene.depth[rows, cols]))
         self.metres_per_pixel = scene.metres_per_pixel(self.depth_at_centre)
         smooth = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), config.edge_sigma_px)
@@ -226,20 +227,20 @@ class _Context:
         at least ``spacing`` (m) apart, and at least 2 px from the edge (not the slivers an opening leaves at
         corners)."""
         radius = max_width / 2.0 / self.metres_per_pixel
-        eroded = (self.distance <= radius).astype(np.uint8)  # zeros where the disc fits
+        top, bottom, left, right = self.box  # the opening lies inside the mask: its bounding box suffices
+        distance = self.distance[top:bottom, left:right]
+        eroded = (distance <= radius).astype(np.uint8)  # zeros where the disc fits
         if eroded.all():
             return []  # no part is too wide: the deep centres already lie on what the hand fits
         opened = cv2.distanceTransform(eroded, cv2.DIST_L2, 3) <= radius
-        rows, cols = np.nonzero(self.mask & ~opened & (self.distance >= 2.0))
-        order = np.argsort(-self.distance[rows, cols], kind="stable")
+        rows, cols = np.nonzero(self.mask[top:bottom, left:right] & ~opened & (distance >= 2.0))
+        order = np.argsort(-distance[rows, cols], kind="stable")
+        points = np.stack([cols[order] + left, rows[order] + top], axis=1).astype(float)
         gap = spacing / self.metres_per_pixel
         kept: list[np.ndarray] = []
-        for index in order:
-            point = np.array([float(cols[index]), float(rows[index])])
-            if all(math.hypot(*(point - other)) >= gap for other in kept):
-                kept.append(point)
-                if len(kept) == count:
-                    break
+        while len(points) and len(kept) < count:  # greedy: the deepest point left, then drop those too near it
+            kept.append(points[0])
+            points = points[np.hypot(*(points - points[0]).T) >= gap]
         return kept
 
     def _index(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
