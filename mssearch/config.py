@@ -284,7 +284,8 @@ class TrainConfig:
     # action is stored (mssearch/rl/push_env.py:WallProjection).
     wall_projection: bool = False
     # Push training: every replay sample mirrored or rotated by a random element of the crop's symmetry group D4,
-    # its action with it (mssearch/rl/symmetry.py).
+    # its action with it. ASP training: every replay sample mirrored about a random centre line of the bin, its
+    # (x_rel, y_rel) with it (mssearch/rl/symmetry.py).
     symmetry: bool = False
     workers: int = 2
     device: str = "auto"

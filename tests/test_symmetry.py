@@ -73,3 +73,35 @@ def test_a_transition_is_transformed_as_one() -> None:
         u, v = _pixel(float(out["action"][index, 0])), _pixel(float(out["action"][index, 1]))
         assert out["observation"][index, 0, round(v), round(u)] == 1.0
     assert len({tuple(a.round(decimals=5).tolist()) for a in out["action"]}) == ELEMENTS
+
+
+def test_a_mirrored_action_selection_sample_keeps_the_ooi_where_its_crop_says() -> None:
+    """ASP samples: crops and (x_rel, y_rel) mirrored alike, in observation and next observation, the four mirrors
+    all drawn, the discrete action, q_grasp, q_push and is_target untouched."""
+    from mssearch.rl.symmetry import MIRRORS, MirrorAugmentation
+
+    batch_size = 64
+    image = torch.zeros(batch_size, 2, SIZE, SIZE)
+    image[:, 0, 5, 30] = 1.0  # a mark up and right of the OOI: it moves with the OOI's image position
+    scalars = torch.tensor([0.5, -0.25, 0.7, 0.3, 1.0]).expand(batch_size, -1)
+    batch = TensorDict(
+        {
+            "image": image.clone(),
+            "scalars": scalars.clone(),
+            "action": torch.tensor([0, 1, 0]).expand(batch_size, -1).clone(),
+            ("next", "image"): image.clone(),
+            ("next", "scalars"): scalars.clone(),
+        },
+        batch_size=[batch_size],
+    )
+    out = MirrorAugmentation(torch.Generator().manual_seed(0))(batch)
+    assert torch.equal(out["image"], out["next", "image"]) and torch.equal(out["scalars"], out["next", "scalars"])
+    assert torch.equal(out["scalars"][:, 2:], scalars[:, 2:])
+    assert torch.equal(out["action"], torch.tensor([0, 1, 0]).expand(batch_size, -1))
+    for index in range(batch_size):
+        x_rel, y_rel = out["scalars"][index, :2].tolist()
+        v, u = (out["image"][index, 0] == 1.0).nonzero()[0].tolist()
+        # right of the centre when x_rel keeps its sign, left when negated; likewise up/down with y_rel
+        assert (u == 30) == (x_rel == 0.5) and (u == SIZE - 1 - 30) == (x_rel == -0.5)
+        assert (v == 5) == (y_rel == -0.25) and (v == SIZE - 1 - 5) == (y_rel == 0.25)
+    assert len({tuple(s.tolist()) for s in out["scalars"][:, :2]}) == MIRRORS

@@ -10,6 +10,9 @@ epsilon-greedily at ``train.eps_init`` (``heuristic``; the epsilon schedule star
 heaps of 20 random choices rarely retrieve the target, so the first replay holds almost no +20 to learn from,
 where the heuristic ASP retrieves over 40% of the targets with the learned push (docs/results.md); DQN is off-policy,
 so its targets stay those of the greedy policy.
+
+Mirrors (``train.symmetry``, off by default, not in the paper): every replay sample mirrored about a random centre
+line of the bin (``MirrorAugmentation`` in ``mssearch/rl/symmetry.py``).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from mssearch.rl.files import loss_state, save_atomic
 from mssearch.rl.networks import QNetwork
 from mssearch.rl.sac import load_checkpoint
 from mssearch.rl.setup import Interruption, make_collection, shutdown, start_run
+from mssearch.rl.symmetry import MirrorAugmentation
 
 CHECKPOINT = "checkpoint.pt"
 EXPORT = "asp_policy.pt"
@@ -143,6 +147,8 @@ def train_asp(cfg: Any) -> Path:
     collector, buffer, logger = make_collection(
         run, make_env, modules["policy"], state["frames"], total, "asp", random_warmup=not heuristic_warmup
     )
+    if train.symmetry:
+        buffer.append_transform(MirrorAugmentation())
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train asp", disable=not train.progress)
     returns: list[float] = []
     episode_return = np.zeros(workers)

@@ -1,4 +1,5 @@
-"""The push sub-POMDP's symmetries, used to augment SAC's replay samples (``train.symmetry``).
+"""The sub-POMDPs' symmetries, used to augment replay samples (``train.symmetry``): D4 for SAC's push samples,
+the bin's mirror images for DQN's action-selection samples (``MirrorAugmentation``, at the end).
 
 The camera looks straight down on the bin, so rotating the scene by a multiple of 90 degrees about the OOI or
 mirroring it rotates or mirrors the (1, 40, 40) crop about its centre (the OOI) and the push with it: the push
@@ -69,4 +70,41 @@ class D4Augmentation:
         batch.set("observation", transform_images(batch.get("observation"), elements))
         batch.set(("next", "observation"), transform_images(batch.get(("next", "observation")), elements))
         batch.set("action", transform_actions(batch.get("action"), elements))
+        return batch
+
+
+MIRRORS = 4  # elements 0-3 of D4: the identity, the two flips and their product (the half turn); no transpose
+
+
+def mirror_scalars(scalars: torch.Tensor, elements: torch.Tensor) -> torch.Tensor:
+    """(B, S) action-selection scalars (x_rel, y_rel, ...; ``mssearch/rl/asp_env.py``), each mirrored by its element
+    of ``elements`` (B,) in 0-3: x_rel negated by the horizontal flip, y_rel by the vertical one."""
+    out = scalars.clone()
+    flip_u, flip_v, _ = _bits(elements)
+    out[flip_u, 0] *= -1
+    out[flip_v, 1] *= -1
+    return out
+
+
+class MirrorAugmentation:
+    """A replay-buffer transform for DQN's action-selection samples: each sampled transition mirrored by a uniformly
+    drawn element of {identity, flip u, flip v, both}, applied alike to its observation and its next observation
+    (the (2, 40, 40) crops and the OOI's image position (x_rel, y_rel)); the discrete action is unchanged.
+
+    Why only the mirrors: x_rel and y_rel place the OOI in the whole image, whose centre is the bin's (the camera
+    looks straight down at the bin's centre). The bin (0.40 x 0.50 m) and the image (640 x 480) are rectangles, so
+    mirroring the scene about either centre line maps the bin onto itself, and a quarter turn does not. The grasp
+    and push qualities are the planners' for the mirrored object too, up to the object's own chirality and the
+    arm's side of the bin. Why at all: each DQN run sees ~4,000 transitions and replays each ~1,000 times (10
+    updates per step, batches of 128), so the encoder can memorise the crops (as SAC's did;
+    docs/push_training/README.md); the mirrors give it four views of each."""
+
+    def __init__(self, generator: torch.Generator | None = None) -> None:
+        self.generator = generator
+
+    def __call__(self, batch: TensorDictBase) -> TensorDictBase:
+        elements = torch.randint(0, MIRRORS, batch.batch_size[:1], generator=self.generator)
+        for prefix in ((), ("next",)):
+            batch.set((*prefix, "image"), transform_images(batch.get((*prefix, "image")), elements))
+            batch.set((*prefix, "scalars"), mirror_scalars(batch.get((*prefix, "scalars")), elements))
         return batch
