@@ -255,3 +255,27 @@ def test_learned_asp_picks_the_argmax(trained: dict[str, Path]) -> None:
     image, scalars = torch.rand(1, 2, 40, 40), torch.tensor([[0.1, -0.2, 0.5, -1.0, 0.0]])
     values = policy.network(image, scalars)
     assert values.shape == (1, 3) and np.isfinite(values.detach().numpy()).all()
+
+
+def test_a_resumed_run_keeps_its_baselines_only_on_the_same_heaps() -> None:
+    from mssearch.rl.setup import resumed_baselines
+
+    measured = {"heuristic_success_rate": 0.6}
+    state = {"baselines": dict(measured), "baseline_conditions": {"heap": 10, "heaps": 20, "setup": 4}}
+    assert resumed_baselines(dict(state), {"heap": 10, "heaps": 20, "setup": 4}) == measured
+    moved = dict(state)
+    assert resumed_baselines(moved, {"heap": 20, "heaps": 20, "setup": 4}) == {}
+    # the next checkpoint must not pair the old heaps' scores with the new conditions
+    assert "baselines" not in moved and moved["baseline_conditions"]["heap"] == 20
+    assert resumed_baselines({"baselines": dict(measured)}, {"heap": 10}) == {}  # a checkpoint from before this
+
+
+def test_resume_at_another_heap_records_the_new_conditions(trained: dict[str, Path], tmp_path: Path) -> None:
+    before = torch.load(trained["asp"] / "checkpoint.pt", weights_only=False)["counters"]
+    assert before["baseline_conditions"]["heap"] == 5 and before["baselines"]
+    overrides = ["train.progress=false", "train.episodes=10", "heap=4", f"hydra.run.dir={tmp_path}"]
+    resume = f"train.resume={trained['asp'] / 'checkpoint.pt'}"
+    assert main(["train", "asp", "+experiment=smoke", resume, *overrides]) == 0
+    after = torch.load(tmp_path / "checkpoint.pt", weights_only=False)["counters"]
+    assert after["baseline_conditions"] == {"heap": 4, "heaps": 1, "setup": before["baseline_conditions"]["setup"]}
+    assert after["baselines"]  # measured again on the heaps of 4

@@ -29,7 +29,7 @@ from mssearch.rl.curves import plot_learning_curve
 from mssearch.rl.files import loss_state, save_atomic
 from mssearch.rl.networks import QNetwork
 from mssearch.rl.sac import load_checkpoint
-from mssearch.rl.setup import Interruption, make_collection, shutdown, start_run
+from mssearch.rl.setup import Interruption, make_collection, resumed_baselines, shutdown, start_run
 from mssearch.rl.symmetry import MirrorAugmentation
 
 CHECKPOINT = "checkpoint.pt"
@@ -155,7 +155,8 @@ def train_asp(cfg: Any) -> Path:
     from mssearch.rl.asp_env import ActionSelectionEnv
 
     eval_env = ActionSelectionEnv(config)
-    reference: dict[str, float] = dict(state.get("baselines", {}))
+    conditions = {"heap": cfg.heap, "heaps": train.eval_episodes, "setup": cfg.setup.id}
+    reference: dict[str, float] = resumed_baselines(state, conditions)
     next_eval = state["frames"] + train.eval_every
     evaluated = [state["frames"]]
 

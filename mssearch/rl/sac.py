@@ -33,7 +33,7 @@ from tqdm import tqdm
 from mssearch.rl.curves import plot_learning_curve
 from mssearch.rl.files import load_file, loss_state, save_atomic
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
-from mssearch.rl.setup import Interruption, make_collection, shutdown, start_run
+from mssearch.rl.setup import Interruption, make_collection, resumed_baselines, shutdown, start_run
 from mssearch.rl.symmetry import D4Augmentation
 
 CHECKPOINT = "checkpoint.pt"
@@ -207,7 +207,8 @@ def train_push(cfg: Any) -> Path:
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train push", disable=not train.progress)
     rewards: list[float] = []
     eval_env = PushEnv(config)
-    reference: dict[str, float] = dict(state.get("baselines", {}))
+    conditions = {"heap": cfg.push_env.heap, "pushes": cfg.push_env.pushes, "heaps": train.eval_episodes}
+    reference: dict[str, float] = resumed_baselines(state, conditions)
     next_checkpoint = state["frames"] + train.checkpoint_every
     next_eval = state["frames"] + train.eval_every
     clock, start_frames = time.perf_counter(), state["frames"]

@@ -65,6 +65,18 @@ class Run:
     workers: int
 
 
+def resumed_baselines(state: dict, conditions: dict) -> dict[str, float]:
+    """The baselines' evaluation scores that a resumed run's checkpoint holds, when they were measured under the
+    same ``conditions`` (what the evaluation env's heaps depend on: heap size, number of heaps, setup); empty
+    otherwise, so that they are measured again. A run resumed at another heap size would otherwise log the old
+    heaps' baselines beside the new heaps' policy scores. Sets ``state["baseline_conditions"]`` for the next
+    checkpoint."""
+    if state.get("baseline_conditions") != conditions:
+        state.pop("baselines", None)  # not saved again with the new conditions by a checkpoint before the end
+    state["baseline_conditions"] = dict(conditions)
+    return dict(state.get("baselines", {}))
+
+
 def start_run(cfg: Any) -> Run:
     """Seed torch, fix the thread count, pick the device (``train.device=auto``: CUDA when present)."""
     train = cfg.train
