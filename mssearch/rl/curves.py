@@ -27,6 +27,8 @@ def plot_learning_curve(
     periodic evaluation of the policy beside its baselines (``eval_*`` metrics)."""
     scalars = Path(run) / "logs" / experiment / "scalars"
     figure, axis = plt.subplots(figsize=(7, 4))
+    # One colour cycle and one legend over both axes: a twin axis restarts the cycle, and two legends overlap.
+    colours = iter(plt.rcParams["axes.prop_cycle"].by_key()["color"] * 3)
     training = read_scalar(scalars, metric)
     if len(training):
         axis.plot(
@@ -34,6 +36,7 @@ def plot_learning_curve(
             training["value"].rolling(window, min_periods=1).mean(),
             label="training (rolling)",
             alpha=0.7,
+            color=next(colours),
         )
     rates = axis.twinx() if any(scalars.glob("eval_*_rate.csv")) else None
     for path in sorted(scalars.glob("eval_*.csv")):
@@ -43,15 +46,19 @@ def plot_learning_curve(
         name = path.stem.removeprefix("eval_")
         style = "o-" if name.startswith("policy") else "--"
         target = rates if rates is not None and name.endswith("_rate") else axis
-        target.plot(curve["step"], curve["value"], style, label="evaluation: " + name.replace("_", " "))
+        label = "evaluation: " + name.replace("_", " ")
+        target.plot(curve["step"], curve["value"], style, label=label, color=next(colours))
     if rates is not None:
         rates.set_ylabel("evaluation rates (success, target grasp)")
         rates.set_ylim(0, 1)
-        rates.legend(fontsize=8, loc="lower right")
     axis.set_xlabel("environment steps")
     axis.set_ylabel(ylabel)
     axis.grid(alpha=0.3)
-    axis.legend(fontsize=8)
+    handles, labels = axis.get_legend_handles_labels()
+    if rates is not None:
+        more = rates.get_legend_handles_labels()
+        handles, labels = handles + more[0], labels + more[1]
+    (rates if rates is not None else axis).legend(handles, labels, fontsize=7, loc="lower right")
     figure.tight_layout()
     path = Path(run) / "learning_curve.png"
     figure.savefig(path, dpi=120)
