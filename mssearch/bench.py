@@ -494,6 +494,11 @@ def bench_asp(cfg: Any) -> list[Row]:
         )
     )
 
+    if cfg.train.symmetry:  # as train_asp does: the mirrors' cost is part of each update
+        from mssearch.rl.symmetry import MirrorAugmentation
+
+        buffer.append_transform(MirrorAugmentation())
+
     def dqn_update() -> None:
         value = loss(buffer.sample())["loss"]
         optimizer.zero_grad()
@@ -504,7 +509,7 @@ def bench_asp(cfg: Any) -> list[Row]:
     dqn_update()
     rows.append(
         Row(
-            "DQN update, batch 128",
+            "DQN update, batch 128" + (", mirrored samples" if cfg.train.symmetry else ""),
             1000 * _median_seconds(dqn_update, 20),
             "ms",
             f"{torch.get_num_threads()} torch threads",
