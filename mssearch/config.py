@@ -301,6 +301,10 @@ class TrainConfig:
     asp_max_steps: int = 25
     # An episode that ends without the target costs -1 per step left (mssearch/rl/asp_env.py; not in the paper).
     asp_end_cost: bool = True
+    # Reward of a skip (paper Eq. 5: -1, as every feasible choice). 0 makes skips free, as they are in evaluation,
+    # where only executed actions count: they then count neither towards asp_max_steps nor the end cost
+    # (mssearch/rl/asp_env.py).
+    asp_skip_reward: float = -1.0
     eps_init: float = 1.0
     eps_end: float = 0.05
     eps_steps: int = 2000

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from gymnasium.utils.env_checker import check_env
 
 import mssearch.rl  # noqa: F401  (registers the envs)
 from mssearch.cli import main
-from mssearch.rl.asp_env import INFEASIBLE_REWARD, SUCCESS_REWARD, ActionSelectionEnv
+from mssearch.rl.asp_env import INFEASIBLE_REWARD, SUCCESS_REWARD, ActionSelectionEnv, episode_step_limit
 from mssearch.sim.objects import builtin_kinds
 
 KINDS = {kind.name: kind for kind in builtin_kinds()}
@@ -92,6 +93,29 @@ def test_skip_costs_1_and_every_object_skipped_ends_the_episode(env: ActionSelec
     # Giving up costs the steps left of the budget: the whole episode costs what 25 skips would.
     assert rewards[-1] == -1.0 - (env.cfg.train.asp_max_steps - len(rewards))
     assert sum(rewards) == -env.cfg.train.asp_max_steps
+
+
+def test_free_skips_cost_nothing_until_giving_up_costs_the_whole_budget(env: ActionSelectionEnv) -> None:
+    env.cfg.train.asp_skip_reward = 0.0
+    try:
+        env.reset(seed=3)
+        rewards, terminated, truncated = [], False, False
+        while not (terminated or truncated):
+            _, reward, terminated, truncated, info = env.step(0)
+            rewards.append(reward)
+        assert terminated and info["stop"] == "no_action" and not truncated
+        assert set(rewards[:-1]) <= {0.0} and env.spent == 0
+        assert rewards[-1] == -env.cfg.train.asp_max_steps  # no step of the budget was spent
+        assert len(rewards) <= episode_step_limit(env.cfg.train, env.cfg.heap)
+    finally:
+        env.cfg.train.asp_skip_reward = -1.0
+
+
+def test_episode_step_limit_counts_skips_only_when_they_are_free() -> None:
+    paper = SimpleNamespace(asp_skip_reward=-1.0, asp_max_steps=25)
+    free = SimpleNamespace(asp_skip_reward=0.0, asp_max_steps=25)
+    assert episode_step_limit(paper, 20) == 25
+    assert episode_step_limit(free, 20) == 25 + 20 * 26
 
 
 def test_without_the_end_cost_giving_up_costs_one_step(env: ActionSelectionEnv) -> None:

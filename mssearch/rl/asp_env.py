@@ -19,6 +19,13 @@ success is unlikely: it ends the episode after ~N skips (-N) where trying costs 
 trained without it (the first shipped ASP) learned exactly that: it skipped 99% of the objects in setup 3.
 ``train.asp_end_cost=false`` restores the paper's reward.
 
+Skip reward (``train.asp_skip_reward``; -1 by default, the paper's): in evaluation a skip is free, only executed
+actions count towards the 25-action limit and the "within 17 actions" score, but under Eq. 5 skipping an occluder
+on the way to one that can be grasped costs a step, so a push (one step, feasible for almost every object) beats
+skip-then-grasp (two steps) unless the push is clearly worse. ``asp_skip_reward=0`` makes skips free here too:
+a step that costs is then every choice but a skip, ``asp_max_steps`` and the end cost count those steps, and an
+episode stays bounded (a skip moves down the ranking, which ends with ``no_action``).
+
 ``is_target`` (not in the paper's observation): 1 when the OOI is the object that perception identified as the
 target (the Siamese network's stand-in; the ranking puts it first), else 0. The hierarchy knows this, and without
 it the observation is aliased: the same crop and qualities ask for "grasp" (+20) when the OOI is the target and
@@ -48,6 +55,14 @@ SCALARS = 5  # x_rel, y_rel, q_grasp, q_push, is_target
 SCALAR_Q_GRASP, SCALAR_IS_TARGET = 2, 4
 
 
+def episode_step_limit(train: Any, heap: int) -> int:
+    """The most steps an episode can take: ``asp_max_steps``, and with free skips (``asp_skip_reward=0``) as many
+    skips as there are objects after each of them and at the start."""
+    if train.asp_skip_reward != 0.0:
+        return train.asp_max_steps
+    return train.asp_max_steps + heap * (train.asp_max_steps + 1)
+
+
 class ActionSelectionEnv(gymnasium.Env):
     """See the module docstring. ``overrides`` are dotted keys of the root config."""
 
@@ -72,7 +87,7 @@ class ActionSelectionEnv(gymnasium.Env):
         self._scene: SceneObservation | None = None
         self._ranked: list[int] = []
         self._decision: Decision | None = None
-        self.steps = self.actions = 0
+        self.steps = self.actions = self.spent = 0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
@@ -81,7 +96,7 @@ class ActionSelectionEnv(gymnasium.Env):
         fixed = (options or {}).get("scene_seed")
         scene_seed = int(fixed) if fixed is not None else int(self._rng.integers(0, TRAIN_SEED_LIMIT))
         trial = self.world.new_trial(scene_seed, self.cfg.heap)
-        self.steps = self.actions = 0
+        self.steps = self.actions = self.spent = 0
         self.policy.begin_episode()
         self._observe_and_rank()
         return self._observation(), {"scene_seed": scene_seed, "target": trial.target_name}
@@ -98,8 +113,10 @@ class ActionSelectionEnv(gymnasium.Env):
             or (choice == "grasp" and decision.grasp is not None)
             or (choice == "push" and decision.push is not None)
         )
-        reward = STEP_REWARD if feasible else INFEASIBLE_REWARD
+        skip_reward = self.cfg.train.asp_skip_reward
+        reward = (skip_reward if choice == "skip" else STEP_REWARD) if feasible else INFEASIBLE_REWARD
         self.steps += 1
+        self.spent += choice != "skip" or skip_reward != 0.0  # the steps that count (see the module docstring)
         executed = False
         if feasible and choice != "skip":
             decision.action = choice
@@ -124,7 +141,7 @@ class ActionSelectionEnv(gymnasium.Env):
             reward += self._give_up_cost()
         terminated = stop is not None
         truncated = not terminated and (
-            self.steps >= self.cfg.train.asp_max_steps or self.actions >= self.cfg.eval.max_actions
+            self.spent >= self.cfg.train.asp_max_steps or self.actions >= self.cfg.eval.max_actions
         )
         info = {"choice": choice, "feasible": feasible, "executed": executed, "stop": stop}
         return self._observation(), float(reward), terminated, truncated, info
@@ -138,10 +155,11 @@ class ActionSelectionEnv(gymnasium.Env):
     # ----------------------------------------------------------------- helpers
     def _give_up_cost(self) -> float:
         """With ``train.asp_end_cost``, an episode that ends without the target costs -1 for every step left of
-        ``train.asp_max_steps`` (see the module docstring); 0 otherwise (the paper's reward alone)."""
+        ``train.asp_max_steps`` (steps that count: see the module docstring); 0 otherwise (the paper's reward
+        alone)."""
         if not self.cfg.train.asp_end_cost:
             return 0.0
-        return STEP_REWARD * max(0, self.cfg.train.asp_max_steps - self.steps)
+        return STEP_REWARD * max(0, self.cfg.train.asp_max_steps - self.spent)
 
     def _observe_and_rank(self, executed: Decision | None = None, before: SceneObservation | None = None) -> None:
         """Observe the scene and decide for the first ranked object; ``executed`` (with the scene ``before`` it)

@@ -142,7 +142,9 @@ def train_asp(cfg: Any) -> Path:
         loss.load_state_dict(checkpoint["loss"], strict=False)
         optimizer.load_state_dict(checkpoint["optimizer"])
         modules["greedy"].eps.copy_(torch.as_tensor(checkpoint["epsilon"]))
-    total = train.episodes * train.asp_max_steps  # at most; episodes end early on the rollout's stops
+    from mssearch.rl.asp_env import ActionSelectionEnv, episode_step_limit
+
+    total = train.episodes * episode_step_limit(train, cfg.heap)  # at most; episodes end early on the rollout's stops
     remaining = max(0, total - state["frames"]) if state["episodes"] < train.episodes else 0
     collector, buffer, logger = make_collection(
         run, make_env, modules["policy"], state["frames"], total, "asp", random_warmup=not heuristic_warmup
@@ -152,10 +154,10 @@ def train_asp(cfg: Any) -> Path:
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train asp", disable=not train.progress)
     returns: list[float] = []
     episode_return = np.zeros(workers)
-    from mssearch.rl.asp_env import ActionSelectionEnv
-
     eval_env = ActionSelectionEnv(config)
     conditions = {"heap": cfg.heap, "heaps": train.eval_episodes, "setup": cfg.setup.id}
+    if train.asp_skip_reward != -1.0:  # the returns' units (a condition only when not the paper's, as before it)
+        conditions["skip_reward"] = train.asp_skip_reward
     reference: dict[str, float] = resumed_baselines(state, conditions)
     next_eval = state["frames"] + train.eval_every
     evaluated = [state["frames"]]
