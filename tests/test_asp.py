@@ -294,6 +294,16 @@ def test_a_resumed_run_keeps_its_baselines_only_on_the_same_heaps() -> None:
     assert resumed_baselines({"baselines": dict(measured)}, {"heap": 10}) == {}  # a checkpoint from before this
 
 
+def test_the_skip_reward_is_a_baseline_condition_only_when_it_is_not_the_papers() -> None:
+    from mssearch.cli import compose_config
+    from mssearch.rl.dqn import baseline_conditions
+
+    paper = baseline_conditions(compose_config(["setup='4'", "heap=20"]))
+    assert paper == {"heap": 20, "heaps": paper["heaps"], "setup": 4}  # what checkpoints before it recorded
+    free = baseline_conditions(compose_config(["setup='4'", "heap=20", "train.asp_skip_reward=0"]))
+    assert free == {**paper, "skip_reward": 0.0}
+
+
 def test_resume_at_another_heap_records_the_new_conditions(trained: dict[str, Path], tmp_path: Path) -> None:
     before = torch.load(trained["asp"] / "checkpoint.pt", weights_only=False)["counters"]
     assert before["baseline_conditions"]["heap"] == 5 and before["baselines"]

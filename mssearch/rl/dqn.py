@@ -155,10 +155,7 @@ def train_asp(cfg: Any) -> Path:
     returns: list[float] = []
     episode_return = np.zeros(workers)
     eval_env = ActionSelectionEnv(config)
-    conditions = {"heap": cfg.heap, "heaps": train.eval_episodes, "setup": cfg.setup.id}
-    if train.asp_skip_reward != -1.0:  # the returns' units (a condition only when not the paper's, as before it)
-        conditions["skip_reward"] = train.asp_skip_reward
-    reference: dict[str, float] = resumed_baselines(state, conditions)
+    reference: dict[str, float] = resumed_baselines(state, baseline_conditions(cfg))
     next_eval = state["frames"] + train.eval_every
     evaluated = [state["frames"]]
 
@@ -236,6 +233,16 @@ def train_asp(cfg: Any) -> Path:
     interruption.report(folder, state["frames"], CHECKPOINT)
     print(f"trained {state['frames']} steps, {state['updates']} updates; checkpoint and {EXPORT} in {folder}")
     return folder
+
+
+def baseline_conditions(cfg: Any) -> dict:
+    """What the baselines' periodic scores depend on: the evaluation heaps (heap size, how many, the setup's
+    qualities) and, when it is not the paper's -1, the skip reward (the returns' units). Checkpoints written before
+    the skip reward existed hold the first three only, which their runs match."""
+    conditions = {"heap": cfg.heap, "heaps": cfg.train.eval_episodes, "setup": cfg.setup.id}
+    if cfg.train.asp_skip_reward != -1.0:
+        conditions["skip_reward"] = cfg.train.asp_skip_reward
+    return conditions
 
 
 def evaluate_asp(env: Any, choose: Any, episodes: int) -> dict[str, float]:
