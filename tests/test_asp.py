@@ -82,12 +82,18 @@ def test_scripted_success_earns_20(env: ActionSelectionEnv) -> None:
     assert reward == SUCCESS_REWARD and terminated and info["stop"] == "success"
 
 
-def test_skip_costs_1_and_every_object_skipped_ends_the_episode(env: ActionSelectionEnv) -> None:
+def _skip_everything(env: ActionSelectionEnv) -> tuple[list[float], bool, bool, dict]:
+    """Reset to the heap of seed 3 and skip until the episode ends: the rewards, terminated, truncated, last info."""
     env.reset(seed=3)
     rewards, terminated, truncated = [], False, False
     while not (terminated or truncated):
         _, reward, terminated, truncated, info = env.step(0)
         rewards.append(reward)
+    return rewards, terminated, truncated, info
+
+
+def test_skip_costs_1_and_every_object_skipped_ends_the_episode(env: ActionSelectionEnv) -> None:
+    rewards, terminated, truncated, info = _skip_everything(env)
     assert terminated and info["stop"] == "no_action" and not truncated
     assert set(rewards[:-1]) == {-1.0}
     # Giving up costs the steps left of the budget: the whole episode costs what 25 skips would.
@@ -98,11 +104,7 @@ def test_skip_costs_1_and_every_object_skipped_ends_the_episode(env: ActionSelec
 def test_free_skips_cost_nothing_until_giving_up_costs_the_whole_budget(env: ActionSelectionEnv) -> None:
     env.cfg.train.asp_skip_reward = 0.0
     try:
-        env.reset(seed=3)
-        rewards, terminated, truncated = [], False, False
-        while not (terminated or truncated):
-            _, reward, terminated, truncated, info = env.step(0)
-            rewards.append(reward)
+        rewards, terminated, truncated, info = _skip_everything(env)
         assert terminated and info["stop"] == "no_action" and not truncated
         assert set(rewards[:-1]) <= {0.0} and env.spent == 0
         assert rewards[-1] == -env.cfg.train.asp_max_steps  # no step of the budget was spent
@@ -121,12 +123,7 @@ def test_episode_step_limit_counts_skips_only_when_they_are_free() -> None:
 def test_without_the_end_cost_giving_up_costs_one_step(env: ActionSelectionEnv) -> None:
     env.cfg.train.asp_end_cost = False
     try:
-        env.reset(seed=3)
-        rewards, done = [], False
-        while not done:
-            _, reward, terminated, truncated, _ = env.step(0)
-            rewards.append(reward)
-            done = terminated or truncated
+        rewards, *_ = _skip_everything(env)
         assert set(rewards) == {-1.0}  # the paper's reward alone
     finally:
         env.cfg.train.asp_end_cost = True
