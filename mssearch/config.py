@@ -83,6 +83,8 @@ class SimConfig:
     time_step: float = 1.0 / 240.0
     settle_solver_iterations: int = 50
     action_solver_iterations: int = 20
+    # From the grasp's squeeze to the release (mssearch/sim/primitives.py grasp); see docs/results.md.
+    grasp_solver_iterations: int = 100
     settle_max_seconds: float = 5.0
     rest_speed: float = 0.01
     spawn_margin: float = 0.06

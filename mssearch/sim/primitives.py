@@ -307,21 +307,27 @@ def grasp(world: World, centre: Sequence[float], axis_angle: float, width: float
         return _refused("grasp", reason if chosen is None else "blocked", clock)
     heights = {body: world.pose(body)[0][2] for body in world.objects}
     motion.descend(centre[:2], config.transit_height, float(grasp_point[2]), chosen)
-    motion.fingers(0.0)
-    motion.line(lift_point, chosen, config.lift_speed)
-    held = _held_object(world)
-    lifted = bool(held is not None and world.pose(held)[0][2] - heights[held] > 0.5 * config.lift_height)
-    outcome = Outcome("grasp", True, "ok", bin_collision=motion.bin_contact, grasped=held, lifted=lifted)
-    if lifted:
-        assert held is not None
-        outcome.destination = "drop_region" if held == world.target else "secondary_bin"
-        _carry(world, motion, held, outcome.destination, chosen)
-        outcome.delivered = bool(
-            world.in_drop_region(held) if outcome.destination == "drop_region" else world.in_secondary_bin(held)
-        )
-    else:
-        outcome.reason = "not_lifted"
-        motion.fingers(FINGER_OPEN, max_steps=48)
+    # The squeeze, lift and carry with more solver iterations (sim.grasp_solver_iterations): at the actions' 20, a
+    # light object squeezed at 20 N per finger spins out between the pads (the 6 g sponge lifted 2 / 10 alone).
+    world.physics.set_solver_iterations(config.grasp_solver_iterations)
+    try:
+        motion.fingers(0.0)
+        motion.line(lift_point, chosen, config.lift_speed)
+        held = _held_object(world)
+        lifted = bool(held is not None and world.pose(held)[0][2] - heights[held] > 0.5 * config.lift_height)
+        outcome = Outcome("grasp", True, "ok", bin_collision=motion.bin_contact, grasped=held, lifted=lifted)
+        if lifted:
+            assert held is not None
+            outcome.destination = "drop_region" if held == world.target else "secondary_bin"
+            _carry(world, motion, held, outcome.destination, chosen)
+            outcome.delivered = bool(
+                world.in_drop_region(held) if outcome.destination == "drop_region" else world.in_secondary_bin(held)
+            )
+        else:
+            outcome.reason = "not_lifted"
+            motion.fingers(FINGER_OPEN, max_steps=48)
+    finally:
+        world.physics.set_solver_iterations(config.action_solver_iterations)
     motion.go_home()
     world.panda.set_fingers(FINGER_OPEN)
     outcome.sim_steps = motion.steps
