@@ -57,6 +57,21 @@ def test_object_wider_than_the_gripper_has_no_grasp(world: World, cfg) -> None:
     assert AntipodalGraspPlanner(cfg.grasp).plan(_scene(world), world.target) is None
 
 
+def test_a_box_lying_flat_that_leaves_3_mm_of_the_open_pads_is_grasped(world: World, cfg) -> None:
+    # The gelatin box lies on its 85 x 73 mm face: 73 mm fits the 77.8 mm pads with grasp.fit_margin's 3 mm to
+    # spare, not with the 6 mm of before; the pads open fully and lift it.
+    flat = [0.0, math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4)]  # its 28 mm side up
+    world.arrange([(KINDS["gelatin_box"], [0.5, 0.0, 0.04], flat)])
+    assert world.pose(world.target)[0][2] < world.bin.floor_top + 0.02
+    scene = _scene(world)
+    six = dataclasses.replace(OmegaConf.to_object(cfg.grasp), fit_margin=0.006)
+    assert AntipodalGraspPlanner(six).plan(scene, world.target) is None
+    plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)
+    assert plan is not None and plan.width == pytest.approx(0.0778)
+    outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
+    assert outcome.lifted and outcome.delivered
+
+
 def test_a_standing_mug_is_grasped_by_its_handle(world: World, cfg) -> None:
     # The mug is 80 mm across, wider than the open pads; its handle (12 mm thick, out to 67 mm from the axis along
     # +x here) is the only part a top-down grasp fits, and only the thin-part centres reach it.

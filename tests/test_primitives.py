@@ -7,10 +7,14 @@ import math
 import numpy as np
 import pytest
 
+from mssearch.bench import BENCH_SEED
+from mssearch.cli import compose_config
+from mssearch.perception.scene import observe
+from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.sim import primitives
 from mssearch.sim.objects import builtin_kinds
 from mssearch.sim.oracle import ground_truth_grasp
-from mssearch.sim.world import World
+from mssearch.sim.world import World, random_quaternion
 
 KINDS = {kind.name: kind for kind in builtin_kinds()}
 
@@ -57,6 +61,28 @@ def test_grasp_holds_by_friction_only(world: World) -> None:
     outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
     assert outcome.lifted and outcome.delivered
     assert p.getNumConstraints() == constraints_before == 0
+
+
+def test_a_flat_sponge_is_lifted_and_the_action_solver_iterations_restored(world: World) -> None:
+    """The 6 g sponge lying flat, planned from the depth image and grasped: with the actions' 20 solver iterations
+    the 20 N squeeze spun it out of the pads in every one of these drops (docs/results.md); the grasp's squeeze,
+    lift and carry run at ``sim.grasp_solver_iterations``, and the actions' setting is back afterwards."""
+    planner = AntipodalGraspPlanner(compose_config([]).grasp)
+    centre = world.bin.inner.centre
+    p = world.physics.p
+    for index in (0, 1, 3):  # drops that come to rest flat (mssearch bench graspable's drops)
+        rng = np.random.default_rng(BENCH_SEED + index)
+        offset = rng.uniform(-0.05, 0.05, size=2)
+        drop = [float(centre[0] + offset[0]), float(centre[1] + offset[1]), world.bin.floor_top + 0.2]
+        world.arrange([(KINDS["sponge"], drop, random_quaternion(rng))])
+        _, orientation = world.pose(world.target)
+        assert abs(np.array(p.getMatrixFromQuaternion(orientation))[8]) > 0.99  # lying flat
+        plan = planner.plan(observe(world, world.render(), 0), world.target)
+        assert plan is not None
+        outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
+        assert outcome.lifted and outcome.delivered, index
+        solver = p.getPhysicsEngineParameters()["numSolverIterations"]
+        assert solver == world.config.action_solver_iterations != world.config.grasp_solver_iterations
 
 
 def test_grasp_of_empty_space_lifts_nothing(world: World) -> None:

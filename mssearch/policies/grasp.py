@@ -9,7 +9,7 @@ plus, where part of the mask is too wide for the open hand, up to ``grasp.thin_c
 mug's handle beside its body). Along the axis, the two contacts are where the axis leaves the OOI's mask; their
 inward surface normals (the gradient of the smoothed mask, i.e. of the object's depth edges seen from above) must
 lie inside the friction cone around the closing direction (antipodal). It is feasible when the object's width there
-fits the Panda's 77.8 mm pad gap minus a margin, the pads' centre can go at least ``min_depth`` below the local top
+fits the open pads' 77.8 mm gap less ``fit_margin``, the pads' centre can go at least ``min_depth`` below the local top
 (for a thin object: the fingertips past its mid-height) while both open fingers descend without touching anything
 (their footprints on the height map stay below the fingertips), and where the hand would be lower than the bin
 walls, both its ends stay inside the bin. Like GQ-CNN, it does not check the hand's body above the fingers against
@@ -68,7 +68,7 @@ class AntipodalGraspPlanner:
     def __init__(self, config: GraspConfig) -> None:
         # A plain dataclass, not an OmegaConf node: attribute access on DictConfig costs ~5 us in the hot loop.
         self.config = config if isinstance(config, GraspConfig) else OmegaConf.to_object(config)
-        self.max_width = PAD_GAP_OPEN - self.config.width_margin
+        self.max_width = PAD_GAP_OPEN - self.config.fit_margin
 
     def plan(self, scene: SceneObservation, ooi: int) -> PlannedGrasp | None:
         """The most robust grasp of object ``ooi``, or None when no candidate is feasible (quality -1)."""
