@@ -153,8 +153,8 @@ class GraspConfig:
     centre_noise: float = 0.004
     angle_noise_deg: float = 8.0
     # The pads open to the object's width plus width_margin on each side (at most fully), and the object must leave
-    # fit_margin of the fully open pads' 77.8 mm: the 73 mm gelatin box lying flat and the 72 mm sponge fit with 3 mm,
-    # not with the 6 mm this was before (docs/results.md).
+    # fit_margin of the fully open pads' 77.8 mm: the 73 mm gelatin box lying flat fits with 3 mm, not with the 6 mm
+    # this was before (alone in the bin 7 -> 10 / 10 delivered; docs/results.md).
     width_margin: float = 0.006
     fit_margin: float = 0.003
     finger_width: float = 0.02

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from mssearch.bench import BENCH_SEED
-from mssearch.cli import compose_config
 from mssearch.perception.scene import observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.sim import primitives
@@ -63,11 +62,11 @@ def test_grasp_holds_by_friction_only(world: World) -> None:
     assert p.getNumConstraints() == constraints_before == 0
 
 
-def test_a_flat_sponge_is_lifted_and_the_action_solver_iterations_restored(world: World) -> None:
+def test_a_flat_sponge_is_lifted_and_the_action_solver_iterations_restored(world: World, cfg) -> None:
     """The 6 g sponge lying flat, planned from the depth image and grasped: with the actions' 20 solver iterations
     the 20 N squeeze spun it out of the pads in every one of these drops (docs/results.md); the grasp's squeeze,
     lift and carry run at ``sim.grasp_solver_iterations``, and the actions' setting is back afterwards."""
-    planner = AntipodalGraspPlanner(compose_config([]).grasp)
+    planner = AntipodalGraspPlanner(cfg.grasp)
     centre = world.bin.inner.centre
     p = world.physics.p
     for index in (0, 1, 3):  # drops that come to rest flat (mssearch bench graspable's drops)
