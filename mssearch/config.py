@@ -171,6 +171,9 @@ class GraspConfig:
     # the fingers' -8 mm (docs/results.md). A number checks it with that clearance (m; negative: may come that far in).
     hand_clearance: float | None = None
     max_depth: float = 0.03
+    # Where the part of the OOI that reaches the pads' height lies more than this (m) off the contacts' midpoint, the
+    # hand centres on it (mssearch/policies/grasp.py); null: always on the midpoint, as before.
+    max_offset: float | None = 0.003
     min_depth: float = 0.006
     edge_sigma_px: float = 1.5
     seed: int = 0

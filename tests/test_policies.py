@@ -107,6 +107,52 @@ def test_thin_centres_lie_on_the_parts_narrower_than_the_hand() -> None:
     assert context.thin_centres(8, max_width=0.2, spacing=0.008) == []
 
 
+def _ramp_scene(length: int, rise: float) -> tuple[SceneObservation, np.ndarray]:
+    """A box ``length`` x 30 px at 1 mm per px, centred on (u, v) = (79.5, 39.5), whose top rises ``rise`` (m) from
+    20 mm along u, on a floor at 0."""
+    mask = np.zeros((80, 160), dtype=bool)
+    start = 80 - length // 2
+    mask[25:55, start : start + length] = True
+    heights = np.zeros(mask.shape)
+    heights[mask] = np.broadcast_to(0.02 + rise * (np.arange(length) + 0.5) / length, (30, length)).ravel()
+    scene = dataclasses.replace(
+        _synthetic_scene({}, target=None),
+        depth=np.full(mask.shape, 0.001, np.float32),
+        heights=heights,
+        wall_height=-1.0,  # no bin walls to check against (they need the camera's deprojection)
+    )
+    return scene, mask
+
+
+def test_the_hand_centres_on_the_slice_of_a_tilted_top_that_reaches_the_pads() -> None:
+    # A 40 mm box whose top rises 40 mm along u: the pads' centre goes 30 mm below its highest point, where only
+    # the upper 30 mm of the axis reach, centred 5 mm up the slope from the contacts' midpoint. The hand moves there
+    # and opens to clear both contacts (2 x 25 mm); without the check it stays on the midpoint, and the first pad
+    # to touch would push the box over.
+    centre, along, across = np.array([79.5, 39.5]), 0.0, math.pi / 2
+    config = GraspConfig(friction=1.0)
+    checked, unchecked = (
+        AntipodalGraspPlanner(config),
+        AntipodalGraspPlanner(dataclasses.replace(config, max_offset=None)),
+    )
+    scene, mask = _ramp_scene(40, rise=0.04)
+    context = _Context(scene, mask, config)
+    before, after = unchecked._evaluate(context, centre, along, 1.0), checked._evaluate(context, centre, along, 1.0)
+    moved = after.centre_uv[0] - before.centre_uv[0]  # px = mm; the images' pixel grid blurs it by a pixel
+    assert moved == pytest.approx(5, abs=1) and after.centre_uv[1] == before.centre_uv[1]
+    assert after.width == pytest.approx(before.width + 2 * moved * 0.001)
+    assert after.shift == pytest.approx(moved / 40) and after.pad_height == pytest.approx(before.pad_height)
+    # Across the slope the slice is the whole axis; a flat top is centred: neither moves.
+    for plain, angle in ((context, across), (_Context(*_ramp_scene(40, rise=0.0), config), along)):
+        candidate = checked._evaluate(plain, centre, angle, 1.0)
+        assert candidate.shift == 0.0
+        assert candidate.centre_uv == pytest.approx(unchecked._evaluate(plain, centre, angle, 1.0).centre_uv)
+    # 70 mm long, the slice is 8.5 mm off: clearing both contacts from its middle needs 87 mm, more than the hand.
+    context = _Context(*_ramp_scene(70, rise=0.04), config)
+    assert unchecked._evaluate(context, centre, along, 1.0) is not None
+    assert checked._evaluate(context, centre, along, 1.0) is None
+
+
 def test_grasp_qualities_lie_in_range_on_a_heap(world: World, cfg) -> None:
     world.new_trial(seed=21, heap=12)
     scene = _scene(world)

@@ -12,10 +12,14 @@ lie inside the friction cone around the closing direction (antipodal). It is fea
 fits the open pads' 77.8 mm gap less ``fit_margin``, the pads' centre can go at least ``min_depth`` below the local top
 (for a thin object: the fingertips past its mid-height) while both open fingers descend without touching anything
 (their footprints on the height map stay below the fingertips), and where the hand would be lower than the bin
-walls, both its ends stay inside the bin. Like GQ-CNN, it does not check the hand's body above the fingers against
-the neighbours by default (``grasp.hand_clearance``): physics decides what a neighbour in its way does. The robust
-quality in [0, 1] is the share of ``perturbations`` draws (centre, angle, friction coefficient) that stay antipodal,
-feasible and collision-free; the best nominal candidates are scored this way and the most robust one is returned.
+walls, both its ends stay inside the bin. The pads close symmetrically at that height, so the hand centres on the
+part of the axis where the OOI's top reaches them when that part's middle lies more than ``max_offset`` off the
+contacts' midpoint (a box lying tilted, whose silhouette's middle is not the middle of what the pads meet), and
+opens wide enough to clear both contacts from there. Like GQ-CNN, it does not check the hand's body above the
+fingers against the neighbours by default (``grasp.hand_clearance``): physics decides what a neighbour in its way
+does. The robust quality in [0, 1] is the share of ``perturbations`` draws (centre, angle, friction coefficient)
+that stay antipodal, feasible and collision-free; the best nominal candidates are scored this way and the most
+robust one is returned.
 """
 
 from __future__ import annotations
@@ -60,6 +64,7 @@ class _Candidate:
     top: float
     pad_height: float
     margin: float
+    shift: float = 0.0  # the hand's centre from the contacts' midpoint, as a share of first -> second
 
 
 class AntipodalGraspPlanner:
@@ -138,27 +143,40 @@ class AntipodalGraspPlanner:
         # The hand centres on the contacts' midpoint: the fingers close symmetrically.
         middle = (first + second) / 2.0
         half_width = (high - low) / 2.0
-        top = float(
-            context.heights_at(middle[None, :] + np.arange(-half_width, half_width + 1)[:, None] * direction).max()
-        )
+        # The OOI's top along the axis, contact to contact, 1 px apart (offsets -half_width .. half_width).
+        profile = context.heights_at(middle[None, :] + np.arange(-half_width, half_width + 1)[:, None] * direction)
+        top = float(profile.max())
         opening = min(PAD_GAP_OPEN, width + 2 * config.width_margin)
-        half_open, thickness = opening / 2.0 / pixel, config.finger_thickness / pixel
-        across = np.array([-direction[1], direction[0]])
-        spread = context.finger_spread
-        # Each open finger's path: from just beyond its contact (not the OOI's own edge) to its outer face.
-        along = np.arange(half_width + 1.5, max(half_width + 1.5, half_open + thickness) + 1.0)
-        along = np.concatenate([along, -along])
-        fingers = middle + along[:, None, None] * direction + spread[None, :, None] * across
-        finger_top = float(context.heights_at(fingers.reshape(-1, 2)).max())
-        pad_height = max(
-            top - config.max_depth, finger_top + config.clearance + TIP_BELOW_PADS, context.scene.floor_height + 0.012
-        )
+        pad_height = self._pad_height(context, middle, direction, half_width, half_width, opening, top)
+        shift = 0.0
+        if config.max_offset is not None:
+            # The pads close symmetrically at pad_height, so the slice of the OOI that reaches that high must lie
+            # centred between them, or the first pad to touch it pushes it over (a box lying tilted, a can on its
+            # rim): on 24 heaps of 20, such grasps lifted 7 of 38 times, centred ones 43 of 60. Where it is not, the
+            # hand moves onto the slice's middle, if it can open wide enough to clear both contacts from there, and
+            # the slice must then be centred at the pads' height there; else the candidate is refused.
+            shift = self._slice_offset(profile, pad_height, top)
+            if abs(shift) * pixel > config.max_offset:
+                clear = half_width + abs(shift)  # px from the slice's middle to the farther contact
+                if 2.0 * clear * pixel > self.max_width:
+                    return None
+                middle = middle + shift * direction
+                opening = min(PAD_GAP_OPEN, 2.0 * clear * pixel + 2 * config.width_margin)
+                pad_height = self._pad_height(
+                    context, middle, direction, half_width + shift, half_width - shift, opening, top
+                )
+                if abs(self._slice_offset(profile, pad_height, top) - shift) * pixel > config.max_offset:
+                    return None
+                width = 2.0 * clear * pixel
+            else:
+                shift = 0.0
         # Deep enough: the pads' centre ``min_depth`` below the top, or, for an object too thin for that (the
         # pads' centre cannot go below floor + 12 mm), the fingertips past its mid-height, where its silhouette
         # (the contacts above) is widest.
         tips_below_top = top - (pad_height - TIP_BELOW_PADS)
         if top - pad_height < config.min_depth and tips_below_top < (top - context.scene.floor_height) / 2.0:
             return None
+        across = np.array([-direction[1], direction[0]])
         hand_bottom = pad_height + HAND_ABOVE_PADS
         span = context.hand_span
         if config.hand_clearance is not None:
@@ -170,15 +188,51 @@ class AntipodalGraspPlanner:
                 point = context.scene.world_point(end[0], end[1], context.depth_at_centre)
                 if np.any(point[:2] < context.scene.bin_low) or np.any(point[:2] > context.scene.bin_high):
                     return None
-        return _Candidate(middle, angle, (first, second), width, top, pad_height, margin)
+        return _Candidate(middle, angle, (first, second), width, top, pad_height, margin, shift / (high - low))
+
+    def _pad_height(
+        self,
+        context: _Context,
+        middle: np.ndarray,
+        direction: np.ndarray,
+        behind: float,
+        ahead: float,
+        opening: float,
+        top: float,
+    ) -> float:
+        """The pads' centre height (m) for a hand at ``middle`` whose contacts lie ``behind`` and ``ahead`` px from
+        it along ``direction``: ``max_depth`` below ``top``, but the open fingers' tips above what lies under them
+        (less ``clearance``), and at least 12 mm above the floor."""
+        config, pixel = self.config, context.metres_per_pixel
+        outer = opening / 2.0 / pixel + config.finger_thickness / pixel
+        # Each open finger's path: from just beyond its contact (not the OOI's own edge) to its outer face.
+        along = np.concatenate(
+            [
+                np.arange(ahead + 1.5, max(ahead + 1.5, outer) + 1.0),
+                -np.arange(behind + 1.5, max(behind + 1.5, outer) + 1.0),
+            ]
+        )
+        across = np.array([-direction[1], direction[0]])
+        fingers = middle + along[:, None, None] * direction + context.finger_spread[None, :, None] * across
+        finger_top = float(context.heights_at(fingers.reshape(-1, 2)).max())
+        return max(
+            top - config.max_depth, finger_top + config.clearance + TIP_BELOW_PADS, context.scene.floor_height + 0.012
+        )
+
+    def _slice_offset(self, profile: np.ndarray, pad_height: float, top: float) -> float:
+        """Where (px along the axis, from the contacts' midpoint) the middle of the part of ``profile`` that reaches
+        the pads' centre lies; for a thin object, whose top may be below the pads' centre, the part ``min_depth``
+        below its top."""
+        reached = np.flatnonzero(profile >= min(pad_height, top - self.config.min_depth))
+        return (reached[0] + reached[-1]) / 2.0 - (len(profile) - 1) / 2.0
 
     def _to_world(self, scene: SceneObservation, candidate: _Candidate, quality: float) -> PlannedGrasp:
         first, second = candidate.contacts
         depth = float(scene.camera_height - candidate.top)
         world_first = scene.world_point(first[0], first[1], depth)
         world_second = scene.world_point(second[0], second[1], depth)
-        middle = (world_first + world_second) / 2.0
         axis = world_second - world_first
+        middle = (world_first + world_second) / 2.0 + candidate.shift * axis
         return PlannedGrasp(
             centre=(float(middle[0]), float(middle[1]), candidate.top),
             axis_angle=math.atan2(axis[1], axis[0]),
