@@ -30,9 +30,9 @@ from mssearch.config import ConfigError
 from mssearch.io import atomic_write_text, output_dir
 from mssearch.sim import primitives
 from mssearch.sim.factory import make_world, object_set_for
-from mssearch.sim.objects import ObjectKind
+from mssearch.sim.objects import ObjectKind, UrdfKind
 from mssearch.sim.oracle import ground_truth_grasp
-from mssearch.sim.world import World
+from mssearch.sim.world import World, random_quaternion
 
 BENCH_SEED = 10_000
 
@@ -384,6 +384,16 @@ def bench_push_reward(cfg: Any) -> list[Row]:
     ]
 
 
+def drop_alone(world: World, kind: ObjectKind | UrdfKind, index: int) -> None:
+    """Drop ``kind`` alone into the empty bin as the graspable suite's drop ``index`` does: from 0.2 m above the
+    floor, within 5 cm of the bin's centre, at a random orientation (seed BENCH_SEED + index), and let it settle."""
+    rng = np.random.default_rng(BENCH_SEED + index)
+    centre = world.bin.inner.centre
+    offset = rng.uniform(-0.05, 0.05, size=2)
+    drop = [float(centre[0] + offset[0]), float(centre[1] + offset[1]), world.bin.floor_top + 0.2]
+    world.arrange([(kind, drop, random_quaternion(rng))])
+
+
 def bench_graspable(cfg: Any) -> list[Row]:
     """The ``graspable`` suite: each kind of the object set (``objects``) alone on the empty bin's floor, dropped
     ``bench.repeats`` times from a random orientation (drop i: seed BENCH_SEED + i), observed, planned by the grasp
@@ -393,20 +403,15 @@ def bench_graspable(cfg: Any) -> list[Row]:
     prop it into a graspable pose (or block the hand), so this is a property of the kind, not a bound."""
     from mssearch.perception.scene import observe
     from mssearch.policies.grasp import AntipodalGraspPlanner
-    from mssearch.sim.world import random_quaternion
 
     world = make_world(cfg)
     planner = AntipodalGraspPlanner(cfg.grasp)
-    centre = world.bin.inner.centre
     rows = []
     try:
         for kind in world.object_set.kinds:
             planned = lifted = delivered = 0
             for index in range(cfg.bench.repeats):
-                rng = np.random.default_rng(BENCH_SEED + index)
-                offset = rng.uniform(-0.05, 0.05, size=2)
-                drop = [float(centre[0] + offset[0]), float(centre[1] + offset[1]), world.bin.floor_top + 0.2]
-                world.arrange([(kind, drop, random_quaternion(rng))])
+                drop_alone(world, kind, index)
                 plan = planner.plan(observe(world, world.render(), cfg.perception.min_target_pixels), world.target)
                 if plan is None:
                     continue

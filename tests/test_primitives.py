@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from mssearch.bench import BENCH_SEED
+from mssearch.bench import drop_alone
 from mssearch.perception.scene import observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.sim import primitives
 from mssearch.sim.objects import builtin_kinds
 from mssearch.sim.oracle import ground_truth_grasp
-from mssearch.sim.world import World, random_quaternion
+from mssearch.sim.world import World
 
 KINDS = {kind.name: kind for kind in builtin_kinds()}
 
@@ -67,13 +67,9 @@ def test_a_flat_sponge_is_lifted_and_the_action_solver_iterations_restored(world
     the 20 N squeeze spun it out of the pads in every one of these drops (docs/results.md); the grasp's squeeze,
     lift and carry run at ``sim.grasp_solver_iterations``, and the actions' setting is back afterwards."""
     planner = AntipodalGraspPlanner(cfg.grasp)
-    centre = world.bin.inner.centre
     p = world.physics.p
     for index in (0, 1, 3):  # drops that come to rest flat (mssearch bench graspable's drops)
-        rng = np.random.default_rng(BENCH_SEED + index)
-        offset = rng.uniform(-0.05, 0.05, size=2)
-        drop = [float(centre[0] + offset[0]), float(centre[1] + offset[1]), world.bin.floor_top + 0.2]
-        world.arrange([(KINDS["sponge"], drop, random_quaternion(rng))])
+        drop_alone(world, KINDS["sponge"], index)
         _, orientation = world.pose(world.target)
         assert abs(np.array(p.getMatrixFromQuaternion(orientation))[8]) > 0.99  # lying flat
         plan = planner.plan(observe(world, world.render(), 0), world.target)
