@@ -172,7 +172,8 @@ class GraspConfig:
     hand_clearance: float | None = None
     max_depth: float = 0.03
     # Where the part of the OOI that reaches the pads' height lies more than this (m) off the contacts' midpoint, the
-    # hand centres on it (mssearch/policies/grasp.py); null: always on the midpoint, as before.
+    # hand centres on it, or the candidate is refused where the open hand cannot clear both contacts from there
+    # (mssearch/policies/grasp.py; docs/results.md measures it); null: always on the midpoint, as before.
     max_offset: float | None = 0.003
     min_depth: float = 0.006
     edge_sigma_px: float = 1.5

@@ -15,11 +15,11 @@ fits the open pads' 77.8 mm gap less ``fit_margin``, the pads' centre can go at 
 walls, both its ends stay inside the bin. The pads close symmetrically at that height, so the hand centres on the
 part of the axis where the OOI's top reaches them when that part's middle lies more than ``max_offset`` off the
 contacts' midpoint (a box lying tilted, whose silhouette's middle is not the middle of what the pads meet), and
-opens wide enough to clear both contacts from there. Like GQ-CNN, it does not check the hand's body above the
-fingers against the neighbours by default (``grasp.hand_clearance``): physics decides what a neighbour in its way
-does. The robust quality in [0, 1] is the share of ``perturbations`` draws (centre, angle, friction coefficient)
-that stay antipodal, feasible and collision-free; the best nominal candidates are scored this way and the most
-robust one is returned.
+opens wide enough to clear both contacts from there; where the open hand cannot, the candidate is refused. Like
+GQ-CNN, it does not check the hand's body above the fingers against the neighbours by default
+(``grasp.hand_clearance``): physics decides what a neighbour in its way does. The robust quality in [0, 1] is the
+share of ``perturbations`` draws (centre, angle, friction coefficient) that stay antipodal, feasible and
+collision-free; the best nominal candidates are scored this way and the most robust one is returned.
 """
 
 from __future__ import annotations
