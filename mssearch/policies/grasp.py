@@ -155,21 +155,18 @@ class AntipodalGraspPlanner:
             # rim): on 24 heaps of 20, such grasps lifted 7 of 38 times, centred ones 43 of 60. Where it is not, the
             # hand moves onto the slice's middle, if it can open wide enough to clear both contacts from there, and
             # the slice must then be centred at the pads' height there; else the candidate is refused.
-            shift = self._slice_offset(profile, pad_height, top)
-            if abs(shift) * pixel > config.max_offset:
-                clear = half_width + abs(shift)  # px from the slice's middle to the farther contact
+            offset = self._slice_offset(profile, pad_height, top)
+            if abs(offset) * pixel > config.max_offset:
+                clear = half_width + abs(offset)  # px from the slice's middle to the farther contact
                 if 2.0 * clear * pixel > self.max_width:
                     return None
-                middle = middle + shift * direction
-                opening = min(PAD_GAP_OPEN, 2.0 * clear * pixel + 2 * config.width_margin)
+                shift, middle, width = offset, middle + offset * direction, 2.0 * clear * pixel
+                opening = min(PAD_GAP_OPEN, width + 2 * config.width_margin)
                 pad_height = self._pad_height(
                     context, middle, direction, half_width + shift, half_width - shift, opening, top
                 )
                 if abs(self._slice_offset(profile, pad_height, top) - shift) * pixel > config.max_offset:
                     return None
-                width = 2.0 * clear * pixel
-            else:
-                shift = 0.0
         # Deep enough: the pads' centre ``min_depth`` below the top, or, for an object too thin for that (the
         # pads' centre cannot go below floor + 12 mm), the fingertips past its mid-height, where its silhouette
         # (the contacts above) is widest.
