@@ -14,7 +14,7 @@ from mssearch.perception.masks import Perception
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.geometry import hand_clear_of_bin
-from mssearch.policies.grasp import AntipodalGraspPlanner, _Context
+from mssearch.policies.grasp import AntipodalGraspPlanner, _Context, solid_part
 from mssearch.policies.hierarchy import HeuristicAsp, HierarchicalPolicy, rank_objects
 from mssearch.sim import primitives
 from mssearch.sim.objects import builtin_kinds
@@ -74,10 +74,10 @@ def test_a_box_lying_flat_that_leaves_3_mm_of_the_open_pads_is_grasped(world: Wo
 
 def test_a_standing_mug_is_grasped_by_its_handle(world: World, cfg) -> None:
     # The mug is 80 mm across, wider than the open pads; its handle (12 mm thick, out to 67 mm from the axis along
-    # +x here) is the only part a top-down grasp fits, and only the thin-part centres reach it.
+    # +x here) is the only part its outer contacts fit, and only the thin-part centres reach it (or the rim's pass).
     world.arrange([(KINDS["mug"], [0.5, 0.0, 0.07], _yaw(0.0))])
     scene = _scene(world)
-    deep_only = dataclasses.replace(OmegaConf.to_object(cfg.grasp), thin_centres=0)
+    deep_only = dataclasses.replace(OmegaConf.to_object(cfg.grasp), thin_centres=0, rim_depth=None)
     assert AntipodalGraspPlanner(deep_only).plan(scene, world.target) is None
     plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)
     assert plan is not None
@@ -86,6 +86,51 @@ def test_a_standing_mug_is_grasped_by_its_handle(world: World, cfg) -> None:
     assert plan.width < 0.04  # across the handle's thickness, not the body
     outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
     assert outcome.lifted and outcome.delivered
+
+
+def test_a_standing_bowl_is_grasped_by_its_rim_with_one_finger_inside(world: World, cfg) -> None:
+    # The bowl is 159 mm across at its rim: no outer contacts fit the open pads. Its inside lies up to 45 mm below
+    # the rim, so the planner also plans on the rim (the mask less that cavity), and the pads close across the
+    # 6 mm wall, one finger down inside.
+    world.arrange([(KINDS["bowl"], [0.5, 0.0, 0.06], _yaw(0.3))])
+    scene = _scene(world)
+    outer_only = dataclasses.replace(OmegaConf.to_object(cfg.grasp), rim_depth=None)
+    assert AntipodalGraspPlanner(outer_only).plan(scene, world.target) is None
+    plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)
+    assert plan is not None and plan.quality > 0.0
+    position, _ = world.pose(world.target)
+    assert 0.06 < math.dist(plan.centre[:2], position[:2]) < 0.08  # on the rim (its inner radius is 73.5 mm)
+    assert plan.width < 0.04  # across the wall, not the bowl
+    outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
+    assert outcome.lifted and outcome.delivered
+
+
+def _height_scene(heights: np.ndarray) -> SceneObservation:
+    """A synthetic scene at 1 mm per px whose height map is ``heights`` (m) on a floor at 0."""
+    return dataclasses.replace(
+        _synthetic_scene({}, target=None), depth=np.full(heights.shape, 0.001, np.float32), heights=heights
+    )
+
+
+def test_the_solid_part_removes_a_hollow_but_not_a_dome_or_a_slope() -> None:
+    rows, cols = np.ogrid[:120, :120]
+    radius = np.hypot(rows - 60, cols - 60)
+    mask = radius <= 40
+    # A cup: a 10 px wall 50 mm high around a floor 10 mm high.
+    cup = np.where(mask, np.where(radius > 30, 0.05, 0.01), 0.0)
+    solid = solid_part(_height_scene(cup), mask, rim_depth=0.01, min_area=0.02 * 0.012)
+    assert solid is not None
+    assert np.array_equal(solid, mask & (radius > 30))  # the wall, not the inside
+    # A cup whose inside is 5 mm deep: below rim_depth it is not a cavity; one too narrow for a fingertip neither.
+    assert (
+        solid_part(_height_scene(np.where(mask, np.where(radius > 30, 0.015, 0.01), 0.0)), mask, 0.01, 2.4e-4) is None
+    )
+    narrow = np.where(mask, np.where(radius > 5, 0.05, 0.01), 0.0)  # 80 mm^2 inside
+    assert solid_part(_height_scene(narrow), mask, 0.01, 2.4e-4) is None
+    # A dome and a tilted box are convex: the closing leaves them as they are.
+    dome = np.where(mask, np.sqrt(np.clip(40.0**2 - radius**2, 0.0, None)) * 0.001, 0.0)
+    assert solid_part(_height_scene(dome), mask, 0.01, 2.4e-4) is None
+    assert solid_part(*_ramp_scene(70, rise=0.04), 0.01, 2.4e-4) is None
 
 
 def test_thin_centres_lie_on_the_parts_narrower_than_the_hand() -> None:
