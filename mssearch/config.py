@@ -177,8 +177,8 @@ class GraspConfig:
     max_offset: float | None = 0.003
     min_depth: float = 0.006
     # Where the OOI has a cavity at least a fingertip wide, this deep (m) below its rim (a bowl, an upright mug), the
-    # planner also plans on the rim, with one finger inside (mssearch/policies/grasp.py, solid_part); null: outer
-    # contacts only, as before.
+    # planner also plans on the rim, with one finger inside (mssearch/policies/grasp.py, _Context.solid_part); null:
+    # outer contacts only, as before.
     rim_depth: float | None = 0.01
     edge_sigma_px: float = 1.5
     seed: int = 0

@@ -14,7 +14,7 @@ from mssearch.perception.masks import Perception
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.geometry import hand_clear_of_bin
-from mssearch.policies.grasp import AntipodalGraspPlanner, _Context, solid_part
+from mssearch.policies.grasp import AntipodalGraspPlanner, _Context
 from mssearch.policies.hierarchy import HeuristicAsp, HierarchicalPolicy, rank_objects
 from mssearch.sim import primitives
 from mssearch.sim.objects import builtin_kinds
@@ -110,6 +110,10 @@ def _height_scene(heights: np.ndarray) -> SceneObservation:
     return dataclasses.replace(
         _synthetic_scene({}, target=None), depth=np.full(heights.shape, 0.001, np.float32), heights=heights
     )
+
+
+def solid_part(scene: SceneObservation, mask: np.ndarray, rim_depth: float, min_area: float) -> np.ndarray | None:
+    return _Context(scene, mask, GraspConfig()).solid_part(rim_depth, min_area)
 
 
 def test_the_solid_part_removes_a_hollow_but_not_a_dome_or_a_slope() -> None:

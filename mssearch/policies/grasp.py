@@ -16,8 +16,9 @@ walls, both its ends stay inside the bin. The pads close symmetrically at that h
 part of the axis where the OOI's top reaches them when that part's middle lies more than ``max_offset`` off the
 contacts' midpoint (a box lying tilted, whose silhouette's middle is not the middle of what the pads meet), and
 opens wide enough to clear both contacts from there; where the open hand cannot, the candidate is refused. Where
-the OOI is hollow (a standing bowl or mug, :func:`solid_part`), candidates are also planned on its rim, the mask less
-its cavity, so that one finger goes down inside (Dex-Net samples its contacts on depth edges, which a rim has). Like
+the OOI is hollow (a standing bowl or mug, :meth:`_Context.solid_part`), candidates are also planned on its rim, the
+mask less its cavity, so that one finger goes down inside (Dex-Net samples its contacts on depth edges, which a rim
+has). Like
 GQ-CNN, it does not check the hand's body above the fingers against the neighbours by default
 (``grasp.hand_clearance``): physics decides what a neighbour in its way does. The robust quality in [0, 1] is the
 share of ``perturbations`` draws (centre, angle, friction coefficient) that stay antipodal, feasible and
@@ -81,15 +82,17 @@ class AntipodalGraspPlanner:
         """The most robust grasp of object ``ooi``, or None when no candidate is feasible (quality -1).
 
         Candidates are planned on the OOI's mask, then, where it has a cavity (``rim_depth``), on its rim: the mask
-        less the cavity, so that one finger goes down inside it (:func:`solid_part`); the most robust of both wins."""
+        less the cavity, so that one finger goes down inside it (:meth:`_Context.solid_part`); the most robust of
+        both wins."""
         mask = scene.masks.get(ooi)
         if mask is None or not mask.any():
             return None
         config = self.config
         rng = np.random.default_rng(config.seed)
-        best, quality = self._most_robust(_Context(scene, mask, config), rng, None, -1.0)
+        context = _Context(scene, mask, config)
+        best, quality = self._most_robust(context, rng, None, -1.0)
         if config.rim_depth is not None and quality < 1.0:  # nothing is more robust than 1
-            rim = solid_part(scene, mask, config.rim_depth, config.finger_width * config.finger_thickness)
+            rim = context.solid_part(config.rim_depth, config.finger_width * config.finger_thickness)
             if rim is not None:
                 best, quality = self._most_robust(_Context(scene, rim, config), rng, best, quality)
         return None if best is None else self._to_world(scene, best, quality)
@@ -256,34 +259,6 @@ class AntipodalGraspPlanner:
         )
 
 
-def solid_part(scene: SceneObservation, mask: np.ndarray, rim_depth: float, min_area: float) -> np.ndarray | None:
-    """``mask`` less its cavity, or None where the cavity is smaller than ``min_area`` (m^2; a fingertip's).
-
-    The cavity is what lies ``rim_depth`` (m) or more below the OOI's own height map closed (grey-level closing,
-    OpenCV) with a square as wide as the object: the inside of a bowl or of an upright mug, seen from above. A
-    closing leaves convex shapes and slopes as they are (a fruit, a tilted box), so only a hollow fills. Planned on
-    the rest, the contacts lie on the rim, one finger goes down inside and the footprint check sees the cavity's
-    floor (or what lies in it) under that finger."""
-    rows, cols = np.nonzero(mask)
-    top, bottom, left, right = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
-    side = int(max(bottom - top, right - left)) | 1  # odd, for a centred kernel
-    crop = mask[top:bottom, left:right]
-    floor = float(scene.floor_height)
-    heights = np.where(crop, scene.heights[top:bottom, left:right], floor).astype(np.float32)
-    # Floor around it as far as the closing's erosion looks (half the kernel; the dilation before it only misses
-    # floor beyond, which cannot raise a maximum), also where the object meets the image's edge.
-    pad = side // 2 + 1
-    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (side, side))
-    closed = cv2.morphologyEx(np.pad(heights, pad, constant_values=floor), cv2.MORPH_CLOSE, kernel)
-    cavity = crop & (closed[pad:-pad, pad:-pad] - heights >= rim_depth)
-    pixel = scene.metres_per_pixel(float(np.median(scene.depth[rows, cols])))
-    if np.count_nonzero(cavity) * pixel**2 < min_area:
-        return None
-    solid = mask.copy()
-    solid[top:bottom, left:right] &= ~cavity
-    return solid
-
-
 class _Context:
     """Per-call precomputation: the OOI's smoothed mask and its gradient, lookups with bounds."""
 
@@ -304,6 +279,31 @@ class _Context:
         self.finger_spread = np.linspace(-config.finger_width / 2.0, config.finger_width / 2.0, 5) / pixel
         self.hand_span = np.linspace(-HAND_HALF_SPAN, HAND_HALF_SPAN, 25) / pixel
         self.hand_sides = np.linspace(-HAND_HALF_WIDTH, HAND_HALF_WIDTH, 3) / pixel
+
+    def solid_part(self, rim_depth: float, min_area: float) -> np.ndarray | None:
+        """The mask less its cavity, or None where the cavity is smaller than ``min_area`` (m^2; a fingertip's).
+
+        The cavity is what lies ``rim_depth`` (m) or more below the OOI's own height map closed (grey-level closing,
+        OpenCV) with a square as wide as the object: the inside of a bowl or of an upright mug, seen from above. A
+        closing leaves convex shapes and slopes as they are (a fruit, a tilted box), so only a hollow fills. Planned
+        on the rest, the contacts lie on the rim, one finger goes down inside and the footprint check sees the
+        cavity's floor (or what lies in it) under that finger."""
+        top, bottom, left, right = self.box
+        side = max(bottom - top, right - left) | 1  # odd, for a centred kernel
+        crop = self.mask[top:bottom, left:right]
+        floor = float(self.scene.floor_height)
+        heights = np.where(crop, self.scene.heights[top:bottom, left:right], floor).astype(np.float32)
+        # Floor around it as far as the closing's erosion looks (half the kernel; the dilation before it only misses
+        # floor beyond, which cannot raise a maximum), also where the object meets the image's edge.
+        pad = side // 2 + 1
+        kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (side, side))
+        closed = cv2.morphologyEx(np.pad(heights, pad, constant_values=floor), cv2.MORPH_CLOSE, kernel)
+        cavity = crop & (closed[pad:-pad, pad:-pad] - heights >= rim_depth)
+        if np.count_nonzero(cavity) * self.metres_per_pixel**2 < min_area:
+            return None
+        solid = self.mask.copy()
+        solid[top:bottom, left:right] &= ~cavity
+        return solid
 
     def centres(self, count: int) -> list[np.ndarray]:
         """Deterministic grasp centres: mask pixels deep inside the mask, spread over it."""
