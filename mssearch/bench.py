@@ -532,7 +532,7 @@ def bench_asp(cfg: Any) -> list[Row]:
 def bench_sweep(cfg: Any) -> list[Row]:
     """The ``sweep`` suite (issue 6): the paper's benchmark sweep (setups 1-4 x heaps 10 and 20) run as a user
     runs it, ``mssearch eval -m ...`` with ``bench.sweep_launcher``, ``bench.sweep_episodes`` episodes per job
-    (fresh seeds of the evaluation set, the shipped policies); episodes per hour and the projected wall time of
+    (heaps of the validation split, the shipped policies); episodes per hour and the projected wall time of
     the full 8 x 100 sweep. The sweep's merged report is kept in the bench run dir (``sweep/report``)."""
     import subprocess
     import sys
@@ -549,6 +549,7 @@ def bench_sweep(cfg: Any) -> list[Row]:
         "setup=1,2,3,4",
         "heap=10,20",
         f"eval.episodes={episodes}",
+        "eval.split=validation",
         "eval.progress=false",
         *launcher,
         f"hydra.sweep.dir={folder}",

@@ -17,6 +17,8 @@ from typing import Any
 
 from hydra.core.config_store import ConfigStore
 
+from mssearch.seeds import Split
+
 
 class ConfigError(ValueError):
     """A user's configuration mistake; its message is one line naming the bad value and what is valid."""
@@ -102,6 +104,11 @@ class SimConfig:
     descend_speed: float = 0.1
     lift_speed: float = 0.25
     lift_height: float = 0.15
+    # A delivered object is lowered until its lowest point is this far above the drop region (or the secondary
+    # bin's floor, over its walls) before the fingers open, and judged once it has come to rest (at most
+    # release_max_seconds of simulated time after the release).
+    release_clearance: float = 0.01
+    release_max_seconds: float = 3.0
     transit_speed: float = 0.5
     approach_clearance: float = 0.01
     ik_every: int = 8
@@ -117,9 +124,9 @@ class SimConfig:
 class ObjectsConfig:
     """Which objects fill the heaps: the built-in YCB-like set, or every subfolder of ``root`` with a URDF.
 
-    ``targets``: the kinds that may be the target. ``None`` keeps the set's own (the built-in set leaves out the
-    three kinds the Panda cannot grasp from above, ``mssearch.sim.objects.NOT_TARGETS``; a URDF folder: every
-    kind); ``[all]`` every kind; else a list of kind names."""
+    ``targets``: the kinds that may be the target. ``None``: of the built-in set, the kinds that some resting pose
+    lets the open hand straddle, computed from their shapes (``mssearch/sim/graspability.py``: all but the wood
+    block and the master chef can); of a URDF folder, every kind. ``[all]`` every kind; else a list of names."""
 
     source: ObjectSource = ObjectSource.builtin
     root: str | None = None
@@ -267,11 +274,15 @@ class SetupConfig:
 
 @dataclass
 class EvalConfig:
-    """Rollouts (paper §VII): ``workers`` 0 means one per CPU core; ``seeds`` replaces the fixed evaluation
-    seeds; ``record`` = N writes a video and a contact sheet of the first N episodes."""
+    """Rollouts (paper §VII): ``episodes`` heaps of the seed split ``split`` (``mssearch/seeds.py``: ``test`` for
+    reports, ``validation`` for every choice, ``legacy`` for the evaluation block of earlier versions);
+    ``seeds`` replaces them by a list; ``workers`` 0 means one per CPU core; ``threads`` torch threads per worker
+    (records do not depend on it); ``record`` = N writes a video and a contact sheet of the first N episodes."""
 
     episodes: int = 100
+    split: Split = Split.test
     workers: int = 0
+    threads: int = 1
     seeds: list[int] | None = None
     record: int = 0
     max_actions: int = 25
@@ -402,6 +413,7 @@ def validate(cfg: Any, object_count: int | None = None) -> None:
     counts = {
         "eval.episodes": cfg.eval.episodes,
         "eval.workers": cfg.eval.workers,
+        "eval.threads": cfg.eval.threads,
         "eval.record": cfg.eval.record,
         "bench.repeats": cfg.bench.repeats,
         "bench.episodes": cfg.bench.episodes,

@@ -269,13 +269,26 @@ def test_resume_continues_counters_and_epsilon(trained: dict[str, Path], tmp_pat
     assert counters["episodes"] == 10 or counters["frames"] == 50
 
 
-def test_learned_asp_picks_the_argmax(trained: dict[str, Path]) -> None:
+def test_learned_asp_selects_the_action_of_the_highest_q_on_its_grid(
+    trained: dict[str, Path], env: ActionSelectionEnv
+) -> None:
+    from mssearch.perception.scene import observe
+    from mssearch.policies.hierarchy import ACTIONS
     from mssearch.policies.learned_asp import LearnedAsp
+    from mssearch.policies.numerics import ASP_VALUE_GRID, on_grid
 
     policy = LearnedAsp(trained["asp"] / "asp_policy.pt", 0.3)
-    image, scalars = torch.rand(1, 2, 40, 40), torch.tensor([[0.1, -0.2, 0.5, -1.0, 0.0]])
-    values = policy.network(image, scalars)
-    assert values.shape == (1, 3) and np.isfinite(values.detach().numpy()).all()
+    world = env.world
+    world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.08], [0.0, 0.0, 0.0, 1.0])])
+    scene, ooi = observe(world, world.render(), 50), world.target
+    for q_grasp, q_push in [(0.9, -1.0), (-1.0, 0.7), (0.2, 0.4)]:
+        values = policy.values(scene, ooi, q_grasp, q_push)
+        assert values.shape == (3,) and np.array_equal(values, on_grid(values, ASP_VALUE_GRID))
+        assert policy.select(scene, ooi, q_grasp, q_push) == ACTIONS[int(np.argmax(values))]
+    # With chosen Q-values: the largest wins; values within a grid step are equal and the first action wins.
+    for q_values, chosen in [([1.0, 2.0, 3.01], "push"), ([1.0, 3.0, 3.0], "grasp"), ([2.0, 2.01, 1.0], "skip")]:
+        policy.network = lambda image, scalars, q=q_values: torch.tensor([q], dtype=torch.float64)
+        assert policy.select(scene, ooi, 0.5, 0.5) == chosen
 
 
 def test_a_resumed_run_keeps_its_baselines_only_on_the_same_heaps() -> None:

@@ -12,7 +12,8 @@ import pandas as pd
 import pytest
 
 from mssearch.cli import compose_config
-from mssearch.eval.evaluator import EVAL_SEED_OFFSET, evaluate, evaluation_seeds, split
+from mssearch.eval.evaluator import evaluate, evaluation_seeds, split
+from mssearch.seeds import Split, split_of
 from mssearch.eval.records import RecordWriter, read_records
 from mssearch.eval.report import success_vs_actions, summary, wilson_interval, write_reports
 from mssearch.eval.rollout import play, timing_free
@@ -111,9 +112,12 @@ def test_target_that_left_the_bin_ends_the_episode(world: World, cfg) -> None:
     assert record["stop"] == "target_left_bin" and not record["success"] and record["n_actions"] == 0
 
 
-def test_evaluation_seeds_are_disjoint_from_training_seeds() -> None:
+def test_evaluation_seeds_come_from_the_chosen_split() -> None:
     seeds = evaluation_seeds(compose_config(["eval.episodes=5"]))
-    assert seeds == list(range(EVAL_SEED_OFFSET, EVAL_SEED_OFFSET + 5))
+    assert seeds == list(range(3_000_000, 3_000_005)) and {split_of(seed) for seed in seeds} == {Split.test}
+    validation = evaluation_seeds(compose_config(["eval.episodes=300", "eval.split=validation"]))
+    assert len(set(validation)) == 300 and {split_of(seed) for seed in validation} == {Split.validation}
+    assert evaluation_seeds(compose_config(["eval.episodes=2", "eval.split=legacy"])) == [1_000_000, 1_000_001]
     assert evaluation_seeds(compose_config(["eval.seeds=[7,3]"])) == [7, 3]
     assert split(list(range(5)), 2) == [[0, 2, 4], [1, 3]]
 
@@ -145,11 +149,18 @@ def test_two_workers_give_the_same_records_as_one(tmp_path: Path) -> None:
     assert (tmp_path / "two" / "outputs" / "summary.csv").exists()
 
 
-def test_episodes_run_on_one_torch_thread_and_restore_the_count(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Records must not depend on the process's torch thread count (a sweep job's workers get 1 thread, a plain
-    run as many as cores; multi-threaded kernels differ in the last bit, and physics amplifies it)."""
+def test_one_and_two_torch_threads_give_the_same_records_of_the_learned_setup(tmp_path: Path) -> None:
+    """Multi-threaded kernels sum in another order than single-threaded ones; what the networks hand on is rounded
+    to a grid, so the records must not depend on the thread count."""
+    options = ("setup='4'", "eval.episodes=2", "eval.workers=1", "eval.max_actions=4", "eval.split=validation")
+    one = _run(tmp_path, "one", *options, "eval.threads=1")
+    two = _run(tmp_path, "two", *options, "eval.threads=2")
+    assert sum(record["n_actions"] for record in one) >= 4  # the networks did decide something
+    assert [timing_free(record) for record in one] == [timing_free(record) for record in two]
+
+
+def test_episodes_run_on_eval_threads_and_restore_the_count(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each worker runs its episodes on ``eval.threads`` torch threads and gives the process its count back."""
     from types import SimpleNamespace
 
     import torch
@@ -170,8 +181,8 @@ def test_episodes_run_on_one_torch_thread_and_restore_the_count(
     before = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
-        records = list(evaluator._episodes(compose_config([]), [5, 6], tmp_path))
-        assert [record["seed"] for record in records] == [5, 6] and seen == [1, 1]
+        records = list(evaluator._episodes(compose_config(["eval.threads=3"]), [5, 6], tmp_path))
+        assert [record["seed"] for record in records] == [5, 6] and seen == [3, 3]
         assert torch.get_num_threads() == 2
     finally:
         torch.set_num_threads(before)

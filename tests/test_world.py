@@ -9,15 +9,20 @@ import numpy as np
 import pybullet_data
 import pytest
 
+from mssearch.cli import compose_config
 from mssearch.config import SimConfig
+from mssearch.sim.factory import object_set_for
+from mssearch.sim.graspability import fits_open_hand, narrowest_grip, resting_directions
 from mssearch.sim.objects import (
-    NOT_TARGETS,
+    ObjectKind,
     ObjectSet,
     ObjectSetError,
+    Part,
     builtin_kinds,
     make_object_set,
     urdf_kinds,
 )
+from mssearch.sim.panda import PAD_GAP_OPEN
 from mssearch.sim.world import World
 
 KINDS = {kind.name: kind for kind in builtin_kinds()}
@@ -55,13 +60,33 @@ def test_builtin_set_has_ycb_kinds_with_real_sizes() -> None:
     assert 0.150 < 2 * KINDS["bowl"].half_extents[0] < 0.17
 
 
+NOT_TARGETS = {"wood_block", "master_chef_can"}
+
+
+def test_the_kinds_that_may_be_targets_follow_from_their_shapes() -> None:
+    graspable = object_set_for(compose_config([]))
+    assert graspable.targets == frozenset(KINDS) - NOT_TARGETS
+    width, depth = PAD_GAP_OPEN - 0.003, 0.03
+    # 85 mm across whichever face it lies on; 102 mm across upright, 90 mm at 30 mm below the top lying down.
+    assert all(not fits_open_hand(KINDS[name], width, depth) for name in NOT_TARGETS)
+    assert fits_open_hand(KINDS["tuna_fish_can"], width, depth)  # 85 mm across, but 33 mm tall on its side
+    assert narrowest_grip(KINDS["tuna_fish_can"], depth) == pytest.approx(0.033, abs=1e-3)
+    # A ball 76 mm across is 74.3 mm across 30 mm below its top, 76 mm whole; a bowl's wall fits, the bowl does not.
+    ball = ObjectKind("ball", 1.0, (1, 1, 1, 1), (Part("sphere", (0.076, 0.0, 0.0)),))
+    assert fits_open_hand(ball, width, depth) and not fits_open_hand(ball, width, 0.04)
+    assert fits_open_hand(KINDS["bowl"], width, depth) and narrowest_grip(KINDS["bowl"], 0.1) < 0.04
+    block = ObjectKind("block", 1.0, (1, 1, 1, 1), (Part("box", (0.090, 0.090, 0.200)),))
+    slab = ObjectKind("slab", 1.0, (1, 1, 1, 1), (Part("box", (0.070, 0.090, 0.200)),))
+    assert not fits_open_hand(block, width, depth) and fits_open_hand(slab, width, depth)
+    # A box rests on its six faces only, never balanced on an edge or a corner.
+    poses = resting_directions(slab)
+    assert len(poses) == 6 and all(np.isclose(np.abs(pose).max(), 1.0) for pose in poses)
+
+
 def test_targets_are_uniform_over_the_graspable_kinds_and_other_draws_keep_their_heap() -> None:
-    graspable = make_object_set("builtin")
-    everything = graspable.with_targets(["all"])
-    assert everything.targets is None and graspable.targets == frozenset(KINDS) - set(NOT_TARGETS)
-    # Every NOT_TARGETS kind is too wide for the open pads in every pose (smallest horizontal extent > 78 mm).
-    for name in NOT_TARGETS:
-        assert 2 * np.sort(KINDS[name].half_extents)[1] > 0.078
+    graspable = object_set_for(compose_config([]))
+    everything = object_set_for(compose_config(["objects.targets=[all]"]))
+    assert everything.targets is None and graspable.targets == frozenset(KINDS) - NOT_TARGETS
     counts: dict[str, int] = {}
     moved = 0
     for seed in range(600):
@@ -74,7 +99,7 @@ def test_targets_are_uniform_over_the_graspable_kinds_and_other_draws_keep_their
         else:
             assert new == old
         counts[new[0]] = counts.get(new[0], 0) + 1
-    assert 30 < moved < 110  # 3 of 29 first draws, about 62 of 600
+    assert 20 < moved < 70  # 2 of 29 first draws, about 41 of 600
     assert set(counts) == graspable.targets and max(counts.values()) < 3 * min(counts.values())
 
 
@@ -135,7 +160,7 @@ def test_projection_inverts_deprojection(world: World) -> None:
 def test_same_seed_same_heap_other_seed_other_heap(world: World, cfg) -> None:
     first = world.new_trial(seed=5, heap=10)
     again = world.new_trial(seed=5, heap=10)
-    fresh = World(cfg.sim, make_object_set("builtin"))
+    fresh = World(cfg.sim, object_set_for(cfg))
     try:
         elsewhere = fresh.new_trial(seed=5, heap=10)
     finally:

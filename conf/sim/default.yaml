@@ -7,6 +7,8 @@ grasp_solver_iterations: 100       # squeeze, lift and carry of a grasp: at 20 t
 settle_max_seconds: 5.0           # paper §VI-B: 5 s to settle; stops early once every object is at rest
 kinematic_transit: true           # contact-free arm transit by setting joint states
 kinematic_carry: true             # after a lift proved the grasp, carry arm and object kinematically
+release_clearance: 0.01           # lower a delivered object to 1 cm above the floor before opening the fingers
+release_max_seconds: 3.0          # success is judged once the released object is at rest, or after this bound
 camera:
   width: 640
   height: 480

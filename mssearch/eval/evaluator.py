@@ -1,11 +1,12 @@
-"""``mssearch eval``: rollouts on fixed evaluation seeds, split up front over spawn-started workers.
+"""``mssearch eval``: rollouts on the fixed heaps of a seed split, split up front over spawn-started workers.
 
 Each worker owns one world and one hierarchical policy, runs its share of the seeds and sends every finished
 record to the parent, which appends it to ``episodes.jsonl`` at once (flushed and fsynced). Running again into
 the same output dir resumes: seeds that already have a record are not run again. Episodes are a function of
 their seed alone (each trial rebuilds the world), so the records do not depend on the number of workers.
 
-Evaluation seeds start at ``EVAL_SEED_OFFSET``; training seeds stay below it (disjoint by construction).
+The heaps are the first ``eval.episodes`` seeds of ``eval.split`` (``mssearch/seeds.py``): ``test`` by default,
+``validation`` for every choice made while developing. Training draws from the ``train`` split, disjoint from both.
 """
 
 from __future__ import annotations
@@ -35,15 +36,14 @@ from mssearch.eval.records import RECORDS, RecordWriter, finished_seeds, read_re
 from mssearch.eval.report import write_reports
 from mssearch.eval.rollout import run_episode
 from mssearch.io import output_dir
-
-EVAL_SEED_OFFSET = 1_000_000
+from mssearch.seeds import split_seeds
 
 
 def evaluation_seeds(cfg: Any) -> list[int]:
-    """``eval.seeds`` when given, else ``eval.episodes`` seeds from ``EVAL_SEED_OFFSET`` on."""
+    """``eval.seeds`` when given, else the first ``eval.episodes`` seeds of the split ``eval.split``."""
     if cfg.eval.seeds:
         return [int(seed) for seed in cfg.eval.seeds]
-    return [EVAL_SEED_OFFSET + index for index in range(cfg.eval.episodes)]
+    return split_seeds(cfg.eval.split, cfg.eval.episodes)
 
 
 def split(seeds: list[int], workers: int) -> list[list[int]]:
@@ -64,11 +64,10 @@ def _episodes(cfg: Any, seeds: list[int], folder: Path) -> Iterator[dict]:
     from mssearch.policies.hierarchy import make_policy
     from mssearch.sim.factory import make_world
 
-    # One core per worker (eval.workers counts cores), and one torch thread: torch's multi-threaded kernels are not
-    # bitwise equal to the single-threaded ones, and in physics a last-bit difference grows into another episode
-    # (measured: seed 1,000,000 of setup 4 at heap 20 diverged at its third push with 2 threads vs 1).
+    # eval.threads torch threads per worker (one core each by default: eval.workers counts cores). The records do
+    # not depend on it: what a network hands to the physics is rounded to a grid (mssearch/policies/numerics.py).
     threads = torch.get_num_threads()
-    torch.set_num_threads(1)
+    torch.set_num_threads(cfg.eval.threads)
     world = make_world(cfg)
     policy = make_policy(cfg)
     recorded = recorded_seeds(cfg)

@@ -6,7 +6,9 @@ planners, the setup's policies, the action budget), flattened to dotted keys, wi
 their SHA-256. Its hash, ``config_id``, is stamped on every record, so that records of differing configurations
 are never mixed silently: the evaluator refuses to resume into a folder of another configuration, and
 ``mssearch report`` keeps differing configurations apart and says which settings differ. The git commit is
-stamped on every record as well: a resumed run rewrites ``provenance.json`` with its own commit.
+stamped on every record as well: a resumed run rewrites ``provenance.json`` with its own commit. ``platform``
+names the machine (CPU model, thread count, versions of Python, torch, numpy and pybullet): records are meant to
+be the same on any machine, and this is what to compare when two are not.
 
 Settings that do not change an episode are left out: how many episodes and workers, progress bars, videos,
 training and benchmark settings. ``setup`` and ``heap`` are part of the comparable config but are what a sweep
@@ -99,6 +101,43 @@ def git_commit() -> str:
     return commit + ("-dirty" if dirty else "") if commit else "unknown"
 
 
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` on Linux), else what :mod:`platform` knows."""
+    import platform
+
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def machine(threads: int) -> dict[str, Any]:
+    """The platform an evaluation ran on (see the module docstring)."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    import numpy
+    import torch
+
+    try:
+        pybullet = version("pybullet")
+    except PackageNotFoundError:
+        pybullet = "unknown"
+    return {
+        "cpu": cpu_model(),
+        "machine": platform.machine(),
+        "system": platform.system(),
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "numpy": numpy.__version__,
+        "pybullet": pybullet,
+        "torch_threads": int(threads),
+    }
+
+
 def provenance(cfg: Any) -> dict[str, Any]:
     """The provenance record of an evaluation of ``cfg``."""
     from importlib.metadata import PackageNotFoundError, version
@@ -118,6 +157,7 @@ def provenance(cfg: Any) -> dict[str, Any]:
         "git_commit": git_commit(),
         "mssearch_version": package,
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        "platform": machine(cfg.eval.threads),
         "object_set": {
             "source": comparable["objects.source"],
             "root": comparable.get("objects.root"),

@@ -17,6 +17,7 @@ import numpy as np
 
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.hierarchy import Decision, HierarchicalPolicy
+from mssearch.seeds import split_of
 from mssearch.sim import primitives
 from mssearch.sim.camera import Frame
 from mssearch.sim.world import World
@@ -58,7 +59,9 @@ def run_episode(
             "setup": setup,
             "heap": heap,
             "seed": seed,
+            "split": split.value if (split := split_of(seed)) is not None else None,
             "target": trial.target_name,
+            "rebuilds": trial.rebuilds,
             "outside_bin_at_start": trial.outside_bin,
             "sim_steps": world.sim_steps - steps_before,
             "wall_s": time.perf_counter() - clock,
@@ -159,6 +162,7 @@ def _action_record(world: World, decision: Decision, outcome: primitives.Outcome
         "execution_s": outcome.wall_s,
         "lifted": outcome.lifted,
         "delivered": outcome.delivered,
+        "at_rest": outcome.at_rest,
         "bin_collision": outcome.bin_collision,
         "sim_steps": outcome.sim_steps,
     }

@@ -1,18 +1,22 @@
 """The learned action selection policy (DQN, paper §V) as a plug-in of the hierarchy (setups 3 and 4).
 
 Loads an exported ``asp_policy.pt`` (``mssearch train asp``) and picks the action with the highest Q value for
-the observation of paper §V-A; an infeasible choice becomes skip in the hierarchy, as in training.
+the observation of paper §V-A; an infeasible choice becomes skip in the hierarchy, as in training. The network
+runs in float64 and its Q-values are rounded to a grid before the argmax (ties: the first action), so that the
+same observation gives the same choice on every machine (``mssearch/policies/numerics.py``).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from mssearch.config import ConfigError
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.hierarchy import ACTIONS
+from mssearch.policies.numerics import ASP_VALUE_GRID, NETWORK_DTYPE, on_grid
 from mssearch.rl.asp_env import asp_observation
 from mssearch.rl.files import load_file
 from mssearch.rl.networks import QNetwork
@@ -37,15 +41,19 @@ class LearnedAsp:
             raise ConfigError(
                 f"asp.checkpoint={path} does not match the Q-network ({str(error).splitlines()[0]})"
             ) from None
-        self.network.eval()
+        self.network.to(NETWORK_DTYPE).eval()
         self.height_scale = height_scale
 
     @torch.no_grad()
-    def values(self, scene: SceneObservation, ooi: int, q_grasp: float, q_push: float) -> torch.Tensor:
+    def values(self, scene: SceneObservation, ooi: int, q_grasp: float, q_push: float) -> np.ndarray:
+        """The Q-values of ``ACTIONS`` for ``ooi``, on their grid."""
         observation = asp_observation(scene, ooi, q_grasp, q_push, self.height_scale)
-        return self.network(
-            torch.from_numpy(observation["image"])[None], torch.from_numpy(observation["scalars"])[None]
+        values = self.network(
+            torch.from_numpy(observation["image"])[None].to(NETWORK_DTYPE),
+            torch.from_numpy(observation["scalars"])[None].to(NETWORK_DTYPE),
         )[0]
+        return on_grid(values.numpy(), ASP_VALUE_GRID)
 
     def select(self, scene: SceneObservation, ooi: int, q_grasp: float, q_push: float) -> str:
-        return ACTIONS[int(torch.argmax(self.values(scene, ooi, q_grasp, q_push)))]
+        """The action of the highest Q-value (the first of equal ones: ``np.argmax``)."""
+        return ACTIONS[int(np.argmax(self.values(scene, ooi, q_grasp, q_push)))]

@@ -4,7 +4,8 @@ Loads an exported ``push_policy.pt`` (inference weights of ``mssearch train push
 the OOI's 40x40 crop (the observation the export names, ``push_env.OBSERVATIONS``) -> encoder -> the actor's
 deterministic action tanh(loc) -> a push. Quality: the critic's value of that action squashed by a logistic,
 ``q = 1 / (1 + exp(-Q))``; Q is in the reward's units (centimetres of free space, paper Eq. 1), so 0.5 means no
-expected gain, as for the FSP.
+expected gain, as for the FSP. The networks run in float64 and their actions and values are rounded to fixed
+grids, so that the same observation gives the same push on every machine (``mssearch/policies/numerics.py``).
 
 Feasibility: a push whose hand or fingers would meet a bin wall (``hand_clear_of_bin``, the check the FSP uses)
 is not proposed. A policy trained with the wall projection (``train.wall_projection``, recorded in its export)
@@ -24,7 +25,6 @@ pushes refused.
 
 from __future__ import annotations
 
-import math
 import warnings
 from pathlib import Path
 
@@ -35,6 +35,7 @@ from mssearch.config import ConfigError
 from mssearch.perception.crops import mask_centre
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.fsp import PlannedPush
+from mssearch.policies.numerics import ACTION_GRID, NETWORK_DTYPE, PUSH_VALUE_GRID, logistic_quality, on_grid
 from mssearch.rl.files import load_file
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
 from mssearch.rl.push_env import OBSERVATIONS, clear_push_from_action, project_action, projection_offsets, push_pixels
@@ -79,7 +80,7 @@ class LearnedPushPolicy:
                 f"push.checkpoint={path} does not match the push networks ({str(error).splitlines()[0]})"
             ) from None
         for module in (self.encoder, self.actor, self.critic):
-            module.eval()
+            module.to(NETWORK_DTYPE).eval()
         observation = payload.get("observation", "heights")
         if observation not in OBSERVATIONS:
             raise ConfigError(
@@ -91,7 +92,8 @@ class LearnedPushPolicy:
             raise ConfigError(f"push.samples={samples} is negative; valid: 0 (no fallback) or more")
         self.samples = int(samples)
         # A generator seeded afresh would draw these same actions on every call: draw them once.
-        self.draws = torch.rand((self.samples, 6), generator=torch.Generator().manual_seed(0)) * 2 - 1
+        draws = torch.rand((self.samples, 6), generator=torch.Generator().manual_seed(0)) * 2 - 1
+        self.draws = draws.to(NETWORK_DTYPE)
         self.meta = payload.get("meta", {})
         # A policy trained with the wall projection (train.wall_projection) had its pushes into a wall replaced by
         # the first clear perturbation: its actions mean that, so here they get the same (with fixed draws).
@@ -104,7 +106,7 @@ class LearnedPushPolicy:
         # and torch.compile needs a C++ toolchain, so the trace stays (with its warning silenced) while it works.
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)
-            example = (torch.zeros((1, 1, 40, 40)), torch.zeros((2, 6)))
+            example = (torch.zeros((1, 1, 40, 40), dtype=NETWORK_DTYPE), torch.zeros((2, 6), dtype=NETWORK_DTYPE))
             self.forward = torch.jit.trace(_Candidates(self.encoder, self.actor, self.critic).eval(), example)
 
     def observation(self, scene: SceneObservation, centre: tuple[float, float]) -> np.ndarray:
@@ -121,15 +123,20 @@ class LearnedPushPolicy:
     def candidates(self, observation: np.ndarray, samples: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The deterministic action tanh(loc) first, then the first ``samples`` (at most ``self.samples``, the
         default) of the fixed uniform draws from [-1, 1]^6, and their Q values: arrays (1 + samples, 6) and
-        (1 + samples,)."""
+        (1 + samples,), on their grids."""
         samples = self.samples if samples is None else samples
-        actions, values = self.forward(torch.from_numpy(observation)[None], self.draws[:samples])
-        return actions.numpy(), values.numpy()
+        actions, values = self.forward(self._image(observation), self.draws[:samples])
+        return on_grid(actions.numpy(), ACTION_GRID), on_grid(values.numpy(), PUSH_VALUE_GRID)
 
     @torch.no_grad()
     def values(self, observation: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """The critic's Q of each of ``actions`` (N, 6) for one (1, 40, 40) observation: (N,)."""
-        return self.forward(torch.from_numpy(observation)[None], torch.from_numpy(actions))[1].numpy()[1:]
+        """The critic's Q of each of ``actions`` (N, 6) for one (1, 40, 40) observation: (N,), on its grid."""
+        values = self.forward(self._image(observation), torch.from_numpy(actions).to(NETWORK_DTYPE))[1]
+        return on_grid(values.numpy()[1:], PUSH_VALUE_GRID)
+
+    @staticmethod
+    def _image(observation: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(observation)[None].to(NETWORK_DTYPE)
 
     def plan(self, scene: SceneObservation, ooi: int) -> PlannedPush | None:
         mask = scene.masks.get(ooi)
@@ -157,7 +164,7 @@ class LearnedPushPolicy:
                     direction=direction,
                     yaw=yaw,
                     distance=self.distance,
-                    quality=1.0 / (1.0 + math.exp(-float(values[index]))),
+                    quality=logistic_quality(values[index]),
                     start_uv=start_uv,
                     end_uv=end_uv,
                 )

@@ -47,7 +47,8 @@ from mssearch.perception.crops import crop_size_for, mask_centre, mask_observati
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.hierarchy import ACTIONS, Decision, HeuristicAsp, make_policy
 from mssearch.rl.files import env_config
-from mssearch.rl.push_env import TRAIN_SEED_LIMIT, height_crop
+from mssearch.rl.push_env import height_crop
+from mssearch.seeds import draw_train_seed
 from mssearch.sim.factory import make_world
 
 SUCCESS_REWARD, INFEASIBLE_REWARD, STEP_REWARD = 20.0, -10.0, -1.0
@@ -94,7 +95,7 @@ class ActionSelectionEnv(gymnasium.Env):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         fixed = (options or {}).get("scene_seed")
-        scene_seed = int(fixed) if fixed is not None else int(self._rng.integers(0, TRAIN_SEED_LIMIT))
+        scene_seed = int(fixed) if fixed is not None else draw_train_seed(self._rng)
         trial = self.world.new_trial(scene_seed, self.cfg.heap)
         self.steps = self.actions = self.spent = 0
         self.policy.begin_episode()

@@ -247,17 +247,17 @@ def baseline_conditions(cfg: Any) -> dict:
 
 def evaluate_asp(env: Any, choose: Any, episodes: int) -> dict[str, float]:
     """Success rate and mean return of ``choose(env, observation) -> action index`` on fixed evaluation heaps
-    (scene seeds from the evaluation offset, disjoint from training), and ``target_grasp_rate``: of the choices
+    (the first ``episodes`` heaps of the ``validation`` split, disjoint from training and test heaps), and ``target_grasp_rate``: of the choices
     for the perceived target while its grasp was feasible (is_target 1, q_grasp >= 0), the share that grasped
     (the heuristic ASP at grasp threshold 0: 1.0; 0 when no such choice came up). A learned ASP that pushes or skips
     a graspable target throws away the one action that can end the episode (docs/results.md)."""
-    from mssearch.eval.evaluator import EVAL_SEED_OFFSET
     from mssearch.policies.hierarchy import ACTIONS
     from mssearch.rl.asp_env import SCALAR_IS_TARGET, SCALAR_Q_GRASP
+    from mssearch.seeds import Split, split_seeds
 
     successes, total, feasible, grasped = 0, 0.0, 0, 0
-    for episode in range(episodes):
-        observation, _ = env.reset(seed=episode, options={"scene_seed": EVAL_SEED_OFFSET + episode})
+    for episode, scene_seed in enumerate(split_seeds(Split.validation, episodes)):
+        observation, _ = env.reset(seed=episode, options={"scene_seed": scene_seed})
         done, info = False, {}
         while not done:
             action = choose(env, observation)

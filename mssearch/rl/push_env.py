@@ -10,8 +10,8 @@ converted to world angles through the camera; the start is deprojected at the he
 fingertips start just above it, and at least 1.4 cm above the floor). The push is 10 cm long.
 Reward: paper Eq. 1 (weighted change of free space, centimetres); an infeasible push is not executed and costs
 ``infeasible_penalty``. The episode terminates when the OOI has left the bin and is truncated after the last
-push. Scene seeds are drawn below the evaluation seeds' offset, so training never sees an evaluation heap;
-``reset(options={"scene_seed": s})`` builds a chosen heap instead (evaluation).
+push. Scene seeds are drawn from the ``train`` split (``mssearch/seeds.py``), so training never sees a validation
+or test heap; ``reset(options={"scene_seed": s})`` builds a chosen heap instead (evaluation).
 """
 
 from __future__ import annotations
@@ -29,10 +29,10 @@ from mssearch.perception.free_space import free_space, push_reward
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.geometry import TIP_BELOW_TOOL, hand_clear_of_bin
 from mssearch.rl.files import env_config
+from mssearch.seeds import draw_train_seed
 from mssearch.sim import primitives
 from mssearch.sim.factory import make_world
 
-TRAIN_SEED_LIMIT = 1_000_000
 # What Push-v0 observes; exported with a trained policy, so the plug-in feeds it what it was trained on.
 OBSERVATION = "heights+walls"
 
@@ -106,7 +106,7 @@ class PushEnv(gymnasium.Env):
             self._rng = np.random.default_rng(seed)
         fixed = (options or {}).get("scene_seed")
         for attempt in range(10):
-            scene_seed = int(fixed) + attempt if fixed is not None else int(self._rng.integers(0, TRAIN_SEED_LIMIT))
+            scene_seed = int(fixed) + attempt if fixed is not None else draw_train_seed(self._rng)
             self.world.new_trial(scene_seed, self.cfg.push_env.heap)
             scene = self._observe()
             candidates = sorted(

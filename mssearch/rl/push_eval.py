@@ -1,7 +1,7 @@
 """Mean free-space reward per push (paper Eq. 1) of push policies on fixed evaluation heaps.
 
-Every policy meets the same heaps and the same OOIs: episode i resets with ``seed=i`` and the scene seed
-``EVAL_SEED_OFFSET + i`` (disjoint from training heaps). Compared: the learned policy (deterministic, as
+Every policy meets the same heaps and the same OOIs: episode i resets with ``seed=i`` and the scene seed of the
+i-th heap of the ``validation`` split (``mssearch/seeds.py``; disjoint from training and test heaps). Compared: the learned policy (deterministic, as
 trained), random pushes (uniform actions, seeded) and the FSP (an FSP that finds no push scores like an
 infeasible push). :func:`compare` and :func:`plugin_reward_per_push` add the learned plug-in with its wall
 fallback (the deterministic push or, when that meets a wall, the critic's best feasible draw;
@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from mssearch.eval.evaluator import EVAL_SEED_OFFSET
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.learned_push import LearnedPushPolicy
 from mssearch.rl.push_env import PushEnv, WallProjection
+from mssearch.seeds import Split, split_seeds
 
 
 def mean_reward_per_push(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], episodes: int) -> float:
@@ -36,8 +36,8 @@ def push_rewards(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], epi
     """Every push's reward and whether it was executed, over ``episodes`` fixed episodes (see the module)."""
     rewards: list[float] = []
     executed: list[bool] = []
-    for episode in range(episodes):
-        observation, _ = env.reset(seed=episode, options={"scene_seed": EVAL_SEED_OFFSET + episode})
+    for episode, scene_seed in enumerate(split_seeds(Split.validation, episodes)):
+        observation, _ = env.reset(seed=episode, options={"scene_seed": scene_seed})
         done = False
         while not done:
             choice = choose(env, observation)

@@ -5,13 +5,23 @@ from __future__ import annotations
 from typing import Any
 
 from mssearch.config import ObjectSource
-from mssearch.sim.objects import ObjectSet, make_object_set
+from mssearch.sim.graspability import fits_open_hand
+from mssearch.sim.objects import ObjectKind, ObjectSet, make_object_set
+from mssearch.sim.panda import PAD_GAP_OPEN
 from mssearch.sim.world import World
 
 
 def object_set_for(cfg: Any) -> ObjectSet:
-    """The object set of ``cfg.objects`` (raises ``ObjectSetError`` with one line for a bad folder or target name)."""
+    """The object set of ``cfg.objects`` (raises ``ObjectSetError`` with one line for a bad folder or target name).
+
+    Targets, unless ``objects.targets`` names them: the built-in kinds that some resting pose lets the open hand
+    straddle (``mssearch.sim.graspability``: at most the pads' open gap less ``grasp.fit_margin`` wide, within
+    ``grasp.max_depth`` of the top), every kind of a URDF folder."""
     object_set = make_object_set(ObjectSource(cfg.objects.source).value, cfg.objects.root)
+    if cfg.objects.get("targets") is None and all(isinstance(kind, ObjectKind) for kind in object_set.kinds):
+        width, depth = PAD_GAP_OPEN - cfg.grasp.fit_margin, cfg.grasp.max_depth
+        fitting = frozenset(kind.name for kind in object_set.kinds if fits_open_hand(kind, width, depth))
+        return ObjectSet(object_set.kinds, fitting)
     return object_set.with_targets(cfg.objects.get("targets"))
 
 

@@ -92,17 +92,6 @@ class UrdfKind:
         return physics.load_urdf_object(self.path, position, orientation, scale, self.mass)
 
 
-# Built-in kinds that a top-down grasp of the Panda (78 mm between the finger pads open) cannot take as they lie in
-# a heap, so they are never the target (they still fill heaps as clutter). Measured: no episode of any setup
-# retrieved them in the 800 rollouts of 2026-12-12. Alone in the bin (`mssearch bench graspable`) the chef can and
-# the wood block are never planned; the tuna fish can, resting on its side in half of the drops, is then grasped.
-NOT_TARGETS: dict[str, str] = {
-    "master_chef_can": "102 mm across in every pose",
-    "wood_block": "85 x 85 mm in cross-section, whichever face it lies on",
-    "tuna_fish_can": "85 mm across; it lies flat, 33 mm tall",
-}
-
-
 @dataclass
 class ObjectSet:
     """The kinds that heaps draw from (without replacement), by name; ``targets`` names the kinds that may be the
@@ -367,10 +356,10 @@ def urdf_kinds(root: str | Path) -> list[UrdfKind]:
 
 
 def make_object_set(source: str, root: str | None = None) -> ObjectSet:
-    """The object set that ``objects.source`` names (``builtin`` or ``urdf_dir`` with ``root``)."""
+    """The object set that ``objects.source`` names (``builtin`` or ``urdf_dir`` with ``root``), every kind a
+    possible target (``mssearch.sim.factory.object_set_for`` narrows the built-in set's targets by geometry)."""
     if source == "builtin":
-        kinds = builtin_kinds()
-        return ObjectSet(kinds, frozenset(kind.name for kind in kinds if kind.name not in NOT_TARGETS))
+        return ObjectSet(builtin_kinds())
     if source == "urdf_dir":
         if not root:
             raise ObjectSetError("objects=urdf_dir needs objects.root=PATH")

@@ -4,8 +4,10 @@ The Panda runs under position control; pushes and grasps act on the objects only
 A grasp holds its object by friction alone: no constraint attaches it, and no object in the bin is moved by
 hand. Two shortcuts are allowed by the spec and switched by config (``sim.kinematic_transit``,
 ``sim.kinematic_carry``): free-space transit of the arm, checked to touch nothing, is done by setting joint
-states; and after a lift has proved a grasp, arm and object are carried to the destination kinematically, where
-the fingers open in physics. Every motion loop is bounded in simulation steps.
+states; and after a lift has proved a grasp, arm and object are carried over the destination kinematically. There
+the object is lowered in physics until it is just above the floor, the fingers open, and the primitive returns
+once the object has come to rest (bounded), so that a delivery is judged where the object stays. Every motion
+loop is bounded in simulation steps.
 
 Units: metres, radians, seconds; world frame, z up.
 """
@@ -28,13 +30,16 @@ REACH_TOLERANCE = 0.005
 # A contact with a bin pressing harder than this (N) during a motion counts as a bin collision.
 BIN_FORCE = 5.0
 RETREAT_HEIGHT = 0.06
+# The carry brings a held object's lowest point this high over its destination's floor before lowering it (m).
+CARRY_GAP = 0.10
 
 
 @dataclass
 class Outcome:
     """What a primitive did. ``reason`` is ``ok`` when executed as planned, else why not (or what went wrong):
     ``unreachable``, ``bin_collision`` (the kinematic pre-check found the path hits a bin), ``blocked`` (the
-    transit pose is not free), ``not_lifted`` (a grasp that closed on nothing it could lift)."""
+    transit pose is not free), ``not_lifted`` (a grasp that closed on nothing it could lift). ``at_rest``: a
+    released object came to rest within ``sim.release_max_seconds``."""
 
     primitive: str
     executed: bool
@@ -44,6 +49,7 @@ class Outcome:
     lifted: bool = False
     destination: str | None = None
     delivered: bool = False
+    at_rest: bool = False
     sim_steps: int = 0
     wall_s: float = 0.0
 
@@ -319,7 +325,7 @@ def grasp(world: World, centre: Sequence[float], axis_angle: float, width: float
         if lifted:
             assert held is not None
             outcome.destination = "drop_region" if held == world.target else "secondary_bin"
-            _carry(world, motion, held, outcome.destination, chosen)
+            outcome.at_rest = _carry(world, motion, held, outcome.destination, chosen)
             outcome.delivered = bool(
                 world.in_drop_region(held) if outcome.destination == "drop_region" else world.in_secondary_bin(held)
             )
@@ -346,43 +352,44 @@ def _held_object(world: World) -> int | None:
     return None
 
 
-def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float) -> None:
-    """Bring the held object over its destination and open the fingers there (the drop runs in physics)."""
+def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float) -> bool:
+    """Bring the held object over its destination, lower it until its lowest point is ``sim.release_clearance``
+    above the floor there (the drop region's table; the secondary bin's wall tops, so that it goes in over them),
+    open the fingers and wait until it is at rest, at most ``sim.release_max_seconds``. Returns whether it came to
+    rest. Only the carry's transit may be kinematic (``sim.kinematic_carry``); the lowering, release and fall run
+    in physics."""
     config = world.config
     if destination == "drop_region":
-        target_xy = world.drop_region.centre
-        release_height = 0.12
+        target_xy, floor = world.drop_region.centre, 0.0
     else:
-        target_xy = world.secondary_bin.inner.centre
-        release_height = world.secondary_bin.wall_top + 0.12
+        target_xy, floor = world.secondary_bin.inner.centre, world.secondary_bin.wall_top
     tool_position, _ = world.panda.tool_pose()
-    object_position, object_orientation = world.pose(body)
-    release = np.array([*target_xy, release_height + (tool_position[2] - object_position[2])])
-    if config.kinematic_carry:
-        joints = motion.solve(release, yaw, HOME_JOINTS)
-        if joints is not None:
-            # Keep the object's pose relative to the tool while the arm jumps: the lift already proved the grasp.
-            p = world.physics.p
-            tool_inverse = p.invertTransform(tool_position.tolist(), world.panda.tool_pose()[1].tolist())
-            relative = p.multiplyTransforms(*tool_inverse, object_position.tolist(), object_orientation.tolist())
-            motion.jump(joints)
-            new_tool, new_orientation = world.panda.tool_pose()
-            position, orientation = p.multiplyTransforms(new_tool.tolist(), new_orientation.tolist(), *relative)
-            p.resetBasePositionAndOrientation(body, position, orientation)
-            p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0])
-            motion.settle_arm(joints, max_steps=12)
+    below_tool = float(tool_position[2] - world.aabb(body)[0][2])  # the held object's lowest point under the tool
+    over = np.array([*target_xy, floor + CARRY_GAP + below_tool])
+    release = np.array([*target_xy, floor + config.release_clearance + below_tool])
+    if config.kinematic_carry and (joints := motion.solve(over, yaw, HOME_JOINTS)) is not None:
+        # Keep the object's pose relative to the tool while the arm jumps: the lift already proved the grasp.
+        p = world.physics.p
+        object_position, object_orientation = world.pose(body)
+        tool_inverse = p.invertTransform(tool_position.tolist(), world.panda.tool_pose()[1].tolist())
+        relative = p.multiplyTransforms(*tool_inverse, object_position.tolist(), object_orientation.tolist())
+        motion.jump(joints)
+        new_tool, new_orientation = world.panda.tool_pose()
+        position, orientation = p.multiplyTransforms(new_tool.tolist(), new_orientation.tolist(), *relative)
+        p.resetBasePositionAndOrientation(body, position, orientation)
+        p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0])
+        motion.settle_arm(joints, max_steps=12)
     else:
-        high = np.array([*tool_position[:2], config.transit_height + 0.05])
+        high = np.array([*tool_position[:2], max(config.transit_height + 0.05, over[2])])
         motion.line(high, yaw, config.transit_speed)
         motion.line([*target_xy, high[2]], yaw, config.transit_speed)
-        motion.line(release, yaw, config.transit_speed)
+        motion.line(over, yaw, config.transit_speed)
+    motion.line(release, yaw, config.lift_speed)
     motion.fingers(FINGER_OPEN, max_steps=48)
     position, _ = world.panda.tool_pose()
     motion.line([*position[:2], position[2] + RETREAT_HEIGHT], yaw, config.lift_speed, max_extra_steps=0)
-    for _ in range(int(0.4 / config.time_step)):
+    for _ in range(int(round(config.release_max_seconds / config.time_step))):
+        if world.body_at_rest(body):
+            return True
         motion.step()
-        if (
-            np.linalg.norm(world.physics.p.getBaseVelocity(body)[0]) < config.rest_speed
-            and world.pose(body)[0][2] < release[2] - 0.05
-        ):
-            break
+    return world.body_at_rest(body)

@@ -25,6 +25,8 @@ DROP_COLOR = (0.1, 0.8, 0.2, 1.0)
 TABLE_SIZE = (1.6, 2.0, 0.05)
 # Objects farther than this from the origin, or with a non-finite pose, have left the world (a sim fault).
 WORLD_RADIUS = 5.0
+# A heap whose target settles outside the bin is no trial: it is built again from the same seed's next stream.
+MAX_REBUILDS = 10
 
 
 @dataclass
@@ -39,7 +41,8 @@ class ObjectState:
 
 @dataclass
 class Trial:
-    """A settled heap (paper §VI-B): the target's body id, every object, and what the settle did."""
+    """A settled heap (paper §VI-B): the target's body id, every object, and what the settle did. ``rebuilds``:
+    how many heaps of this seed were built before, because their target settled outside the bin."""
 
     seed: int
     heap: int
@@ -50,6 +53,7 @@ class Trial:
     settle_steps: int
     settled: bool
     build_seconds: float
+    rebuilds: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -171,21 +175,18 @@ class World:
         """Build the heap of ``seed`` (paper §VI-B): a random target, random others up to ``heap`` (without
         replacement), placed collision-free at increasing heights above the bin, dropped together, settled for
         at most ``sim.settle_max_seconds`` (stopping early once every object is at rest).
-        The target is the first kind of :meth:`ObjectSet.draw` (uniform over the kinds that may be targets)."""
+        The target is the first kind of :meth:`ObjectSet.draw` (uniform over the kinds that may be targets).
+
+        A heap whose target settles outside the bin is not a trial: it is built again, deterministically, from the
+        seed's next random stream (at most ``MAX_REBUILDS`` times; ``Trial.rebuilds`` counts them). The first
+        stream is the one every earlier version used, so heaps that needed no rebuild are unchanged."""
         if heap > len(self.object_set):
             raise ValueError(f"heap={heap} exceeds the object set's {len(self.object_set)} kinds")
         start = time.perf_counter()
-        self._build()
-        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(heap,)))
-        kinds = self.object_set.draw(rng, heap)
-        self.physics.set_solver_iterations(self.config.settle_solver_iterations)
-        for order, kind in enumerate(kinds):
-            body = self._place(kind, order, rng)
-            self.objects[body] = kind.name
-        self.target = next(iter(self.objects))
-        steps, settled = self.settle(self.config.settle_max_seconds)
-        # 20 solver iterations during actions change no outcome and are 30-40% faster (shared/notes/pybullet.md).
-        self.physics.set_solver_iterations(self.config.action_solver_iterations)
+        for rebuild in range(MAX_REBUILDS + 1):
+            steps, settled = self._build_heap(seed, heap, rebuild)
+            if self.in_bin(self.target):
+                break
         return Trial(
             seed=seed,
             heap=heap,
@@ -196,7 +197,24 @@ class World:
             settle_steps=steps,
             settled=settled,
             build_seconds=time.perf_counter() - start,
+            rebuilds=rebuild,
         )
+
+    def _build_heap(self, seed: int, heap: int, rebuild: int) -> tuple[int, bool]:
+        """Drop the heap of ``seed``'s stream ``rebuild`` and settle it; returns the settle's (steps, at rest)."""
+        self._build()
+        key = (heap,) if rebuild == 0 else (heap, rebuild)
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))
+        kinds = self.object_set.draw(rng, heap)
+        self.physics.set_solver_iterations(self.config.settle_solver_iterations)
+        for order, kind in enumerate(kinds):
+            body = self._place(kind, order, rng)
+            self.objects[body] = kind.name
+        self.target = next(iter(self.objects))
+        steps, settled = self.settle(self.config.settle_max_seconds)
+        # 20 solver iterations during actions change no outcome and are 30-40% faster (shared/notes/pybullet.md).
+        self.physics.set_solver_iterations(self.config.action_solver_iterations)
+        return steps, settled
 
     def arrange(
         self, placements: Sequence[tuple[ObjectKind | UrdfKind, Sequence[float], Sequence[float]]], target: int = 0
@@ -274,15 +292,16 @@ class World:
         self.sim_steps += 1
 
     def at_rest(self) -> bool:
-        p = self.physics.p
-        for body in self.objects:
-            linear, angular = p.getBaseVelocity(body)
-            if (
-                np.linalg.norm(linear) > self.config.rest_speed
-                or np.linalg.norm(angular) * 0.05 > self.config.rest_speed
-            ):
-                return False
-        return True
+        """Every object is at rest (:meth:`body_at_rest`)."""
+        return all(self.body_at_rest(body) for body in self.objects)
+
+    def body_at_rest(self, body: int) -> bool:
+        """Linear speed below ``sim.rest_speed`` (m/s) and angular speed times 5 cm below it too."""
+        linear, angular = self.physics.p.getBaseVelocity(body)
+        return bool(
+            np.linalg.norm(linear) <= self.config.rest_speed
+            and np.linalg.norm(angular) * 0.05 <= self.config.rest_speed
+        )
 
     # ----------------------------------------------------------------- queries
     def pose(self, body: int) -> tuple[np.ndarray, np.ndarray]:
