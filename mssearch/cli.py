@@ -124,13 +124,21 @@ def compose_config(overrides: Sequence[str]) -> Any:
 def check_config(cfg: Any) -> None:
     """Value checks, the object set included (a folder without URDFs fails here)."""
     from mssearch.sim.factory import object_set_for
-    from mssearch.sim.objects import ObjectSetError
 
     try:
         if cfg.objects.source.value == "urdf_dir" and OmegaConf.is_missing(cfg.objects, "root"):
             raise ConfigError("objects=urdf_dir needs objects.root=PATH, a folder of subfolders holding *.urdf")
         object_set = object_set_for(cfg)
         validate(cfg, object_count=len(object_set))
+        if cfg.command != "report":  # every other command builds worlds: a URDF that does not load fails now
+            from mssearch.sim.client import Physics
+            from mssearch.sim.objects import check_loadable
+
+            physics = Physics(gui=False, time_step=cfg.sim.time_step)
+            try:
+                check_loadable(object_set, physics, cfg.objects.scale)
+            finally:
+                physics.close()
         if cfg.command == "eval":
             from mssearch.policies.hierarchy import make_policy
 
@@ -139,7 +147,7 @@ def check_config(cfg: Any) -> None:
             from mssearch.eval.merged import collect
 
             collect(list(cfg.report.paths))
-    except (ConfigError, ObjectSetError) as error:
+    except ConfigError as error:
         raise UsageError(str(error)) from None
 
 
@@ -151,7 +159,13 @@ def run_hydra(command: str, task: Callable[[Any], Any], overrides: Sequence[str]
 
     @hydra.main(config_path=f"pkg://{CONFIG_MODULE}", config_name="config", version_base="1.3")
     def hydra_task(cfg: Any) -> Any:
-        return task(cfg)
+        # The one place where a user's mistake found while the task runs (a checkpoint, a resume file, a URDF that
+        # does not load, also reported by a worker) becomes one line and exit 2 rather than Hydra's traceback.
+        try:
+            return task(cfg)
+        except ConfigError as error:
+            print(f"mssearch {command.replace('_', ' ')}: {error}", file=sys.stderr)
+            raise SystemExit(USAGE_ERROR) from None
 
     saved = sys.argv
     sys.argv = [f"mssearch {command}", *(["--multirun"] if multirun else []), *overrides]
@@ -257,7 +271,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mssearch {args.command}: {_one_line(error)}", file=sys.stderr)
         return USAGE_ERROR
     tasks = _tasks()
-    run_hydra(name, tasks[name], overrides, args.multirun)
+    try:
+        run_hydra(name, tasks[name], overrides, args.multirun)
+    except SystemExit as stop:  # a user's mistake inside the task (2), an interrupted training run (130)
+        return stop.code if isinstance(stop.code, int) else 1
     return 0
 
 

@@ -21,7 +21,9 @@ from mssearch.seeds import Split
 
 
 class ConfigError(ValueError):
-    """A user's configuration mistake; its message is one line naming the bad value and what is valid."""
+    """A user's mistake (a setting, a file, a folder); its message is one line naming the bad value and what is
+    valid. Wherever it is raised (while composing, inside the Hydra task, in an evaluation worker), the command
+    line prints that line and exits 2 (``mssearch/cli.py``)."""
 
 
 class ObjectSource(str, Enum):

@@ -38,6 +38,59 @@ def test_bad_input_is_one_line_and_exit_2(argv: list[str], fragment: str, capsys
     assert "Traceback" not in captured.err + captured.out
 
 
+def _broken_urdf_folder(root: Path) -> Path:
+    """Three loadable random_urdfs objects and one whose URDF does not parse."""
+    import shutil
+
+    import pybullet_data
+
+    for index in range(3):
+        shutil.copytree(Path(pybullet_data.getDataPath()) / "random_urdfs" / f"00{index}", root / f"object{index}")
+    (root / "broken").mkdir()
+    (root / "broken" / "broken.urdf").write_text("<robot><link")
+    return root
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["train", "push", "+experiment=smoke", "train.resume=/nonexistent/x.pt"], "train.resume=/nonexistent/x.pt"),
+        (["train", "asp", "+experiment=smoke", "train.resume=/nonexistent/x.pt"], "train.resume=/nonexistent/x.pt"),
+        (["eval", "--setup", "1", "--heap", "3", "eval.episodes=1", "objects=urdf_dir"], "broken.urdf"),
+        (["render", "heap=3", "objects=urdf_dir"], "broken.urdf"),
+    ],
+)
+def test_mistakes_found_while_running_are_one_line_and_exit_2(argv: list[str], fragment: str, tmp_path: Path) -> None:
+    """Found inside the Hydra task (a resume file) or before it starts (a URDF of many that does not load)."""
+    extra = [f"objects.root={_broken_urdf_folder(tmp_path / 'objects')}"] if "objects=urdf_dir" in argv else []
+    result = subprocess.run(
+        [sys.executable, "-m", "mssearch.cli", *argv, *extra, f"hydra.run.dir={tmp_path / 'run'}"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.returncode == USAGE_ERROR, result.stderr
+    assert len(lines) == 1 and fragment in lines[0] and lines[0].startswith("mssearch "), result.stderr
+    assert "Traceback" not in result.stderr + result.stdout
+
+
+def test_an_evaluation_worker_reports_a_mistake_as_one_line(tmp_path: Path) -> None:
+    import queue
+
+    from omegaconf import OmegaConf
+
+    from mssearch.cli import compose_config
+    from mssearch.eval.evaluator import _worker
+
+    root = _broken_urdf_folder(tmp_path / "objects")
+    cfg = compose_config(["command=eval", "heap=3", "objects=urdf_dir", f"objects.root={root}"])
+    messages: queue.Queue = queue.Queue()
+    _worker(OmegaConf.to_container(cfg, resolve=True), [1], str(tmp_path), messages)
+    kind, payload = messages.get_nowait()
+    assert kind == "usage" and "broken.urdf" in payload and "\n" not in payload
+
+
 def test_folder_without_urdfs_is_named(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     (tmp_path / "empty_object").mkdir()
     assert main(["render", "objects=urdf_dir", f"objects.root={tmp_path}"]) == USAGE_ERROR

@@ -13,12 +13,12 @@ import pytest
 
 from mssearch.cli import compose_config
 from mssearch.eval.evaluator import evaluate, evaluation_seeds, split
-from mssearch.seeds import Split, split_of
 from mssearch.eval.records import RecordWriter, read_records
 from mssearch.eval.report import success_vs_actions, summary, wilson_interval, write_reports
 from mssearch.eval.rollout import play, timing_free
 from mssearch.policies.fsp import PlannedPush
 from mssearch.policies.hierarchy import Decision, HeuristicAsp, HierarchicalPolicy, RepeatGuard, make_policy
+from mssearch.seeds import Split, split_of
 from mssearch.sim.objects import builtin_kinds
 from mssearch.sim.world import World
 

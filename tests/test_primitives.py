@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from mssearch.bench import drop_alone
+from mssearch.cli import compose_config
 from mssearch.perception.scene import observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.sim import primitives
+from mssearch.sim.factory import make_world
 from mssearch.sim.objects import builtin_kinds
 from mssearch.sim.oracle import ground_truth_grasp
 from mssearch.sim.world import World
@@ -43,23 +45,35 @@ def test_ground_truth_grasps_lift_and_deliver_every_kind_that_fits(world: World)
         if outcome.lifted:
             assert outcome.grasped == body
             assert outcome.destination == ("drop_region" if is_target else "secondary_bin")
-            placed = world.in_drop_region(body) if is_target else world.in_secondary_bin(body)
-            assert placed == outcome.delivered
+            # Judged once at rest: a second more of physics moves nothing out of where it was judged.
+            assert outcome.at_rest
+            for _ in range(240):
+                world.step()
+            stays = world.in_drop_region(body) if is_target else world.in_secondary_bin(body)
+            assert stays == outcome.delivered
         delivered += outcome.delivered
         assert outcome.sim_steps > 0 and outcome.wall_s > 0
     assert fitting >= 15
     assert delivered / fitting >= 0.9
 
 
-def test_grasp_holds_by_friction_only(world: World) -> None:
-    world.arrange([(KINDS["sugar_box"], [0.5, 0.0, 0.12], _yaw(0.3))])
-    p = world.physics.p
-    constraints_before = p.getNumConstraints()
-    plan = ground_truth_grasp(world, world.target, KINDS["sugar_box"])
-    assert plan is not None
-    outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
-    assert outcome.lifted and outcome.delivered
-    assert p.getNumConstraints() == constraints_before == 0
+def test_grasp_holds_by_friction_only() -> None:
+    """Everything in physics (sim=all_physics: no kinematic carry): the pads' friction lifts and carries the box to
+    the drop region, with no constraint; with frictionless pads the same grasp lifts nothing."""
+    world = make_world(compose_config(["command=render", "sim=all_physics"]))
+    try:
+        for friction, holds in ((1.0, True), (0.0, False)):
+            world.arrange([(KINDS["sugar_box"], [0.5, 0.0, 0.12], _yaw(0.3))])
+            p = world.physics.p
+            for finger in (9, 10):
+                p.changeDynamics(world.panda.body, finger, lateralFriction=friction)
+            plan = ground_truth_grasp(world, world.target, KINDS["sugar_box"])
+            assert plan is not None
+            outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
+            assert outcome.lifted == holds and outcome.delivered == holds and world.target_in_drop_region() == holds
+            assert p.getNumConstraints() == 0
+    finally:
+        world.close()
 
 
 def test_a_flat_sponge_is_lifted_and_the_action_solver_iterations_restored(world: World, cfg) -> None:

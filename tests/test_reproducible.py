@@ -48,9 +48,7 @@ def _records(overrides: list[str], seeds: list[int]) -> list[dict]:
     world = make_world(cfg)
     policy = make_policy(cfg)
     try:
-        return [
-            timing_free(run_episode(world, policy, seed, cfg.heap, cfg.setup.id, 6, 50).record) for seed in seeds
-        ]
+        return [timing_free(run_episode(world, policy, seed, cfg.heap, cfg.setup.id, 6, 50).record) for seed in seeds]
     finally:
         world.close()
 

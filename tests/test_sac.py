@@ -10,6 +10,7 @@ import torch
 
 from mssearch.cli import compose_config, main
 from mssearch.config import ConfigError
+from tests.conftest import assert_stop_is_consistent
 
 
 def _smoke(folder: Path, *overrides: str) -> None:
@@ -118,7 +119,8 @@ def test_the_plug_in_runs_a_setup_2_episode(smoke_run: Path, tmp_path: Path) -> 
         == 0
     )
     record = json.loads((tmp_path / "episodes.jsonl").read_text().splitlines()[0])
-    assert record["setup"] == 2 and record["stop"] in ("success", "no_action", "max_actions", "target_left_bin")
+    assert record["setup"] == 2 and record["actions"] and record["actions"][0]["push_planning_ms"] > 0
+    assert_stop_is_consistent(record, 25)
 
 
 def test_plug_in_quality_is_a_probability(smoke_run: Path) -> None:
@@ -132,11 +134,12 @@ def test_plug_in_quality_is_a_probability(smoke_run: Path) -> None:
 
 
 def test_plug_in_traced_forward_is_the_modules_arithmetic(smoke_run: Path) -> None:
-    """The traced candidates equal encoder -> actor -> critic run eagerly, for no draws and for all of them, and
-    follow the modules' parameters when they change (the trace shares them)."""
+    """The traced candidates equal encoder -> actor -> critic run eagerly (float64), rounded to the plug-in's grids,
+    for no draws and for all of them, and follow the modules' parameters when they change (the trace shares them)."""
     import numpy as np
 
     from mssearch.policies.learned_push import LearnedPushPolicy, _Candidates
+    from mssearch.policies.numerics import ACTION_GRID, NETWORK_DTYPE, PUSH_VALUE_GRID, on_grid
 
     policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32, samples=16)
     observation = np.random.default_rng(1).random((1, 40, 40), dtype=np.float32)
@@ -146,12 +149,12 @@ def test_plug_in_traced_forward_is_the_modules_arithmetic(smoke_run: Path) -> No
         actions, values = policy.candidates(observation, samples)
         assert actions.shape == (1 + samples, 6) and values.shape == (1 + samples,)
         with torch.no_grad():
-            expected = eager(torch.from_numpy(observation)[None], policy.draws[:samples])
+            expected = eager(torch.from_numpy(observation)[None].to(NETWORK_DTYPE), policy.draws[:samples])
         expected_actions, expected_values = (tensor.numpy() for tensor in expected)
-        np.testing.assert_allclose(actions, expected_actions, atol=1e-6)
-        np.testing.assert_allclose(values, expected_values, rtol=1e-5, atol=1e-5)
+        assert np.array_equal(actions, on_grid(expected_actions, ACTION_GRID))
+        assert np.array_equal(values, on_grid(expected_values, PUSH_VALUE_GRID))
     _fix_action(policy, [0.5, -0.5, 0.0, 1.0, 0.0, 1.0])
-    np.testing.assert_allclose(policy.act(observation)[0], [0.5, -0.5, 0.0, 1.0, 0.0, 1.0], atol=2e-3)
+    np.testing.assert_allclose(policy.act(observation)[0], [0.5, -0.5, 0.0, 1.0, 0.0, 1.0], atol=ACTION_GRID)
 
 
 def test_missing_or_corrupt_checkpoints_are_one_line_errors(tmp_path: Path) -> None:

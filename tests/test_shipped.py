@@ -11,6 +11,7 @@ from mssearch.policies.hierarchy import make_policy
 from mssearch.policies.learned_asp import LearnedAsp
 from mssearch.policies.learned_push import LearnedPushPolicy
 from mssearch.sim.factory import make_world
+from tests.conftest import assert_stop_is_consistent
 
 
 def test_every_shipped_checkpoint_matches_its_manifest_and_has_a_card() -> None:
@@ -39,6 +40,5 @@ def test_one_episode_of_each_setup_with_the_shipped_policies(setup: str) -> None
     finally:
         world.close()
     record = result.record
-    assert record["setup"] == int(setup) and record["n_actions"] <= 5
-    assert record["stop"] in {"success", "no_action", "max_actions", "target_left_bin"}
-    assert all(action["type"] in {"grasp", "push"} for action in record["actions"])
+    assert record["setup"] == int(setup)
+    assert_stop_is_consistent(record, 5)

@@ -22,7 +22,7 @@ from typing import Any
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
-from mssearch.config import Config
+from mssearch.config import Config, ConfigError
 from mssearch.eval.provenance import (
     comparable_config,
     differing_keys,
@@ -98,12 +98,15 @@ def _episodes(cfg: Any, seeds: list[int], folder: Path) -> Iterator[dict]:
 
 
 def _worker(config: dict, seeds: list[int], folder: str, queue: Any) -> None:
-    """A spawned worker: rebuild the typed config, run the seeds, send ('record', r), then ('done', None)."""
+    """A spawned worker: rebuild the typed config, run the seeds, send ('record', r), then ('done', None); a
+    user's mistake as ('usage', its line), anything else as ('error', its traceback)."""
     try:
         cfg = OmegaConf.merge(OmegaConf.structured(Config), config)
         for record in _episodes(cfg, seeds, Path(folder)):
             queue.put(("record", record))
         queue.put(("done", None))
+    except ConfigError as error:  # the parent raises it again: one line, exit 2
+        queue.put(("usage", str(error)))
     except BaseException:  # report, do not die silently: the parent prints it and stops
         queue.put(("error", traceback.format_exc()))
 
@@ -145,8 +148,6 @@ def default_workers(cfg: Any) -> int:
 def check_folder(folder: Path, stamp: dict, records: list[dict] | None = None) -> None:
     """Refuse to add records of one configuration to a folder holding records (``records``, read when not
     given) of another."""
-    from mssearch.config import ConfigError
-
     previous = read_provenance(folder)
     records = read_records(folder / RECORDS) if records is None else records
     ids = {record.get("config_id") for record in records}
@@ -228,6 +229,8 @@ def _run_pool(cfg: Any, todo: list[int], workers: int, folder: Path, writer: Rec
                 progress.set_postfix(success=f"{successes}/{progress.n}")
             elif kind == "done":
                 running -= 1
+            elif kind == "usage":
+                raise ConfigError(payload)
             else:
                 raise RuntimeError(f"an evaluation worker failed:\n{payload}")
     finally:

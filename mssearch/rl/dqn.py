@@ -247,9 +247,10 @@ def baseline_conditions(cfg: Any) -> dict:
 
 def evaluate_asp(env: Any, choose: Any, episodes: int) -> dict[str, float]:
     """Success rate and mean return of ``choose(env, observation) -> action index`` on fixed evaluation heaps
-    (the first ``episodes`` heaps of the ``validation`` split, disjoint from training and test heaps), and ``target_grasp_rate``: of the choices
-    for the perceived target while its grasp was feasible (is_target 1, q_grasp >= 0), the share that grasped
-    (the heuristic ASP at grasp threshold 0: 1.0; 0 when no such choice came up). A learned ASP that pushes or skips
+    (the first ``episodes`` heaps of the ``validation`` split, disjoint from training and test heaps), and
+    ``target_grasp_rate``: of the choices for the perceived target while its grasp was feasible (is_target 1,
+    q_grasp >= 0), the share that grasped (the heuristic ASP at grasp threshold 0: 1.0; 0 when no such choice came
+    up). A learned ASP that pushes or skips
     a graspable target throws away the one action that can end the episode (docs/results.md)."""
     from mssearch.policies.hierarchy import ACTIONS
     from mssearch.rl.asp_env import SCALAR_IS_TARGET, SCALAR_Q_GRASP

@@ -1,16 +1,15 @@
 """Mean free-space reward per push (paper Eq. 1) of push policies on fixed evaluation heaps.
 
-Every policy meets the same heaps and the same OOIs: episode i resets with ``seed=i`` and the scene seed of the
-i-th heap of the ``validation`` split (``mssearch/seeds.py``; disjoint from training and test heaps). Compared: the learned policy (deterministic, as
-trained), random pushes (uniform actions, seeded) and the FSP (an FSP that finds no push scores like an
-infeasible push). :func:`compare` and :func:`plugin_reward_per_push` add the learned plug-in with its wall
-fallback (the deterministic push or, when that meets a wall, the critic's best feasible draw;
-mssearch/policies/learned_push.py) and, as its fair
-baseline, random pushes drawn until one passes the same wall check (as many tries as the plug-in has candidates),
-and the deterministic push projected clear of the walls as ``train.wall_projection`` does in training. A stronger
-hand-made baseline: random clear pushes that start near the OOI (``NEAR_RADIUS``). And the critic alone as a
-planner (:func:`critic_best`), which tells what the critic learned apart from what the actor made of it.
-"""
+Every policy meets the same heaps and the same OOIs: episode i resets with ``seed=i`` and the scene seed of the i-th
+heap of the ``validation`` split (``mssearch/seeds.py``; disjoint from training and test heaps). Compared: the
+learned policy (deterministic, as trained), random pushes (uniform actions, seeded) and the FSP (an FSP that finds
+no push scores like an infeasible push). :func:`compare` and :func:`plugin_reward_per_push` add the learned plug-in
+with its wall fallback (the deterministic push or, when that meets a wall, the critic's best feasible draw;
+mssearch/policies/learned_push.py) and, as its fair baseline, random pushes drawn until one passes the same wall
+check (as many tries as the plug-in has candidates), and the deterministic push projected clear of the walls as
+``train.wall_projection`` does in training. A stronger hand-made baseline: random clear pushes that start near the
+OOI (``NEAR_RADIUS``). And the critic alone as a planner (:func:`critic_best`), which tells what the critic learned
+apart from what the actor made of it."""
 
 from __future__ import annotations
 

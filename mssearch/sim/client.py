@@ -13,28 +13,31 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import pybullet
-import pybullet_data
-from pybullet_utils.bullet_client import BulletClient
-
 
 @contextlib.contextmanager
-def _quiet_stdout() -> Iterator[None]:
-    """Silence the C-level 'argv[0]=' that every PyBullet connect prints and that would clutter the CLI."""
+def _quiet_stdout(stream: int = 1) -> Iterator[None]:
+    """Silence what PyBullet prints from C on file descriptor ``stream`` (1: the 'argv[0]=' of every connect, a
+    URDF parser's errors; 2: the build time its import prints)."""
     sys.stdout.flush()
+    sys.stderr.flush()
     try:
-        saved = os.dup(1)
+        saved = os.dup(stream)
     except OSError:
         yield
         return
     with open(os.devnull, "w") as devnull:
-        os.dup2(devnull.fileno(), 1)
+        os.dup2(devnull.fileno(), stream)
         try:
             yield
         finally:
-            os.dup2(saved, 1)
+            os.dup2(saved, stream)
             os.close(saved)
 
+
+with _quiet_stdout(2):
+    import pybullet
+import pybullet_data  # noqa: E402
+from pybullet_utils.bullet_client import BulletClient  # noqa: E402
 
 if TYPE_CHECKING:
     from mssearch.sim.objects import ObjectKind
@@ -136,7 +139,8 @@ class Physics:
         from mssearch.sim.objects import ObjectSetError
 
         try:
-            body = self.p.loadURDF(str(path), list(position), list(orientation), globalScaling=scale)
+            with _quiet_stdout():  # the URDF parser's own error lines; the ObjectSetError names the file in one
+                body = self.p.loadURDF(str(path), list(position), list(orientation), globalScaling=scale)
         except pybullet.error as error:
             raise ObjectSetError(f"{path} does not load as a URDF ({error})") from None
         if mass is not None:

@@ -53,8 +53,9 @@ def part_points(part: Part) -> np.ndarray:
         lattice = np.array(np.meshgrid(steps, steps, steps)).reshape(3, -1).T
         local = lattice[np.abs(lattice).max(axis=1) == 1.0] * size / 2
     elif part.shape == "cylinder":
-        local = np.vstack([_circle(size[0] * scale, z) for z in np.linspace(-0.5, 0.5, 13) * size[2] for scale in (1.0,)])
-        local = np.vstack([local, *(_circle(size[0] * scale, z) for z in (-size[2] / 2, size[2] / 2) for scale in (0.5,))])
+        side = [_circle(size[0], z) for z in np.linspace(-0.5, 0.5, 13) * size[2]]
+        caps = [_circle(size[0] / 2, z) for z in (-size[2] / 2, size[2] / 2)]
+        local = np.vstack(side + caps)
     elif part.shape == "capsule":
         radius = size[0] / 2
         ball = _sphere_points(np.full(3, radius))

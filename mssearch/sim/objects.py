@@ -18,11 +18,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mssearch.config import ConfigError
+
 if TYPE_CHECKING:
     from mssearch.sim.client import Physics
 
 
-class ObjectSetError(ValueError):
+class ObjectSetError(ConfigError):
     """A URDF folder that holds no model, or a model that does not load; one line naming it."""
 
 
@@ -365,3 +367,12 @@ def make_object_set(source: str, root: str | None = None) -> ObjectSet:
             raise ObjectSetError("objects=urdf_dir needs objects.root=PATH")
         return ObjectSet(list(urdf_kinds(root)))
     raise ObjectSetError(f"objects.source={source} is not a source; valid: builtin, urdf_dir")
+
+
+def check_loadable(object_set: ObjectSet, physics: Physics, scale: float = 1.0) -> bool:
+    """Load every URDF kind of ``object_set`` once into ``physics`` (below the table) and remove it again, so that
+    a model that does not load raises :class:`ObjectSetError` naming its file now; returns whether it loaded any."""
+    urdfs = [kind for kind in object_set.kinds if isinstance(kind, UrdfKind)]
+    for kind in urdfs:
+        physics.p.removeBody(kind.spawn(physics, (0.0, 0.0, -2.0), (0.0, 0.0, 0.0, 1.0), scale))
+    return bool(urdfs)

@@ -17,7 +17,7 @@ import numpy as np
 from mssearch.config import BinConfig, SimConfig
 from mssearch.sim.camera import Camera, Frame
 from mssearch.sim.client import Physics
-from mssearch.sim.objects import ObjectKind, ObjectSet, UrdfKind
+from mssearch.sim.objects import ObjectKind, ObjectSet, UrdfKind, check_loadable
 from mssearch.sim.panda import Panda
 
 BIN_COLOR = (0.55, 0.55, 0.6, 1.0)
@@ -158,13 +158,8 @@ class World:
 
     def check_objects(self) -> None:
         """Load every URDF kind once so that a model that does not load fails now, naming its file."""
-        urdfs = [kind for kind in self.object_set.kinds if isinstance(kind, UrdfKind)]
-        if not urdfs:
-            return
-        for kind in urdfs:
-            body = kind.spawn(self.physics, (0.0, 0.0, -2.0), (0.0, 0.0, 0.0, 1.0), self.object_scale)
-            self.physics.p.removeBody(body)
-        self._build()
+        if check_loadable(self.object_set, self.physics, self.object_scale):
+            self._build()
 
     def close(self) -> None:
         self.physics.close()
