@@ -176,6 +176,19 @@ def test_resume_continues_counters_and_optimizer(smoke_run: Path, tmp_path: Path
     steps_before = [state["step"] for state in before["optimizer"]["state"].values()]
     steps_after = [state["step"] for state in after["optimizer"]["state"].values()]
     assert min(steps_after) > max(steps_before)
+    # The replay buffer went on from what it held: its first transitions, then the resumed run's.
+    assert before["replay_size"] == before["counters"]["frames"] and after["replay_size"] == 60
+    old, new = _replay(smoke_run), _replay(tmp_path)
+    assert (old[:40] == new[:40]).all() and len(new) == 60
+
+
+def _replay(folder: Path):
+    """The transitions of the replay buffer saved in a run folder."""
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(1000))
+    buffer.loads(folder / "replay")
+    return buffer[: len(buffer)]
 
 
 def _fix_action(policy, action) -> None:

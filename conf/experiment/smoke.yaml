@@ -11,6 +11,7 @@ train:
   episodes: 8
   updates_per_step: 1
   batch_size: 16
+  buffer_size: 1000   # the replay is saved at its full capacity with every checkpoint
   init_random_steps: 10
   workers: 1
   checkpoint_every: 20

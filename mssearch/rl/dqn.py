@@ -26,7 +26,7 @@ from tensordict.nn import TensorDictModuleBase
 from tqdm import tqdm
 
 from mssearch.rl.curves import plot_learning_curve
-from mssearch.rl.files import loss_state, save_atomic
+from mssearch.rl.files import load_replay, loss_state, save_atomic, save_replay
 from mssearch.rl.networks import QNetwork
 from mssearch.rl.sac import load_checkpoint
 from mssearch.rl.setup import Interruption, make_collection, resumed_baselines, shutdown, start_run
@@ -151,6 +151,8 @@ def train_asp(cfg: Any) -> Path:
     )
     if train.symmetry:
         buffer.append_transform(MirrorAugmentation())
+    if checkpoint is not None:
+        load_replay(buffer, train.resume, checkpoint.get("replay_size"))
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train asp", disable=not train.progress)
     returns: list[float] = []
     episode_return = np.zeros(workers)
@@ -210,7 +212,7 @@ def train_asp(cfg: Any) -> Path:
                 eps=f"{float(modules['greedy'].eps):.2f}",
             )
             if state["frames"] >= next_checkpoint:
-                _checkpoint(folder, modules, loss, optimizer, state, config)
+                _checkpoint(folder, modules, loss, optimizer, buffer, state, config)
                 next_checkpoint += train.checkpoint_every
             if state["frames"] >= next_eval:
                 evaluate_now()
@@ -228,7 +230,7 @@ def train_asp(cfg: Any) -> Path:
         shutdown(collector, interruption.happened)
         eval_env.close()
     state["baselines"] = reference
-    _checkpoint(folder, modules, loss, optimizer, state, config)
+    _checkpoint(folder, modules, loss, optimizer, buffer, state, config)
     plot_learning_curve(folder, experiment="asp", metric="episode_return", window=20, ylabel="episode return")
     interruption.report(folder, state["frames"], CHECKPOINT)
     print(f"trained {state['frames']} steps, {state['updates']} updates; checkpoint and {EXPORT} in {folder}")
@@ -304,10 +306,13 @@ def heuristic_choice(cfg: Any) -> Any:
     return lambda env, observation: choose(observation["scalars"])
 
 
-def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, state: dict, config: dict) -> None:
+def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, buffer: Any, state: dict, config: dict) -> None:
+    """The replay buffer first (``replay/``), then the checkpoint that names its size (as for the push policy)."""
+    replay_size = save_replay(buffer, folder)
     save_atomic(
         {
             "kind": "mssearch-asp-checkpoint",
+            "replay_size": replay_size,
             "network": modules["network"].state_dict(),
             "loss": loss_state(loss),
             "optimizer": optimizer.state_dict(),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,43 @@ def save_atomic(payload: dict, path: Path) -> None:
     temporary = path.with_name(f".{path.name}.tmp")
     torch.save(payload, temporary)
     os.replace(temporary, path)
+
+
+REPLAY = "replay"
+
+
+def save_replay(buffer: Any, folder: Path) -> int:
+    """Save a TorchRL replay buffer with its own ``dumps`` (storage, sampler, writer, transforms) into
+    ``folder/replay``: written beside it first and swapped in, so that a run killed while writing keeps the previous
+    copy. Returns the number of transitions saved (nothing is written for an empty buffer). The storage is written
+    at its full capacity (``train.buffer_size``), as TorchRL memory-maps it."""
+    if len(buffer) == 0:
+        return 0
+    target, fresh, stale = folder / REPLAY, folder / f".{REPLAY}.new", folder / f".{REPLAY}.old"
+    for leftover in (fresh, stale):
+        shutil.rmtree(leftover, ignore_errors=True)
+    buffer.dumps(fresh)
+    if target.exists():
+        os.replace(target, stale)
+    os.replace(fresh, target)
+    shutil.rmtree(stale, ignore_errors=True)
+    return len(buffer)
+
+
+def load_replay(buffer: Any, checkpoint: str | Path, expected: int | None) -> int:
+    """Fill ``buffer`` with the replay saved beside ``checkpoint`` (:func:`save_replay`); ``expected`` is the size
+    the checkpoint recorded. Returns how many transitions it holds now; a checkpoint without a saved replay (none was
+    written yet, or an older version's) resumes with an empty buffer."""
+    folder = Path(checkpoint).expanduser().parent / REPLAY
+    if not expected or not folder.is_dir():
+        return 0
+    buffer.loads(folder)
+    if len(buffer) != expected:
+        raise ConfigError(
+            f"train.resume={checkpoint}: its replay buffer holds {len(buffer)} transitions, the checkpoint says "
+            f"{expected}; the run folder was changed since"
+        )
+    return len(buffer)
 
 
 def loss_state(loss: Any) -> dict:

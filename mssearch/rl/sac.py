@@ -31,7 +31,7 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from tqdm import tqdm
 
 from mssearch.rl.curves import plot_learning_curve
-from mssearch.rl.files import load_file, loss_state, save_atomic
+from mssearch.rl.files import load_file, load_replay, loss_state, save_atomic, save_replay
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
 from mssearch.rl.setup import Interruption, make_collection, resumed_baselines, shutdown, start_run
 from mssearch.rl.symmetry import D4Augmentation
@@ -204,6 +204,8 @@ def train_push(cfg: Any) -> Path:
     collector, buffer, logger = make_collection(run, make_env, modules["policy"], state["frames"], total, "push")
     if train.symmetry:
         buffer.append_transform(D4Augmentation())
+    if train.resume:
+        load_replay(buffer, train.resume, checkpoint.get("replay_size"))
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train push", disable=not train.progress)
     rewards: list[float] = []
     eval_env = PushEnv(config)
@@ -237,7 +239,7 @@ def train_push(cfg: Any) -> Path:
             rate = (state["frames"] - start_frames) / (time.perf_counter() - clock)
             progress.set_postfix(reward=f"{mean_reward:+.3f}", steps_s=f"{rate:.2f}")
             if state["frames"] >= next_checkpoint:
-                _checkpoint(folder, modules, loss, optimizer, state, config)
+                _checkpoint(folder, modules, loss, optimizer, buffer, state, config)
                 export_policy(modules, loss, folder / EXPORT, _export_meta(state, config))
                 next_checkpoint += train.checkpoint_every
             if state["frames"] >= next_eval:
@@ -267,7 +269,7 @@ def train_push(cfg: Any) -> Path:
         shutdown(collector, interruption.happened)
         eval_env.close()
     state["baselines"] = reference
-    _checkpoint(folder, modules, loss, optimizer, state, config)
+    _checkpoint(folder, modules, loss, optimizer, buffer, state, config)
     export_policy(modules, loss, folder / EXPORT, _export_meta(state, config))
     plot_learning_curve(folder)
     interruption.report(folder, state["frames"], CHECKPOINT)
@@ -306,10 +308,14 @@ def _export_meta(state: dict, config: dict) -> dict:
     return {"frames": state["frames"], "updates": state["updates"], "episodes": state["episodes"], "config": config}
 
 
-def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, state: dict, config: dict) -> None:
+def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, buffer: Any, state: dict, config: dict) -> None:
+    """The replay buffer first (``replay/``), then the checkpoint that names its size: a resumed run continues with
+    the transitions it had."""
+    replay_size = save_replay(buffer, folder)
     save_atomic(
         {
             "kind": "mssearch-push-checkpoint",
+            "replay_size": replay_size,
             "encoder": modules["encoder"].module.state_dict(),
             "target_encoder": modules["target_encoder"].state_dict(),
             "loss": loss_state(loss),
