@@ -193,3 +193,19 @@ def test_success_by_target_kind_and_the_kinds_never_retrieved(tmp_path: Path) ->
     assert targets.loc["apple", "setup 1"] == "1/2" and targets.loc["apple", "setup 2"] == "1/1"
     assert targets.loc["tuna_fish_can", "setup 1"] == "0/1" and targets.loc["tuna_fish_can", "success ≤ 17"] == 0
     assert "No episode retrieved tuna_fish_can: 2 of 5 episodes (40%)" in text
+
+
+def test_paired_comparisons_count_the_heaps_only_one_setup_retrieved() -> None:
+    from mssearch.eval.report import mcnemar_p, paired
+
+    first = [_record(seed, 1, seed in (1, 2), ["grasp"]) for seed in range(1, 6)]
+    second = [_record(seed, 2, seed in (2, 3, 4), ["grasp"]) for seed in range(1, 7)]  # seed 6: only setup 2 ran it
+    late = [_record(7, 1, True, ["push"] * 18 + ["grasp"]), _record(7, 2, True, ["grasp"])]  # 19 actions: not within 17
+    rows = paired([*first, *second, *late]).to_dict("records")
+    assert len(rows) == 1
+    row = rows[0]
+    assert (row["first"], row["second"], row["heaps"]) == ("setup 1", "setup 2", 6)
+    assert (row["first_within_17"], row["second_within_17"], row["up"], row["down"]) == (2, 4, 3, 1)
+    assert row["mcnemar_p"] == pytest.approx(mcnemar_p(3, 1)) == pytest.approx(2 * (1 + 4) / 16)
+    # Exact binomial tails: 0 vs 6 discordant heaps is p = 2 / 64; none at all, 1.
+    assert mcnemar_p(0, 6) == pytest.approx(1 / 32) and mcnemar_p(0, 0) == 1.0 and mcnemar_p(4, 4) == 1.0

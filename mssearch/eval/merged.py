@@ -11,6 +11,8 @@ Writes into one folder:
   planner and the action selection, median and 95th percentile in ms;
 - ``targets.{csv,md}``: success within 17 actions by the target's kind, per setup (heaps pooled), hardest first,
   and which kinds no episode retrieved: what the object set lets any policy reach;
+- ``paired.{csv,md}``: every two setups (and configurations) at the same heap size on the heaps both ran: the
+  episodes only one retrieved within 17 actions, and McNemar's exact test;
 - ``runs.csv`` (one row per records folder: what produced it) and ``report.md`` putting it all together.
 
 Records of differing configurations are kept apart: each folder's ``provenance.json`` holds its comparable
@@ -35,12 +37,14 @@ from mssearch.eval.records import RECORDS, read_records
 from mssearch.eval.report import (
     actions_frame,
     drop_empty_config,
+    paired,
     plot_success_vs_actions,
     success_table,
     success_vs_actions,
     summary,
 )
 from mssearch.io import atomic_write_text
+from mssearch.seeds import split_of
 
 # The paper's numbers (§VII). Table I: mean and std of actions for successful retrievals; success within 17
 # actions as stated in the text (the other setups are only drawn in Fig. 3, not given as numbers).
@@ -293,6 +297,7 @@ def build_report(paths: list[str | Path], folder: Path) -> Path:
         "table3": table3(records),
         "planning_times": planning_times(records),
         "targets": targets_table(records),
+        "paired": paired(records),
         "runs": runs_frame(runs, labels),
         "summary": drop_empty_config(table),
     }
@@ -323,10 +328,12 @@ def _markdown(
     runs: list[RunRecords],
 ) -> str:
     commits = sorted({commit for run in runs for commit in _run_commits(run)})
+    splits = pd.Series([_split(record) for record in records]).value_counts()
     lines = [
         "# Mechanical Search benchmark report",
         "",
         f"{len(records)} episodes from {len(runs)} records folder(s); git commit(s): {', '.join(commits)}.",
+        "Seed splits of these heaps: " + ", ".join(f"{split} {count}" for split, count in splits.items()) + ".",
         "Success within k = share of episodes whose target reached the drop region within k executed actions;",
         "95% intervals are Wilson score intervals. The paper's numbers: Zenkri et al., §VII (100 simulated",
         "rollouts per setup and heap).",
@@ -366,6 +373,14 @@ def _markdown(
                 "",
             ]
         lines += [frames["targets"].to_markdown(index=False, floatfmt=".2f"), ""]
+    if len(frames["paired"]):
+        lines += ["## Paired comparisons (the same heaps; success within 17 actions)", ""]
+        lines += [
+            "up: heaps the second retrieved and the first did not; down: the reverse; p: McNemar's exact test.",
+            "",
+            frames["paired"].to_markdown(index=False, floatfmt=".3g"),
+            "",
+        ]
     lines += ["## Stops", ""]
     lines += [
         frames["summary"][[c for c in ("config", "setup", "heap", "stops") if c in frames["summary"]]].to_markdown(
@@ -388,6 +403,12 @@ def _markdown(
             "",
         ]
     return "\n".join(lines)
+
+
+def _split(record: dict) -> str:
+    """The seed split of a record's heap (records written before splits existed: from its seed)."""
+    split = record.get("split") or getattr(split_of(int(record["seed"])), "value", None)
+    return str(split or "none")
 
 
 def _run_commits(run: RunRecords) -> list[str]:

@@ -4,6 +4,8 @@
 - ``summary``: success rate with a 95% Wilson interval, success within 17 actions, mean and std of the actions of
   successful retrievals (Table I; sample std, ddof=1), the shares of executed grasps and pushes (Table III), and
   median / 95th-percentile planning times (ms) per primitive.
+- ``paired``: every two groups at the same heap size compared on the heaps (seeds) both ran: the episodes that
+  only one of them retrieved within 17 actions, and McNemar's exact test on those.
 Groups are (config, setup, heap): ``config`` is the label ``mssearch report`` gives records of differing
 configurations (empty for one configuration, and then left out of the tables).
 """
@@ -122,6 +124,52 @@ def summary(records: list[dict]) -> pd.DataFrame:
             }
         )
     return pd.DataFrame(rows)
+
+
+def mcnemar_p(up: int, down: int) -> float:
+    """McNemar's exact test: the two-sided binomial p-value of ``up`` against ``down`` discordant pairs under 1/2
+    (1.0 when there are none). Written out because it is three lines and scipy is not a dependency."""
+    discordant = up + down
+    tail = sum(math.comb(discordant, i) for i in range(min(up, down) + 1)) / 2**discordant
+    return min(1.0, 2 * tail)
+
+
+def paired(records: list[dict], within: int = 17) -> pd.DataFrame:
+    """Every two (config, setup) groups at the same heap size, on the seeds both ran: successes within ``within``
+    actions of each, ``up`` (episodes the second retrieved and the first did not), ``down`` (the reverse) and
+    McNemar's exact p of up against down."""
+    episodes = episodes_frame(records)
+    episodes["won"] = episodes["success"] & (episodes["n_actions"] <= within)
+    rows = []
+    for heap, at_heap in episodes.groupby("heap", sort=True):
+        groups = {key: group.set_index("seed")["won"] for key, group in at_heap.groupby(["config", "setup"])}
+        keys = sorted(groups)
+        for index, first in enumerate(keys):
+            for second in keys[index + 1 :]:
+                seeds = groups[first].index.intersection(groups[second].index)
+                if len(seeds) == 0:
+                    continue
+                a, b = groups[first].loc[seeds], groups[second].loc[seeds]
+                up, down = int((b & ~a).sum()), int((a & ~b).sum())
+                rows.append(
+                    {
+                        "heap": heap,
+                        "first": _group_name(first),
+                        "second": _group_name(second),
+                        "heaps": len(seeds),
+                        f"first_within_{within}": int(a.sum()),
+                        f"second_within_{within}": int(b.sum()),
+                        "up": up,
+                        "down": down,
+                        "mcnemar_p": mcnemar_p(up, down),
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+def _group_name(key: tuple[str, int]) -> str:
+    config, setup = key
+    return f"{config + ' ' if config else ''}setup {setup}"
 
 
 def _quantile(frame: pd.DataFrame, column: str, q: float) -> float:
