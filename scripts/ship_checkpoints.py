@@ -86,7 +86,9 @@ def ship(kind: str, run: Path, history: list[Path], note: str) -> dict:
         f"- **Hyperparameters**: batch {train.get('batch_size')}, lr {train.get('lr')}, gamma {train.get('gamma')}, "
         f"tau {train.get('tau')}, {train.get('updates_per_step')} updates per step, buffer {train.get('buffer_size')}",
         _environment(kind, config),
-        "- **Last periodic evaluation** (fixed evaluation seeds from 1,000,000, disjoint from training):",
+        "- **Last periodic evaluation** (the first heaps of the validation split, seeds from 2,000,000; runs trained "
+        "before the seed splits existed evaluated on the legacy block from 1,000,000; both disjoint from training "
+        "and from the test split):",
     ]
     lines += [f"  - {metric}: {value:+.3f} (at step {step:,})" for metric, (step, value) in evaluation.items()]
     lines += ["", f"![learning curve]({curve})", ""]
