@@ -11,7 +11,7 @@ import pytest
 
 from mssearch.cli import compose_config
 from mssearch.config import SimConfig
-from mssearch.sim.factory import object_set_for
+from mssearch.sim.factory import make_world, object_set_for
 from mssearch.sim.graspability import fits_open_hand, narrowest_grip, resting_directions
 from mssearch.sim.objects import (
     ObjectKind,
@@ -247,3 +247,20 @@ def testrandom_quaternions_are_unit() -> None:
     rng = np.random.default_rng(0)
     for _ in range(20):
         assert math.isclose(float(np.linalg.norm(random_quaternion(rng))), 1.0, rel_tol=1e-9)
+
+
+def test_a_heap_whose_target_settles_outside_the_bin_is_built_again_from_the_same_seed() -> None:
+    # Walls 15 mm high and objects dropped from 25 cm: in heap 1 of 8 the target rolls out of the bin.
+    cfg = compose_config(["command=render", "sim.bin.wall_height=0.015", "sim.spawn_height=0.25"])
+    world = make_world(cfg)
+    try:
+        trial = world.new_trial(seed=1, heap=8)
+        assert trial.rebuilds == 1 and world.in_bin(world.target)
+        poses = [state.position for state in trial.objects]
+        again = world.new_trial(seed=1, heap=8)
+        assert again.rebuilds == 1 and [state.position for state in again.objects] == poses
+        world._build_heap(1, 8, 0)  # the seed's first stream, the heap every earlier version built
+        assert not world.in_bin(world.target)
+        assert world.new_trial(seed=0, heap=8).rebuilds == 0
+    finally:
+        world.close()
