@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -152,11 +152,19 @@ class Motion:
         self.line(position, yaw, self.config.transit_speed)
         return True
 
-    def line(self, target: Sequence[float], yaw: float, speed: float, max_extra_steps: int = 60) -> None:
+    def line(
+        self,
+        target: Sequence[float],
+        yaw: float,
+        speed: float,
+        max_extra_steps: int = 60,
+        stop: Callable[[], bool] | None = None,
+    ) -> None:
         """Move the tool along a straight line to ``target`` at ``speed`` (m/s) in physics.
 
         IK every ``sim.ik_every`` control steps; joint targets are interpolated in between. Bounded: the line's
-        duration in steps plus ``max_extra_steps`` to converge.
+        duration in steps plus ``max_extra_steps`` to converge. ``stop`` is asked after every IK block: when it says
+        True, the arm holds where it is and the line ends there.
         """
         start, _ = self.panda.tool_pose()
         target = np.asarray(target, dtype=float)
@@ -177,6 +185,9 @@ class Motion:
                 self.step()
             previous = joints
             self._watch_bins(bins)
+            if stop is not None and stop():
+                self.panda.command_joints(self.panda.joints())
+                return
         for _ in range(max_extra_steps):
             position, _ = self.panda.tool_pose()
             if np.linalg.norm(position - target) < 1e-3:
@@ -354,22 +365,22 @@ def _held_object(world: World) -> int | None:
 
 def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float) -> bool:
     """Bring the held object over its destination, lower it until its lowest point is ``sim.release_clearance``
-    above the floor there (the drop region's table; the secondary bin's wall tops, so that it goes in over them),
-    open the fingers and wait until it is at rest, at most ``sim.release_max_seconds``. Returns whether it came to
-    rest. Only the carry's transit may be kinematic (``sim.kinematic_carry``); the lowering, release and fall run
-    in physics."""
+    above the floor there (the drop region's table; the secondary bin's wall tops, so that it goes in over them) or
+    until it touches something (what was put there before), open the fingers and wait until it is at rest, at most
+    ``sim.release_max_seconds``. Returns whether it came to rest. Only the carry's transit may be kinematic
+    (``sim.kinematic_carry``); the lowering, release and fall run in physics."""
     config = world.config
-    if destination == "drop_region":
-        target_xy, floor = world.drop_region.centre, 0.0
-    else:
-        target_xy, floor = world.secondary_bin.inner.centre, world.secondary_bin.wall_top
+    p, robot = world.physics.p, world.panda.body
+    area = world.drop_region if destination == "drop_region" else world.secondary_bin.inner
+    floor = 0.0 if destination == "drop_region" else world.secondary_bin.wall_top
+    # What was put there before may stand higher than the floor: the carry arrives above it.
+    tops = [world.aabb(other)[1][2] for other in world.objects if other != body and area.contains(world.pose(other)[0])]
     tool_position, _ = world.panda.tool_pose()
     below_tool = float(tool_position[2] - world.aabb(body)[0][2])  # the held object's lowest point under the tool
-    over = np.array([*target_xy, floor + CARRY_GAP + below_tool])
-    release = np.array([*target_xy, floor + config.release_clearance + below_tool])
+    over = np.array([*area.centre, max([floor, *tops]) + CARRY_GAP + below_tool])
+    release = np.array([*area.centre, floor + config.release_clearance + below_tool])
     if config.kinematic_carry and (joints := motion.solve(over, yaw, HOME_JOINTS)) is not None:
         # Keep the object's pose relative to the tool while the arm jumps: the lift already proved the grasp.
-        p = world.physics.p
         object_position, object_orientation = world.pose(body)
         tool_inverse = p.invertTransform(tool_position.tolist(), world.panda.tool_pose()[1].tolist())
         relative = p.multiplyTransforms(*tool_inverse, object_position.tolist(), object_orientation.tolist())
@@ -382,9 +393,13 @@ def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float
     else:
         high = np.array([*tool_position[:2], max(config.transit_height + 0.05, over[2])])
         motion.line(high, yaw, config.transit_speed)
-        motion.line([*target_xy, high[2]], yaw, config.transit_speed)
+        motion.line([*area.centre, high[2]], yaw, config.transit_speed)
         motion.line(over, yaw, config.transit_speed)
-    motion.line(release, yaw, config.lift_speed)
+
+    def touches() -> bool:  # lowered onto an earlier object, it would be pressed out of the pads and flung
+        return any(contact[2] != robot for contact in p.getContactPoints(bodyA=body))
+
+    motion.line(release, yaw, config.lift_speed, stop=touches)
     motion.fingers(FINGER_OPEN, max_steps=48)
     position, _ = world.panda.tool_pose()
     motion.line([*position[:2], position[2] + RETREAT_HEIGHT], yaw, config.lift_speed, max_extra_steps=0)
