@@ -78,7 +78,7 @@ def test_grasp_holds_by_friction_only() -> None:
 
 def test_a_flat_sponge_is_lifted_and_the_action_solver_iterations_restored(world: World, cfg) -> None:
     """The 6 g sponge lying flat, planned from the depth image and grasped: with the actions' 20 solver iterations
-    the 20 N squeeze spun it out of the pads in every one of these drops (docs/results.md); the grasp's squeeze,
+    the 20 N squeeze spun it out of the pads in every one of these drops (docs/history.md); the grasp's squeeze,
     lift and carry run at ``sim.grasp_solver_iterations``, and the actions' setting is back afterwards."""
     planner = AntipodalGraspPlanner(cfg.grasp)
     p = world.physics.p

@@ -8,7 +8,7 @@ Warm-up (``train.asp_warmup``): the first ``train.init_random_steps`` steps fill
 update, with uniform random actions (``random``, the default) or with the heuristic ASP's choices explored
 epsilon-greedily at ``train.eps_init`` (``heuristic``; the epsilon schedule starts after it). Not in the paper: on
 heaps of 20 random choices rarely retrieve the target, so the first replay holds almost no +20 to learn from,
-where the heuristic ASP retrieves over 40% of the targets with the learned push (docs/results.md); DQN is off-policy,
+where the heuristic ASP retrieves over 40% of the targets with the learned push (docs/history.md); DQN is off-policy,
 so its targets stay those of the greedy policy.
 
 Mirrors (``train.symmetry``, off by default, not in the paper): every replay sample mirrored about a random centre
@@ -253,7 +253,7 @@ def evaluate_asp(env: Any, choose: Any, episodes: int) -> dict[str, float]:
     ``target_grasp_rate``: of the choices for the perceived target while its grasp was feasible (is_target 1,
     q_grasp >= 0), the share that grasped (the heuristic ASP at grasp threshold 0: 1.0; 0 when no such choice came
     up). A learned ASP that pushes or skips
-    a graspable target throws away the one action that can end the episode (docs/results.md)."""
+    a graspable target throws away the one action that can end the episode (docs/history.md)."""
     from mssearch.policies.hierarchy import ACTIONS
     from mssearch.rl.asp_env import SCALAR_IS_TARGET, SCALAR_Q_GRASP
     from mssearch.seeds import Split, split_seeds
