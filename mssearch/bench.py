@@ -520,12 +520,30 @@ def bench_asp(cfg: Any) -> list[Row]:
             f"{torch.get_num_threads()} torch threads",
         )
     )
-    network = modules["network"].eval()
-    image, scalars = torch.rand(1, 2, 40, 40), torch.rand(1, SCALARS)
-    torch.set_num_threads(1)
-    with torch.no_grad():
-        decision_ms = 1000 * _median_seconds(lambda: network(image, scalars).argmax(), 50)
-    rows.append(Row("learned ASP decision, 1 thread", decision_ms, "ms", "Q-network forward + argmax"))
+    from mssearch.perception.scene import observe
+    from mssearch.policies.learned_asp import POLICY_KIND, LearnedAsp
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "asp_policy.pt"
+        torch.save({"kind": POLICY_KIND, "network": modules["network"].state_dict()}, path)
+        policy = LearnedAsp(path, cfg.push_env.height_scale)
+    world = make_world(cfg)
+    try:
+        world.new_trial(BENCH_SEED, 20)
+        scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+        torch.set_num_threads(1)
+        objects = list(scene.masks)
+        decision_ms = 1000 * _median_seconds(lambda: [policy.select(scene, ooi, 0.5, 0.6) for ooi in objects], 10)
+    finally:
+        world.close()
+    rows.append(
+        Row(
+            "learned ASP decision per object, 1 thread",
+            decision_ms / len(objects),
+            "ms",
+            "the plug-in: observation crops, float64 Q-network, values on their grid, argmax",
+        )
+    )
     return rows
 
 

@@ -364,9 +364,10 @@ def _held_object(world: World) -> int | None:
 
 
 def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float) -> bool:
-    """Bring the held object over its destination, lower it until its lowest point is ``sim.release_clearance``
-    above the floor there (the drop region's table; the secondary bin's wall tops, so that it goes in over them) or
-    until it touches something (what was put there before), open the fingers and wait until it is at rest, at most
+    """Bring the held object's centre over its destination's, its lowest point ``CARRY_GAP`` above the floor there
+    and above whatever lies there already. Over the drop region, lower it until it is ``sim.release_clearance``
+    above the table or touches something; over the secondary bin, release it where it arrived, so that an occluder
+    falls in over the walls as it always did. Then open the fingers and wait until it is at rest, at most
     ``sim.release_max_seconds``. Returns whether it came to rest. Only the carry's transit may be kinematic
     (``sim.kinematic_carry``); the lowering, release and fall run in physics."""
     config = world.config
@@ -377,8 +378,10 @@ def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float
     tops = [world.aabb(other)[1][2] for other in world.objects if other != body and area.contains(world.pose(other)[0])]
     tool_position, _ = world.panda.tool_pose()
     below_tool = float(tool_position[2] - world.aabb(body)[0][2])  # the held object's lowest point under the tool
-    over = np.array([*area.centre, max([floor, *tops]) + CARRY_GAP + below_tool])
-    release = np.array([*area.centre, floor + config.release_clearance + below_tool])
+    # A long object held near one end (a banana) is placed by its centre, not by where the pads hold it.
+    target_xy = area.centre - (world.pose(body)[0][:2] - tool_position[:2])
+    over = np.array([*target_xy, max([floor, *tops]) + CARRY_GAP + below_tool])
+    release = np.array([*target_xy, floor + config.release_clearance + below_tool])
     if config.kinematic_carry and (joints := motion.solve(over, yaw, HOME_JOINTS)) is not None:
         # Keep the object's pose relative to the tool while the arm jumps: the lift already proved the grasp.
         object_position, object_orientation = world.pose(body)
@@ -393,13 +396,14 @@ def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float
     else:
         high = np.array([*tool_position[:2], max(config.transit_height + 0.05, over[2])])
         motion.line(high, yaw, config.transit_speed)
-        motion.line([*area.centre, high[2]], yaw, config.transit_speed)
+        motion.line([*target_xy, high[2]], yaw, config.transit_speed)
         motion.line(over, yaw, config.transit_speed)
 
     def touches() -> bool:  # lowered onto an earlier object, it would be pressed out of the pads and flung
         return any(contact[2] != robot for contact in p.getContactPoints(bodyA=body))
 
-    motion.line(release, yaw, config.lift_speed, stop=touches)
+    if destination == "drop_region":
+        motion.line(release, yaw, config.lift_speed, stop=touches)
     motion.fingers(FINGER_OPEN, max_steps=48)
     position, _ = world.panda.tool_pose()
     motion.line([*position[:2], position[2] + RETREAT_HEIGHT], yaw, config.lift_speed, max_extra_steps=0)
