@@ -87,7 +87,7 @@ class SimConfig:
     time_step: float = 1.0 / 240.0
     settle_solver_iterations: int = 50
     action_solver_iterations: int = 20
-    # From the grasp's squeeze to the release (mssearch/sim/primitives.py grasp); see docs/results.md.
+    # From the grasp's squeeze to the release (mssearch/sim/primitives.py grasp); see docs/history.md.
     grasp_solver_iterations: int = 100
     settle_max_seconds: float = 5.0
     rest_speed: float = 0.01
@@ -106,9 +106,8 @@ class SimConfig:
     descend_speed: float = 0.1
     lift_speed: float = 0.25
     lift_height: float = 0.15
-    # A delivered object is lowered until its lowest point is this far above the drop region (or the secondary
-    # bin's floor, over its walls) before the fingers open, and judged once it has come to rest (at most
-    # release_max_seconds of simulated time after the release).
+    # A delivered target is lowered until its lowest point is this far above the drop region before the fingers
+    # open; every released object is judged once it has come to rest (at most release_max_seconds after).
     release_clearance: float = 0.01
     release_max_seconds: float = 3.0
     transit_speed: float = 0.5
@@ -151,7 +150,7 @@ class GraspConfig:
     centres: int = 8
     # Up to this many more centres, 8 mm apart, on the parts of a mask narrower than the open hand beside a part too
     # wide for it (a mug's handle beside its 80 mm body, which the deep centres never reach): alone in the bin the
-    # mug went from 0 to 6 of 10 drops delivered, the mustard bottle from 7 to 10 (docs/results.md). 0: none.
+    # mug went from 0 to 6 of 10 drops delivered, the mustard bottle from 7 to 10 (docs/history.md). 0: none.
     thin_centres: int = 8
     thin_spacing: float = 0.008
     angles: int = 10
@@ -163,7 +162,7 @@ class GraspConfig:
     angle_noise_deg: float = 8.0
     # The pads open to the object's width plus width_margin on each side (at most fully), and the object must leave
     # fit_margin of the fully open pads' 77.8 mm: the 73 mm gelatin box lying flat fits with 3 mm, not with the 6 mm
-    # this was before (alone in the bin 7 -> 10 / 10 delivered; docs/results.md).
+    # this was before (alone in the bin 7 -> 10 / 10 delivered; docs/history.md).
     width_margin: float = 0.006
     fit_margin: float = 0.003
     finger_width: float = 0.02
@@ -171,18 +170,18 @@ class GraspConfig:
     # The fingertips (and, before hand_clearance, the hand's body) may come 8 mm into what the height map shows under
     # them (a neighbour's top gives way or is pushed aside in physics) and grasps may be 6 mm deep: on 12 training
     # heaps of 20 this finds 30 grasps (26 lift in physics) where 4 mm clearance and 12 mm depth found 20 (18 lift);
-    # on the evaluation seeds it more than doubled every setup's success at heap 20 (docs/results.md).
+    # on the evaluation seeds it more than doubled every setup's success at heap 20 (docs/history.md).
     clearance: float = -0.008
     # The hand's body (208 x 60 mm, from 35 mm above the pads' centre) is not checked against the height map by
     # default (null), as GQ-CNN, which the paper uses, does not check it: where it meets a taller neighbour, physics
     # decides (the neighbour gives way, or the hand stops higher and the grasp may fail). On the 40 validation heaps of
     # 20 this took setup 1 from 17 to 23 and setup 2 from 24 to 27 successes within 17 actions against the check at
-    # the fingers' -8 mm (docs/results.md). A number checks it with that clearance (m; negative: may come that far in).
+    # the fingers' -8 mm (docs/history.md). A number checks it with that clearance (m; negative: may come that far in).
     hand_clearance: float | None = None
     max_depth: float = 0.03
     # Where the part of the OOI that reaches the pads' height lies more than this (m) off the contacts' midpoint, the
     # hand centres on it, or the candidate is refused where the open hand cannot clear both contacts from there
-    # (mssearch/policies/grasp.py; docs/results.md measures it); null: always on the midpoint, as before.
+    # (mssearch/policies/grasp.py; docs/history.md measures it); null: always on the midpoint, as before.
     max_offset: float | None = 0.003
     min_depth: float = 0.006
     # Where the OOI has a cavity at least a fingertip wide, this deep (m) below its rim (a bowl, an upright mug), the
@@ -210,7 +209,7 @@ class PushPolicyConfig:
     ``samples`` > 0 turns on its wall fallback: that many uniform action draws, ranked by its critic, when its
     deterministic push would meet a bin wall. Off by default: it lifts the reward per push in the push env, but in
     the hierarchy it turns skips into pushes that gain nothing (setups 2 and 4, 4 x 100 episodes: 65 successes within
-    17 actions with 16 draws vs 71 without, and longer episodes; docs/results.md)."""
+    17 actions with 16 draws vs 71 without, and longer episodes; docs/history.md)."""
 
     checkpoint: str | None = None
     samples: int = 0
@@ -225,7 +224,7 @@ class AspConfig:
     # feasible grasp (-1 is infeasible). Measured: attempted grasps of quality below 0.25 lifted 57-75% of the
     # time in the benchmark's records (n=58), and on 40 validation heaps of 20 (seeds 900,000-900,039, outside
     # the evaluation seeds) 0.0 beat the former 0.25 within 17 actions in setup 2 (24 vs 22) and setup 1 (17
-    # vs 15), turning no success into a failure (docs/results.md). The FSP's quality is 0.5 for no predicted
+    # vs 15), turning no success into a failure (docs/history.md). The FSP's quality is 0.5 for no predicted
     # free-space gain; 0.3 admits small predicted losses, since in deep heaps any push that moves the OOI can
     # uncover others.
     grasp_threshold: float = 0.0
@@ -243,7 +242,7 @@ class HierarchyConfig:
     # changes (it moved, or a neighbour covered or uncovered it); failed grasps may be retried. Without it, a
     # deterministic policy facing the same scene repeats the same action: in the sweep of 2026-12-15, setup 2 at
     # heap 20 pushed a racquetball against the wall 25 times, with no motion over the last 16 pushes (IoU 1.0).
-    # On the 40 validation heaps and the 8 x 100 sweep it raised or kept every cell (docs/results.md). null: off.
+    # On the 40 validation heaps and the 8 x 100 sweep it raised or kept every cell (docs/history.md). null: off.
     repeat_iou: float | None = 0.95
 
 
@@ -415,7 +414,6 @@ def validate(cfg: Any, object_count: int | None = None) -> None:
     counts = {
         "eval.episodes": cfg.eval.episodes,
         "eval.workers": cfg.eval.workers,
-        "eval.threads": cfg.eval.threads,
         "eval.record": cfg.eval.record,
         "bench.repeats": cfg.bench.repeats,
         "bench.episodes": cfg.bench.episodes,
@@ -431,6 +429,8 @@ def validate(cfg: Any, object_count: int | None = None) -> None:
     for name, value in counts.items():
         if value < 0:
             raise ConfigError(f"{name}={value} must not be negative")
+    if cfg.eval.threads < 1:
+        raise ConfigError(f"eval.threads={cfg.eval.threads} must be at least 1 (torch threads per worker)")
     if cfg.bench.sweep_launcher not in SWEEP_LAUNCHERS:
         raise ConfigError(
             f"bench.sweep_launcher={cfg.bench.sweep_launcher} is not a launcher; valid: {', '.join(SWEEP_LAUNCHERS)}"

@@ -22,6 +22,8 @@ from mssearch.cli import USAGE_ERROR, main
         (["render", "--heap", "-3"], "heap=-3"),
         (["render", "heap=ten"], "ten"),
         (["render", "eval.episodes=-1"], "eval.episodes=-1"),
+        (["render", "eval.threads=0"], "eval.threads=0"),
+        (["render", "eval.split=training"], "eval.split"),
         (["render", "objects=urdf_dir"], "objects.root"),
         (["render", "objects=urdf_dir", "objects.root=/nonexistent/folder"], "/nonexistent/folder"),
         (["render", "--frobnicate"], "--frobnicate"),

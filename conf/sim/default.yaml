@@ -3,11 +3,11 @@ gui: false
 time_step: 0.004166666666666667   # 240 Hz; 120 Hz hurts grasps of thin objects, 60 Hz interpenetrates
 settle_solver_iterations: 50
 action_solver_iterations: 20
-grasp_solver_iterations: 100       # squeeze, lift and carry of a grasp: at 20 the 6 g sponge spins out (docs/results.md)
+grasp_solver_iterations: 100       # squeeze, lift and carry of a grasp: at 20 the 6 g sponge spins out (docs/history.md)
 settle_max_seconds: 5.0           # paper §VI-B: 5 s to settle; stops early once every object is at rest
 kinematic_transit: true           # contact-free arm transit by setting joint states
 kinematic_carry: true             # after a lift proved the grasp, carry arm and object kinematically
-release_clearance: 0.01           # lower a delivered object to 1 cm above the floor before opening the fingers
+release_clearance: 0.01           # lower a delivered target to 1 cm above the table before opening the fingers
 release_max_seconds: 3.0          # success is judged once the released object is at rest, or after this bound
 camera:
   width: 640

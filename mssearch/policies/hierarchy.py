@@ -79,7 +79,7 @@ class RepeatGuard:
     same push policy plans the same push again (a ball against the wall, pushed 25 times), where moving on to the
     next ranked object changes the scene. Grasps are not guarded: a failed grasp nudges its object, and a retry
     often lifts it (on the validation heaps, a foam brick's sixth grasp); guarding them cost setup 4 three
-    successes in 40 heaps of 20 (docs/results.md).
+    successes in 40 heaps of 20 (docs/history.md).
     """
 
     def __init__(self, iou: float) -> None:
