@@ -5,9 +5,9 @@ A grasp holds its object by friction alone: no constraint attaches it, and no ob
 hand. Two shortcuts are allowed by the spec and switched by config (``sim.kinematic_transit``,
 ``sim.kinematic_carry``): free-space transit of the arm, checked to touch nothing, is done by setting joint
 states; and after a lift has proved a grasp, arm and object are carried over the destination kinematically. There
-the object is lowered in physics until it is just above the floor, the fingers open, and the primitive returns
-once the object has come to rest (bounded), so that a delivery is judged where the object stays. Every motion
-loop is bounded in simulation steps.
+a target is lowered in physics until it is just above the table, the fingers open, and the primitive returns once
+the object has come to rest (bounded), so that a delivery is judged where the object stays. Every motion loop is
+bounded in simulation steps.
 
 Units: metres, radians, seconds; world frame, z up.
 """
@@ -30,7 +30,7 @@ REACH_TOLERANCE = 0.005
 # A contact with a bin pressing harder than this (N) during a motion counts as a bin collision.
 BIN_FORCE = 5.0
 RETREAT_HEIGHT = 0.06
-# The carry brings a held object's lowest point this high over its destination's floor before lowering it (m).
+# The carry brings a held object's lowest point this high over its destination's floor and contents (m).
 CARRY_GAP = 0.10
 
 
@@ -381,7 +381,6 @@ def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float
     # A long object held near one end (a banana) is placed by its centre, not by where the pads hold it.
     target_xy = area.centre - (world.pose(body)[0][:2] - tool_position[:2])
     over = np.array([*target_xy, max([floor, *tops]) + CARRY_GAP + below_tool])
-    release = np.array([*target_xy, floor + config.release_clearance + below_tool])
     if config.kinematic_carry and (joints := motion.solve(over, yaw, HOME_JOINTS)) is not None:
         # Keep the object's pose relative to the tool while the arm jumps: the lift already proved the grasp.
         object_position, object_orientation = world.pose(body)
@@ -403,6 +402,7 @@ def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float
         return any(contact[2] != robot for contact in p.getContactPoints(bodyA=body))
 
     if destination == "drop_region":
+        release = np.array([*target_xy, floor + config.release_clearance + below_tool])
         motion.line(release, yaw, config.lift_speed, stop=touches)
     motion.fingers(FINGER_OPEN, max_steps=48)
     position, _ = world.panda.tool_pose()
