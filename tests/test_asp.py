@@ -268,7 +268,7 @@ def test_resume_continues_counters_and_epsilon(trained: dict[str, Path], tmp_pat
     assert counters["frames"] > before["counters"]["frames"] and after["epsilon"] < before["epsilon"]
     assert counters["episodes"] == 10 or counters["frames"] == 50
     # The replay buffer holds the first run's transitions and the resumed run's: none was lost.
-    assert before["replay_size"] == before["counters"]["frames"] and after["replay_size"] == counters["frames"]
+    assert before["replay"]["size"] == before["counters"]["frames"] and after["replay"]["size"] == counters["frames"]
 
 
 def test_learned_asp_selects_the_action_of_the_highest_q_on_its_grid(

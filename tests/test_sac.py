@@ -177,17 +177,18 @@ def test_resume_continues_counters_and_optimizer(smoke_run: Path, tmp_path: Path
     steps_after = [state["step"] for state in after["optimizer"]["state"].values()]
     assert min(steps_after) > max(steps_before)
     # The replay buffer went on from what it held: its first transitions, then the resumed run's.
-    assert before["replay_size"] == before["counters"]["frames"] and after["replay_size"] == 60
-    old, new = _replay(smoke_run), _replay(tmp_path)
+    assert before["replay"]["size"] == before["counters"]["frames"] and after["replay"]["size"] == 60
+    old, new = _replay(smoke_run, before), _replay(tmp_path, after)
     assert (old[:40] == new[:40]).all() and len(new) == 60
+    assert [path.name for path in tmp_path.glob("replay_*")] == ["replay_60"]  # the older ones pruned
 
 
-def _replay(folder: Path):
-    """The transitions of the replay buffer saved in a run folder."""
+def _replay(folder: Path, checkpoint: dict):
+    """The transitions of the replay buffer that a checkpoint names."""
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(1000))
-    buffer.loads(folder / "replay")
+    buffer.loads(folder / checkpoint["replay"]["folder"])
     return buffer[: len(buffer)]
 
 

@@ -26,7 +26,7 @@ from tensordict.nn import TensorDictModuleBase
 from tqdm import tqdm
 
 from mssearch.rl.curves import plot_learning_curve
-from mssearch.rl.files import load_replay, loss_state, save_atomic, save_replay
+from mssearch.rl.files import load_replay, loss_state, prune_replays, save_atomic, save_replay
 from mssearch.rl.networks import QNetwork
 from mssearch.rl.sac import load_checkpoint
 from mssearch.rl.setup import Interruption, make_collection, resumed_baselines, shutdown, start_run
@@ -152,7 +152,7 @@ def train_asp(cfg: Any) -> Path:
     if train.symmetry:
         buffer.append_transform(MirrorAugmentation())
     if checkpoint is not None:
-        load_replay(buffer, train.resume, checkpoint.get("replay_size"))
+        load_replay(buffer, train.resume, checkpoint.get("replay"))
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train asp", disable=not train.progress)
     returns: list[float] = []
     episode_return = np.zeros(workers)
@@ -307,12 +307,13 @@ def heuristic_choice(cfg: Any) -> Any:
 
 
 def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, buffer: Any, state: dict, config: dict) -> None:
-    """The replay buffer first (``replay/``), then the checkpoint that names its size (as for the push policy)."""
-    replay_size = save_replay(buffer, folder)
+    """The replay buffer first, then the checkpoint that names it, then the older replays go (as for the push
+    policy)."""
+    replay = save_replay(buffer, folder, state["frames"])
     save_atomic(
         {
             "kind": "mssearch-asp-checkpoint",
-            "replay_size": replay_size,
+            "replay": replay,
             "network": modules["network"].state_dict(),
             "loss": loss_state(loss),
             "optimizer": optimizer.state_dict(),
@@ -322,6 +323,7 @@ def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, buffer: 
         },
         folder / CHECKPOINT,
     )
+    prune_replays(folder, replay)
     # The inference weights too, at every checkpoint: an interrupted run still has a policy to evaluate.
     save_atomic(
         {

@@ -23,36 +23,44 @@ def save_atomic(payload: dict, path: Path) -> None:
 REPLAY = "replay"
 
 
-def save_replay(buffer: Any, folder: Path) -> int:
+def save_replay(buffer: Any, folder: Path, frames: int) -> dict | None:
     """Save a TorchRL replay buffer with its own ``dumps`` (storage, sampler, writer, transforms) into
-    ``folder/replay``: written beside it first and swapped in, so that a run killed while writing keeps the previous
-    copy. Returns the number of transitions saved (nothing is written for an empty buffer). The storage is written
-    at its full capacity (``train.buffer_size``), as TorchRL memory-maps it."""
+    ``folder/replay_<frames>``, written under a temporary name and renamed when complete. Returns the entry a
+    checkpoint names it by (``folder``, ``size``), or None for an empty buffer. Written before the checkpoint and
+    pruned after it (:func:`prune_replays`), so the replay a checkpoint names exists whenever it is killed. The
+    storage is written at its full capacity (``train.buffer_size``), as TorchRL memory-maps it."""
     if len(buffer) == 0:
-        return 0
-    target, fresh, stale = folder / REPLAY, folder / f".{REPLAY}.new", folder / f".{REPLAY}.old"
-    for leftover in (fresh, stale):
-        shutil.rmtree(leftover, ignore_errors=True)
-    buffer.dumps(fresh)
-    if target.exists():
-        os.replace(target, stale)
-    os.replace(fresh, target)
-    shutil.rmtree(stale, ignore_errors=True)
-    return len(buffer)
+        return None
+    name = f"{REPLAY}_{frames}"
+    target, fresh = folder / name, folder / f".{name}.tmp"
+    if not target.is_dir():  # the same step count is the same transitions: written already
+        shutil.rmtree(fresh, ignore_errors=True)
+        buffer.dumps(fresh)
+        os.replace(fresh, target)
+    return {"folder": name, "size": len(buffer)}
 
 
-def load_replay(buffer: Any, checkpoint: str | Path, expected: int | None) -> int:
-    """Fill ``buffer`` with the replay saved beside ``checkpoint`` (:func:`save_replay`); ``expected`` is the size
-    the checkpoint recorded. Returns how many transitions it holds now; a checkpoint without a saved replay (none was
-    written yet, or an older version's) resumes with an empty buffer."""
-    folder = Path(checkpoint).expanduser().parent / REPLAY
-    if not expected or not folder.is_dir():
+def prune_replays(folder: Path, keep: dict | None) -> None:
+    """Remove every saved replay in ``folder`` but the one ``keep`` names (after its checkpoint was written)."""
+    for path in folder.glob(f"{REPLAY}_*"):
+        if keep is None or path.name != keep["folder"]:
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def load_replay(buffer: Any, checkpoint: str | Path, entry: dict | None) -> int:
+    """Fill ``buffer`` with the replay that ``checkpoint`` names (its ``replay`` entry, :func:`save_replay`).
+    Returns how many transitions it holds now; a checkpoint that names none (its buffer was empty, or an older
+    version wrote it) resumes with an empty buffer. A missing or changed replay is a one-line ConfigError."""
+    if not entry:
         return 0
+    folder = Path(checkpoint).expanduser().parent / entry["folder"]
+    if not folder.is_dir():
+        raise ConfigError(f"train.resume={checkpoint}: its replay buffer {folder} is missing; resume from a run folder")
     buffer.loads(folder)
-    if len(buffer) != expected:
+    if len(buffer) != entry["size"]:
         raise ConfigError(
             f"train.resume={checkpoint}: its replay buffer holds {len(buffer)} transitions, the checkpoint says "
-            f"{expected}; the run folder was changed since"
+            f"{entry['size']}; the run folder was changed since"
         )
     return len(buffer)
 

@@ -31,7 +31,7 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from tqdm import tqdm
 
 from mssearch.rl.curves import plot_learning_curve
-from mssearch.rl.files import load_file, load_replay, loss_state, save_atomic, save_replay
+from mssearch.rl.files import load_file, load_replay, loss_state, prune_replays, save_atomic, save_replay
 from mssearch.rl.networks import ActorHead, CriticHead, Encoder
 from mssearch.rl.setup import Interruption, make_collection, resumed_baselines, shutdown, start_run
 from mssearch.rl.symmetry import D4Augmentation
@@ -205,7 +205,7 @@ def train_push(cfg: Any) -> Path:
     if train.symmetry:
         buffer.append_transform(D4Augmentation())
     if train.resume:
-        load_replay(buffer, train.resume, checkpoint.get("replay_size"))
+        load_replay(buffer, train.resume, checkpoint.get("replay"))
     progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train push", disable=not train.progress)
     rewards: list[float] = []
     eval_env = PushEnv(config)
@@ -309,13 +309,13 @@ def _export_meta(state: dict, config: dict) -> dict:
 
 
 def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, buffer: Any, state: dict, config: dict) -> None:
-    """The replay buffer first (``replay/``), then the checkpoint that names its size: a resumed run continues with
-    the transitions it had."""
-    replay_size = save_replay(buffer, folder)
+    """The replay buffer first (``replay_<steps>/``), then the checkpoint that names it, then the older replays go:
+    a resumed run continues with the transitions it had."""
+    replay = save_replay(buffer, folder, state["frames"])
     save_atomic(
         {
             "kind": "mssearch-push-checkpoint",
-            "replay_size": replay_size,
+            "replay": replay,
             "encoder": modules["encoder"].module.state_dict(),
             "target_encoder": modules["target_encoder"].state_dict(),
             "loss": loss_state(loss),
@@ -325,3 +325,4 @@ def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, buffer: 
         },
         folder / CHECKPOINT,
     )
+    prune_replays(folder, replay)
