@@ -124,13 +124,15 @@ def compose_config(overrides: Sequence[str]) -> Any:
 def check_config(cfg: Any) -> None:
     """Value checks, the object set included (a folder without URDFs fails here)."""
     from mssearch.sim.factory import object_set_for
+    from mssearch.sim.objects import ObjectKind
 
     try:
         if cfg.objects.source.value == "urdf_dir" and OmegaConf.is_missing(cfg.objects, "root"):
             raise ConfigError("objects=urdf_dir needs objects.root=PATH, a folder of subfolders holding *.urdf")
         object_set = object_set_for(cfg)
         validate(cfg, object_count=len(object_set))
-        if cfg.command != "report":  # every other command builds worlds: a URDF that does not load fails now
+        if cfg.command != "report" and not all(isinstance(kind, ObjectKind) for kind in object_set.kinds):
+            # Every other command builds worlds: a URDF of the folder that does not load fails now, in one line.
             from mssearch.sim.client import Physics
             from mssearch.sim.objects import check_loadable
 

@@ -15,6 +15,10 @@ different heaps; every split is still disjoint from every other at each heap siz
 from __future__ import annotations
 
 from enum import Enum
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 class Split(str, Enum):
@@ -46,7 +50,7 @@ def split_of(seed: int) -> Split | None:
     return next((split for split, block in SPLITS.items() if seed in block), None)
 
 
-def draw_train_seed(rng: object) -> int:
-    """A uniformly random training seed from ``rng`` (a ``numpy.random.Generator``)."""
+def draw_train_seed(rng: np.random.Generator) -> int:
+    """A uniformly random training seed from ``rng``."""
     block = SPLITS[Split.train]
-    return int(rng.integers(block.start, block.stop))  # type: ignore[attr-defined]
+    return int(rng.integers(block.start, block.stop))

@@ -120,10 +120,10 @@ def narrowest_grip(kind: ObjectKind, depth: float) -> float:
     """The least top-down width, over every part and resting pose of ``kind``, of the part's portion within
     ``depth`` of its top (m)."""
     widths = []
+    clouds = [part_points(part) for part in kind.parts]
     for down in resting_directions(kind):
         basis = _basis(down)
-        for part in kind.parts:
-            cloud = part_points(part)
+        for cloud in clouds:
             height = -(cloud @ down)
             widths.append(min_width(cloud[height >= height.max() - depth] @ basis))
     return min(widths)
