@@ -1,16 +1,12 @@
-# The root config of every mssearch command. Schemas: mssearch/config.py (typed; a typo fails at once).
-# _self_ comes before the presets so that a preset's root keys win over the values below (train/asp.yaml sets
-# heap: 20); command-line overrides win over both.
+# The root config of every mssearch command. Schemas and their defaults: mssearch/config.py (typed; a typo fails at
+# once). Presets change only what differs; command-line overrides win over both.
 defaults:
   - base_config
   - _self_
   - setup: "1"
   - sim: default
   - objects: builtin
-  - train: push
 
-seed: 0
-heap: 10
 
 hydra:
   job:

@@ -1,8 +1,10 @@
 """The ``mssearch`` command line: argv -> Hydra overrides -> checked config -> a plain command function.
 
 ``--setup N`` / ``--heap N`` become the overrides ``setup=N`` / ``heap=N``; everything else is a Hydra override.
-Before Hydra runs, the overrides are composed once per sweep point and checked, so a user's mistake prints
-one line naming the bad value and exits 2 instead of a traceback.
+Before Hydra runs, the overrides are composed once per sweep point and checked (values, object folders, checkpoint
+files; no policy is built), so a user's mistake prints one line naming the bad value and exits 2 instead of a
+traceback. Commands and their heavy dependencies (torch, TorchRL) are imported only when a command runs, so that
+``--help`` and a usage error answer at once.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from hydra.errors import HydraException, MissingConfigException
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from mssearch.config import ConfigError, register_configs, validate
+from mssearch.config import Config, ConfigError, register_configs, validate
 
 CONFIG_MODULE = "mssearch.conf"
 USAGE_ERROR = 2
@@ -38,7 +40,10 @@ common overrides:
 """
 
 COMMANDS_HELP = {
-    "train": ("train a learned policy: 'push' (SAC, paper §IV) or 'asp' (DQN, paper §V)", ""),
+    "train": (
+        "train a learned policy: 'push' (SAC, paper §IV) or 'asp' (DQN, paper §V)",
+        "  train.workers=2 train.resume=PATH   and the algorithm's section: sac.* (push) or dqn.* (asp)\n",
+    ),
     "eval": (
         "run rollouts of one setup and heap size and write the paper's tables",
         "  --setup N / --heap N    the setup (1-4, paper Table IV) and heap size\n  eval.episodes=100 eval.workers=2\n",
@@ -102,7 +107,7 @@ def _expand(overrides: Sequence[str]) -> list[list[str]]:
     return [list(combination) for combination in itertools.product(*choices)]
 
 
-def compose_config(overrides: Sequence[str]) -> Any:
+def compose_config(overrides: Sequence[str]) -> Config:
     """Compose the root config with ``overrides`` (no run dir, no logging); raise :class:`UsageError`."""
     register_configs()
     GlobalHydra.instance().clear()
@@ -121,7 +126,7 @@ def compose_config(overrides: Sequence[str]) -> Any:
         GlobalHydra.instance().clear()
 
 
-def check_config(cfg: Any) -> None:
+def check_config(cfg: Config) -> None:
     """Value checks, the object set included (a folder without URDFs fails here)."""
     from mssearch.sim.factory import object_set_for
     from mssearch.sim.objects import ObjectKind
@@ -142,9 +147,9 @@ def check_config(cfg: Any) -> None:
             finally:
                 physics.close()
         if cfg.command == "eval":
-            from mssearch.policies.hierarchy import make_policy
+            from mssearch.policies.setups import check_checkpoints
 
-            make_policy(cfg)
+            check_checkpoints(cfg)  # loads each file once, builds no network
         if cfg.command == "report":
             from mssearch.eval.merged import collect
 
@@ -260,8 +265,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides.append(f"bench.suite={args.suite}")
     overrides = [quote_setup(override) for override in overrides]
     name = args.command if args.command != "train" else f"train_{args.policy}"
-    if args.command == "train" and not any(item.startswith("train=") for item in overrides):
-        overrides.insert(0, f"train={args.policy}")  # the policy's own training preset (conf/train/)
     overrides.append(f"command={name}")
     try:
         for point in _expand(overrides) if args.multirun else [overrides]:

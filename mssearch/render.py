@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import json
+import logging
 import time
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
 
+from mssearch.config import Config
 from mssearch.io import atomic_write_text, output_dir
 from mssearch.sim.camera import Frame
 from mssearch.sim.factory import make_world
+
+log = logging.getLogger(__name__)
 
 
 def colour_depth(depth: np.ndarray) -> np.ndarray:
@@ -44,7 +47,7 @@ def write_frame(frame: Frame, folder: Path) -> dict[str, str]:
     return {key: path.name for key, path in files.items()}
 
 
-def render(cfg: Any) -> Path:
+def render(cfg: Config) -> Path:
     """Build the heap ``seed``/``heap``, write the images and ``scene.json`` into the run dir; return it."""
     folder = output_dir()
     world = make_world(cfg)
@@ -64,12 +67,16 @@ def render(cfg: Any) -> Path:
             "files": files,
         }
         atomic_write_text(folder / "scene.json", json.dumps(scene, indent=2))
-        print(
-            f"target {trial.target_name}; {len(trial.objects)} objects, {len(trial.outside_bin)} outside the bin; "
-            f"settled in {trial.settle_steps} steps; wrote {folder}"
+        log.info(
+            "target %s; %d objects, %d outside the bin; settled in %d steps; wrote %s",
+            trial.target_name,
+            len(trial.objects),
+            len(trial.outside_bin),
+            trial.settle_steps,
+            folder,
         )
         if cfg.sim.gui:
-            print("The PyBullet window shows the scene; close it to exit.")
+            log.info("The PyBullet window shows the scene; close it to exit.")
             while world.physics.p.isConnected():
                 time.sleep(0.1)
     finally:

@@ -3,11 +3,12 @@
     python scripts/push_reward_fit.py --pushes 1500 --workers 2 --data outputs/push_reward_fit.npz
 
 Collects random pushes that clear the bin walls (``push_eval.random_feasible``, 17 tries) on training heaps of
-``mssearch/Push-v0``, then fits the encoder + one critic head (mssearch/rl/networks.py) to the one-step reward
+``mssearch/Push-v0``, then fits the encoder + one critic head (mssearch/policies/learned/networks.py) to the
+one-step reward
 (paper Eq. 1) by regression on 80% of the executed pushes, with and without the D4 augmentation of
-``train.symmetry`` (mssearch/rl/symmetry.py), and prints the held-out R^2 and correlation, and the mean reward of
+``sac.symmetry`` (mssearch/rl/symmetry.py), and prints the held-out R^2 and correlation, and the mean reward of
 the held-out pushes that the fit ranks in its top fifth beside the mean of all, every 10 epochs. An existing
-``--data`` file is reused (delete it to collect again). The numbers behind ``train.symmetry`` are in
+``--data`` file is reused (delete it to collect again). The numbers behind ``sac.symmetry`` are in
 docs/push_training/README.md.
 """
 
@@ -23,11 +24,11 @@ import torch
 
 def collect(args: tuple[int, int]) -> dict[str, np.ndarray]:
     """``count`` random clear pushes from worker ``part``: observation, action, reward, executed."""
-    from mssearch.rl.push_env import PushEnv
+    from mssearch.rl.push_env import make_push_env
     from mssearch.rl.push_eval import random_feasible
 
     part, count = args
-    env, rng = PushEnv(), np.random.default_rng(100 + part)
+    env, rng = make_push_env(), np.random.default_rng(100 + part)
     rows: dict[str, list] = {"observation": [], "action": [], "reward": [], "executed": []}
     observation, _ = env.reset(seed=1000 + part)
     while len(rows["reward"]) < count:
@@ -41,7 +42,7 @@ def collect(args: tuple[int, int]) -> dict[str, np.ndarray]:
 
 
 def fit(data: dict[str, np.ndarray], symmetry: bool, epochs: int) -> None:
-    from mssearch.rl.networks import CriticHead, Encoder
+    from mssearch.policies.learned.networks import CriticHead, Encoder
     from mssearch.rl.symmetry import ELEMENTS, transform_actions, transform_images
 
     torch.manual_seed(0)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import torch
 
-from mssearch.policies.shipped import ASP_FILE, MANIFEST, PUSH_FILE, SHIPPED, sha256
+from mssearch.policies.learned.checkpoints import ASP_FILE, MANIFEST, PUSH_FILE, SHIPPED, sha256
 from mssearch.rl.curves import read_scalar
 
 TITLES = {"push": "SAC push policy, paper §IV", "asp": "DQN action selection policy, paper §V"}
@@ -43,7 +43,7 @@ def _environment(kind: str, config: dict) -> str:
     setup = config.get("setup", {})
     push = str(setup.get("push")).split(".")[-1]
     return (
-        f"- **Environment**: `mssearch/ActionSelection-v0`, heaps of {config.get('heap')}; q_grasp from the grasp "
+        f"- **Environment**: `mssearch/ActionSelection-v0`, heaps of {config.get('asp_env', {}).get('heap', config.get('heap'))}; q_grasp from the grasp "
         f"planner, q_push from the {push} push policy (setup {setup.get('id')}'s components)"
     )
 
@@ -73,7 +73,8 @@ def ship(kind: str, run: Path, history: list[Path], note: str) -> dict:
     command = " ".join(["mssearch train", kind, *_overrides(run)])
     earlier = [" ".join(["mssearch train", kind, *_overrides(path)]) for path in history]
     config = meta.get("config", {})
-    train = config.get("train", {})
+    # The algorithm's section (sac / dqn); runs from before the split named it train.
+    train = config.get("sac" if kind == "push" else "dqn") or config.get("train", {})
     lines = [
         f"# Model card: `{name}` ({TITLES[kind]})",
         "",

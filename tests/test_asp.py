@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 
 import mssearch.rl  # noqa: F401  (registers the envs)
 from mssearch.cli import main
-from mssearch.rl.asp_env import INFEASIBLE_REWARD, SUCCESS_REWARD, ActionSelectionEnv, episode_step_limit
+from mssearch.rl.asp_env import INFEASIBLE_REWARD, SUCCESS_REWARD, ActionSelectionEnv, make_asp_env
 from mssearch.sim.objects import builtin_kinds
 
 KINDS = {kind.name: kind for kind in builtin_kinds()}
@@ -22,7 +21,7 @@ KINDS = {kind.name: kind for kind in builtin_kinds()}
 
 @pytest.fixture(scope="module")
 def env():
-    built = ActionSelectionEnv(heap=10)
+    built = make_asp_env(**{"asp_env.heap": 10})
     yield built
     built.close()
 
@@ -31,14 +30,14 @@ def test_specs_pass(env: ActionSelectionEnv) -> None:
     from torchrl.envs import GymWrapper, check_env_specs
 
     check_env(env, skip_render_check=True)
-    wrapped = GymWrapper(ActionSelectionEnv(heap=5))
+    wrapped = GymWrapper(make_asp_env(**{"asp_env.heap": 5}))
     check_env_specs(wrapped)
     wrapped.close()
 
 
 def test_the_training_env_does_not_load_the_setups_asp(tmp_path: Path) -> None:
     # Training an ASP for setup 4 must not need a trained ASP file (the agent is the ASP).
-    built = ActionSelectionEnv(heap=5, **{"setup.asp": "learned", "asp.checkpoint": str(tmp_path / "none.pt")})
+    built = make_asp_env(**{"asp_env.heap": 5, "setup.asp": "learned", "asp.checkpoint": str(tmp_path / "none.pt")})
     observation, _ = built.reset(seed=0)
     assert observation["scalars"].shape == (5,)
     built.close()
@@ -97,36 +96,8 @@ def test_skip_costs_1_and_every_object_skipped_ends_the_episode(env: ActionSelec
     assert terminated and info["stop"] == "no_action" and not truncated
     assert set(rewards[:-1]) == {-1.0}
     # Giving up costs the steps left of the budget: the whole episode costs what 25 skips would.
-    assert rewards[-1] == -1.0 - (env.cfg.train.asp_max_steps - len(rewards))
-    assert sum(rewards) == -env.cfg.train.asp_max_steps
-
-
-def test_free_skips_cost_nothing_until_giving_up_costs_the_whole_budget(env: ActionSelectionEnv) -> None:
-    env.cfg.train.asp_skip_reward = 0.0
-    try:
-        rewards, terminated, truncated, info = _skip_everything(env)
-        assert terminated and info["stop"] == "no_action" and not truncated
-        assert set(rewards[:-1]) <= {0.0} and env.spent == 0
-        assert rewards[-1] == -env.cfg.train.asp_max_steps  # no step of the budget was spent
-        assert len(rewards) <= episode_step_limit(env.cfg.train, env.cfg.heap)
-    finally:
-        env.cfg.train.asp_skip_reward = -1.0
-
-
-def test_episode_step_limit_counts_skips_only_when_they_are_free() -> None:
-    paper = SimpleNamespace(asp_skip_reward=-1.0, asp_max_steps=25)
-    free = SimpleNamespace(asp_skip_reward=0.0, asp_max_steps=25)
-    assert episode_step_limit(paper, 20) == 25
-    assert episode_step_limit(free, 20) == 25 + 20 * 26
-
-
-def test_without_the_end_cost_giving_up_costs_one_step(env: ActionSelectionEnv) -> None:
-    env.cfg.train.asp_end_cost = False
-    try:
-        rewards, *_ = _skip_everything(env)
-        assert set(rewards) == {-1.0}  # the paper's reward alone
-    finally:
-        env.cfg.train.asp_end_cost = True
+    assert rewards[-1] == -1.0 - (env.settings.max_steps - len(rewards))
+    assert sum(rewards) == -env.settings.max_steps
 
 
 class _ScriptedEnv:
@@ -182,6 +153,11 @@ def test_smoke_training_writes_checkpoint_and_policy(trained: dict[str, Path]) -
     for name, tensor in checkpoint["network"].items():
         assert torch.equal(exported["network"][name], tensor)
     scalars = trained["asp"] / "logs" / "asp" / "scalars"
+    # One return and one length per finished episode (TorchRL's RewardSum and StepCounter), within the budget.
+    returns = (scalars / "episode_return.csv").read_text().splitlines()
+    lengths = [float(line.split(",")[1]) for line in (scalars / "episode_length.csv").read_text().splitlines()]
+    assert len(returns) == len(lengths) == counters["episodes"]
+    assert all(1 <= length <= 5 for length in lengths) and sum(lengths) <= counters["frames"]
     for name in (
         "episode_return",
         "epsilon",
@@ -217,36 +193,6 @@ def test_learned_asp_runs_setups_3_and_4(trained: dict[str, Path], tmp_path: Pat
     assert record["setup"] == int(setup)
 
 
-def test_heuristic_warmup_acts_as_the_heuristic_asp_and_then_hands_over() -> None:
-    from tensordict import TensorDict
-    from torchrl.data import OneHot
-
-    from mssearch.config import AspConfig, TrainConfig
-    from mssearch.rl.dqn import make_modules
-
-    train = TrainConfig(eps_init=0.0, eps_end=0.0)  # no exploration: the actions are the modules' own
-    modules = make_modules(OneHot(3), train, AspConfig(grasp_threshold=0.25, push_threshold=0.3))
-    # q_grasp, q_push at scalars 2 and 3: grasp (0.9 >= 0.25), push (0.1 < 0.25, 0.5 >= 0.3), skip (both below)
-    scalars = torch.tensor([[0.0, 0.0, 0.9, 0.9, 1.0], [0.0, 0.0, 0.1, 0.5, 0.0], [0.0, 0.0, 0.1, 0.1, 0.0]])
-    batch = TensorDict({"image": torch.rand(3, 2, 40, 40), "scalars": scalars}, [3])
-    modules["warmup"].active = True
-    assert modules["policy"](batch.clone())["action"].argmax(-1).tolist() == [1, 2, 0]
-    modules["warmup"].active = False
-    handed = modules["policy"](batch.clone())
-    assert torch.equal(handed["action"].argmax(-1), handed["action_value"].argmax(-1))  # the Q-network's greedy
-
-
-def test_heuristic_warmup_holds_epsilon_and_updates_until_it_ends(tmp_path: Path) -> None:
-    overrides = ["train.asp_warmup=heuristic", "train.init_random_steps=1000", "train.eps_init=0.5"]
-    assert (
-        main(["train", "asp", "+experiment=smoke", "train.progress=false", *overrides, f"hydra.run.dir={tmp_path}"])
-        == 0
-    )
-    checkpoint = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
-    assert checkpoint["counters"]["frames"] > 0 and checkpoint["counters"]["updates"] == 0
-    assert checkpoint["epsilon"] == pytest.approx(0.5)  # the schedule starts after the warm-up
-
-
 def test_resume_continues_counters_and_epsilon(trained: dict[str, Path], tmp_path: Path) -> None:
     before = torch.load(trained["asp"] / "checkpoint.pt", weights_only=False)
     assert (
@@ -256,7 +202,7 @@ def test_resume_continues_counters_and_epsilon(trained: dict[str, Path], tmp_pat
                 "asp",
                 "+experiment=smoke",
                 "train.progress=false",
-                "train.episodes=10",
+                "dqn.episodes=10",
                 f"train.resume={trained['asp'] / 'checkpoint.pt'}",
                 f"hydra.run.dir={tmp_path}",
             ]
@@ -276,10 +222,10 @@ def test_learned_asp_selects_the_action_of_the_highest_q_on_its_grid(
 ) -> None:
     from mssearch.perception.scene import observe
     from mssearch.policies.hierarchy import ACTIONS
-    from mssearch.policies.learned_asp import LearnedAsp
-    from mssearch.policies.numerics import ASP_VALUE_GRID, on_grid
+    from mssearch.policies.learned.asp import LearnedAsp
+    from mssearch.policies.learned.numerics import ASP_VALUE_GRID, on_grid
 
-    policy = LearnedAsp(trained["asp"] / "asp_policy.pt", 0.3)
+    policy = LearnedAsp(trained["asp"] / "asp_policy.pt")
     world = env.world
     world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.08], [0.0, 0.0, 0.0, 1.0])])
     scene, ooi = observe(world, world.render(), 50), world.target
@@ -294,7 +240,7 @@ def test_learned_asp_selects_the_action_of_the_highest_q_on_its_grid(
 
 
 def test_a_resumed_run_keeps_its_baselines_only_on_the_same_heaps() -> None:
-    from mssearch.rl.setup import resumed_baselines
+    from mssearch.rl.trainer import resumed_baselines
 
     measured = {"heuristic_success_rate": 0.6}
     state = {"baselines": dict(measured), "baseline_conditions": {"heap": 10, "heaps": 20, "setup": 4}}
@@ -306,20 +252,10 @@ def test_a_resumed_run_keeps_its_baselines_only_on_the_same_heaps() -> None:
     assert resumed_baselines({"baselines": dict(measured)}, {"heap": 10}) == {}  # a checkpoint from before this
 
 
-def test_the_skip_reward_is_a_baseline_condition_only_when_it_is_not_the_papers() -> None:
-    from mssearch.cli import compose_config
-    from mssearch.rl.dqn import baseline_conditions
-
-    paper = baseline_conditions(compose_config(["setup='4'", "heap=20"]))
-    assert paper == {"heap": 20, "heaps": paper["heaps"], "setup": 4}  # what checkpoints before it recorded
-    free = baseline_conditions(compose_config(["setup='4'", "heap=20", "train.asp_skip_reward=0"]))
-    assert free == {**paper, "skip_reward": 0.0}
-
-
 def test_resume_at_another_heap_records_the_new_conditions(trained: dict[str, Path], tmp_path: Path) -> None:
     before = torch.load(trained["asp"] / "checkpoint.pt", weights_only=False)["counters"]
     assert before["baseline_conditions"]["heap"] == 5 and before["baselines"]
-    overrides = ["train.progress=false", "train.episodes=10", "heap=4", f"hydra.run.dir={tmp_path}"]
+    overrides = ["train.progress=false", "dqn.episodes=10", "asp_env.heap=4", f"hydra.run.dir={tmp_path}"]
     resume = f"train.resume={trained['asp'] / 'checkpoint.pt'}"
     assert main(["train", "asp", "+experiment=smoke", resume, *overrides]) == 0
     after = torch.load(tmp_path / "checkpoint.pt", weights_only=False)["counters"]

@@ -74,11 +74,8 @@ def test_bad_overrides_fail_while_composing(override: str, fragment: str) -> Non
         ("eval.workers=-2", "eval.workers=-2"),
         ("sim.time_step=0.5", "sim.time_step"),
         ("bench.suite=fast", "fast"),
-        ("train.asp_warmup=heuristc", "heuristc"),
-        ("hierarchy.repeat_iou=1.5", "hierarchy.repeat_iou=1.5"),
-        ("hierarchy.repeat_iou=0", "hierarchy.repeat_iou=0"),
-        ("grasp.thin_centres=-1", "grasp.thin_centres=-1"),
-        ("grasp.thin_spacing=0", "grasp.thin_spacing=0"),
+        ("sac.episodes=-1", "sac.episodes=-1"),
+        ("dqn.batch_size=-4", "dqn.batch_size=-4"),
     ],
 )
 def test_validation_rejects_bad_values(override: str, fragment: str) -> None:
@@ -98,8 +95,45 @@ def test_quote_setup_quotes_single_values_and_sweeps() -> None:
     assert quote_setup("heap=1,2") == "heap=1,2"
 
 
-def test_a_training_preset_sets_its_heap_and_the_command_line_wins() -> None:
-    assert compose_config(["train=asp"]).heap == 20  # paper §VI-C: the ASP trains on heaps of 20
-    assert compose_config(["train=push"]).push_env.heap == 10
-    assert compose_config(["train=asp", "heap=15"]).heap == 15
-    assert compose_config([]).heap == 10
+def test_each_trainer_has_its_own_schema_with_the_papers_budget() -> None:
+    cfg = compose_config([])
+    assert cfg.asp_env.heap == 20 and cfg.dqn.episodes == 300  # paper §VI-C: the ASP trains on heaps of 20
+    assert cfg.push_env.heap == 10 and cfg.sac.episodes == 12000 and cfg.push_env.pushes == 5
+    assert compose_config(["asp_env.heap=15"]).asp_env.heap == 15 and cfg.heap == 10
+    # A SAC setting is not a DQN setting: the schemas are separate, and a typo fails while composing.
+    assert "alpha_init" in cfg.sac and "alpha_init" not in cfg.dqn and "eps_steps" not in cfg.sac
+    with pytest.raises(UsageError):
+        compose_config(["dqn.alpha_init=0.1"])
+
+
+def test_the_presets_repeat_no_schema_default() -> None:
+    """One source of defaults: every value a preset in conf/ sets differs from the schema's default there. (The
+    options of the ``setup`` and ``objects`` groups name their components in full: setup 1 says heuristic + FSP.)"""
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from mssearch.config import Config
+
+    schema = OmegaConf.structured(Config)
+    conf = Path(__file__).resolve().parents[1] / "conf"
+    for path in sorted(conf.rglob("*.yaml")):
+        if path.parent.name in ("setup", "objects"):
+            continue
+        values = OmegaConf.load(path)
+        group = path.parent.relative_to(conf).as_posix()
+        package_global = "@package _global_" in path.read_text() or group in (".", "cluster", "experiment")
+        root = values if package_global else OmegaConf.create({group: values})
+        for key in [k for k in _leaves(OmegaConf.to_container(root)) if not k.startswith(("defaults", "hydra"))]:
+            if OmegaConf.select(schema, key) is not None and key != "setup.id":
+                default, given = OmegaConf.select(schema, key), OmegaConf.select(root, key)
+                assert str(getattr(default, "value", default)) != str(given), (
+                    f"{path.name}: {key}={given} is the default"
+                )
+
+
+def _leaves(node: dict, prefix: str = "") -> list[str]:
+    keys = []
+    for key, value in node.items():
+        keys += _leaves(value, f"{prefix}{key}.") if isinstance(value, dict) else [f"{prefix}{key}"]
+    return keys

@@ -12,12 +12,13 @@ import pandas as pd
 import pytest
 
 from mssearch.cli import compose_config
-from mssearch.eval.evaluator import evaluate, evaluation_seeds, split
+from mssearch.eval.evaluator import evaluate, evaluation_seeds
 from mssearch.eval.records import RecordWriter, read_records
 from mssearch.eval.report import success_vs_actions, summary, wilson_interval, write_reports
 from mssearch.eval.rollout import play, timing_free
 from mssearch.policies.fsp import PlannedPush
-from mssearch.policies.hierarchy import Decision, HeuristicAsp, HierarchicalPolicy, RepeatGuard, make_policy
+from mssearch.policies.hierarchy import Decision, HeuristicAsp, HierarchicalPolicy, RepeatGuard
+from mssearch.policies.setups import make_policy
 from mssearch.seeds import Split, split_of
 from mssearch.sim.objects import builtin_kinds
 from mssearch.sim.world import World
@@ -73,13 +74,16 @@ class _PushBeside:
         return PlannedPush((0.45, 0.12, 0.04), 0.0, 0.0, 0.05, 0.9, (0.0, 0.0), (0.0, 0.0))
 
 
-@pytest.mark.parametrize("repeat_iou", [None, 0.95])
-def test_an_action_that_moved_nothing_is_not_repeated(world: World, repeat_iou: float | None) -> None:
+@pytest.mark.parametrize("guarded", [False, True])
+def test_an_action_that_moved_nothing_is_not_repeated(world: World, guarded: bool) -> None:
     world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0))])
-    policy = make_policy(compose_config([f"hierarchy.repeat_iou={'null' if repeat_iou is None else repeat_iou}"]))
+    policy = make_policy(compose_config([]))
+    assert policy.repeat_guard is not None  # every setup's hierarchy has it
+    if not guarded:
+        policy.repeat_guard = None
     policy.push_policy, policy.asp = _PushBeside(), _AlwaysPush()
     record = play(world, policy, max_actions=4, min_target_pixels=50).record
-    if repeat_iou is None:  # the paper's hierarchy plans the same push in the same scene, until the limit
+    if not guarded:  # the paper's hierarchy plans the same push in the same scene, until the limit
         assert record["stop"] == "max_actions" and record["n_actions"] == 4 and record["n_blocked"] == 0
     else:  # the guard blocks it: nothing else to do, so the episode ends at once
         assert record["stop"] == "no_action" and record["n_actions"] == 1 and record["n_blocked"] == 1
@@ -119,7 +123,6 @@ def test_evaluation_seeds_come_from_the_chosen_split() -> None:
     assert len(set(validation)) == 300 and {split_of(seed) for seed in validation} == {Split.validation}
     assert evaluation_seeds(compose_config(["eval.episodes=2", "eval.split=legacy"])) == [1_000_000, 1_000_001]
     assert evaluation_seeds(compose_config(["eval.seeds=[7,3]"])) == [7, 3]
-    assert split(list(range(5)), 2) == [[0, 2, 4], [1, 3]]
 
 
 def _run(tmp_path: Path, name: str, *overrides: str) -> list[dict]:
@@ -159,15 +162,13 @@ def test_one_and_two_torch_threads_give_the_same_records_of_the_learned_setup(tm
     assert [timing_free(record) for record in one] == [timing_free(record) for record in two]
 
 
-def test_episodes_run_on_eval_threads_and_restore_the_count(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Each worker runs its episodes on ``eval.threads`` torch threads and gives the process its count back."""
+def test_episodes_run_on_eval_threads(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each worker runs its episodes on ``eval.threads`` torch threads."""
     from types import SimpleNamespace
 
     import torch
 
     import mssearch.eval.evaluator as evaluator
-    import mssearch.policies.hierarchy as hierarchy
-    import mssearch.sim.factory as factory
 
     seen = []
 
@@ -176,14 +177,14 @@ def test_episodes_run_on_eval_threads_and_restore_the_count(tmp_path: Path, monk
         return SimpleNamespace(record={"seed": args[2], "success": False}, steps=[])
 
     monkeypatch.setattr(evaluator, "run_episode", episode)
-    monkeypatch.setattr(factory, "make_world", lambda cfg: SimpleNamespace(close=lambda: None))
-    monkeypatch.setattr(hierarchy, "make_policy", lambda cfg: None)
+    monkeypatch.setattr(evaluator, "make_world", lambda cfg: SimpleNamespace(close=lambda: None))
+    monkeypatch.setattr(evaluator, "make_policy", lambda cfg: None)
     before = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
-        records = list(evaluator._episodes(compose_config(["eval.threads=3"]), [5, 6], tmp_path))
+        runner = evaluator.EpisodeRunner(compose_config(["eval.threads=3"]), tmp_path)
+        records = [runner.run(seed) for seed in (5, 6)]
         assert [record["seed"] for record in records] == [5, 6] and seen == [3, 3]
-        assert torch.get_num_threads() == 2
     finally:
         torch.set_num_threads(before)
 
@@ -257,7 +258,7 @@ def test_setups_without_their_checkpoints_fail_in_one_line(
     capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
     from mssearch.cli import main
-    from mssearch.policies import shipped
+    from mssearch.policies.learned import checkpoints as shipped
 
     monkeypatch.setattr(shipped, "SHIPPED", tmp_path)  # an installation that ships no policies
 

@@ -7,11 +7,11 @@ import math
 
 import numpy as np
 import pytest
-from omegaconf import OmegaConf
 
 from mssearch.config import GraspConfig
 from mssearch.perception.masks import Perception
 from mssearch.perception.scene import SceneObservation, observe
+from mssearch.policies import grasp as grasp_module
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.geometry import hand_clear_of_bin
 from mssearch.policies.grasp import AntipodalGraspPlanner, _Context
@@ -57,28 +57,33 @@ def test_object_wider_than_the_gripper_has_no_grasp(world: World, cfg) -> None:
     assert AntipodalGraspPlanner(cfg.grasp).plan(_scene(world), world.target) is None
 
 
-def test_a_box_lying_flat_that_leaves_3_mm_of_the_open_pads_is_grasped(world: World, cfg) -> None:
-    # The gelatin box lies on its 85 x 73 mm face: 73 mm fits the 77.8 mm pads with grasp.fit_margin's 3 mm to
-    # spare, not with the 6 mm of before; the pads open fully and lift it.
+def test_a_box_lying_flat_that_leaves_3_mm_of_the_open_pads_is_grasped(
+    world: World, cfg, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The gelatin box lies on its 85 x 73 mm face: 73 mm fits the 77.8 mm pads with FIT_MARGIN's 3 mm to spare,
+    # not with 6 mm; the pads open fully and lift it.
     flat = [0.0, math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4)]  # its 28 mm side up
     world.arrange([(KINDS["gelatin_box"], [0.5, 0.0, 0.04], flat)])
     assert world.pose(world.target)[0][2] < world.bin.floor_top + 0.02
     scene = _scene(world)
-    six = dataclasses.replace(OmegaConf.to_object(cfg.grasp), fit_margin=0.006)
-    assert AntipodalGraspPlanner(six).plan(scene, world.target) is None
+    with monkeypatch.context() as patch:
+        patch.setattr(grasp_module, "FIT_MARGIN", 0.006)
+        assert AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target) is None
     plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)
     assert plan is not None and plan.width == pytest.approx(0.0778)
     outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
     assert outcome.lifted and outcome.delivered
 
 
-def test_a_standing_mug_is_grasped_by_its_handle(world: World, cfg) -> None:
+def test_a_standing_mug_is_grasped_by_its_handle(world: World, cfg, monkeypatch: pytest.MonkeyPatch) -> None:
     # The mug is 80 mm across, wider than the open pads; its handle (12 mm thick, out to 67 mm from the axis along
     # +x here) is the only part its outer contacts fit, and only the thin-part centres reach it (or the rim's pass).
     world.arrange([(KINDS["mug"], [0.5, 0.0, 0.07], _yaw(0.0))])
     scene = _scene(world)
-    deep_only = dataclasses.replace(OmegaConf.to_object(cfg.grasp), thin_centres=0, rim_depth=None)
-    assert AntipodalGraspPlanner(deep_only).plan(scene, world.target) is None
+    with monkeypatch.context() as patch:  # the deep centres alone, no rim pass
+        patch.setattr(grasp_module, "THIN_CENTRES", 0)
+        patch.setattr(grasp_module, "RIM_DEPTH", math.inf)
+        assert AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target) is None
     plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)
     assert plan is not None
     position, _ = world.pose(world.target)
@@ -88,14 +93,17 @@ def test_a_standing_mug_is_grasped_by_its_handle(world: World, cfg) -> None:
     assert outcome.lifted and outcome.delivered
 
 
-def test_a_standing_bowl_is_grasped_by_its_rim_with_one_finger_inside(world: World, cfg) -> None:
+def test_a_standing_bowl_is_grasped_by_its_rim_with_one_finger_inside(
+    world: World, cfg, monkeypatch: pytest.MonkeyPatch
+) -> None:
     # The bowl is 159 mm across at its rim: no outer contacts fit the open pads. Its inside lies up to 45 mm below
     # the rim, so the planner also plans on the rim (the mask less that cavity), and the pads close across the
     # 6 mm wall, one finger down inside.
     world.arrange([(KINDS["bowl"], [0.5, 0.0, 0.06], _yaw(0.3))])
     scene = _scene(world)
-    outer_only = dataclasses.replace(OmegaConf.to_object(cfg.grasp), rim_depth=None)
-    assert AntipodalGraspPlanner(outer_only).plan(scene, world.target) is None
+    with monkeypatch.context() as patch:  # outer contacts only: no cavity is that deep
+        patch.setattr(grasp_module, "RIM_DEPTH", math.inf)
+        assert AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target) is None
     plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)
     assert plan is not None and plan.quality > 0.0
     position, _ = world.pose(world.target)
@@ -173,17 +181,23 @@ def _ramp_scene(length: int, rise: float) -> tuple[SceneObservation, np.ndarray]
     return scene, mask
 
 
-def test_the_hand_centres_on_the_slice_of_a_tilted_top_that_reaches_the_pads() -> None:
+def test_the_hand_centres_on_the_slice_of_a_tilted_top_that_reaches_the_pads(monkeypatch: pytest.MonkeyPatch) -> None:
     # A 40 mm box whose top rises 40 mm along u: the pads' centre goes 30 mm below its highest point, where only
     # the upper 30 mm of the axis reach, centred 5 mm up the slope from the contacts' midpoint. The hand moves there
     # and opens to clear both contacts (2 x 25 mm); without the check it stays on the midpoint, and the first pad
     # to touch would push the box over.
     centre, along, across = np.array([79.5, 39.5]), 0.0, math.pi / 2
     config = GraspConfig(friction=1.0)
-    checked, unchecked = (
-        AntipodalGraspPlanner(config),
-        AntipodalGraspPlanner(dataclasses.replace(config, max_offset=None)),
-    )
+    planner = AntipodalGraspPlanner(config)
+
+    class Unchecked:  # the same planner with the slice check off: the hand always on the contacts' midpoint
+        @staticmethod
+        def _evaluate(*args: object) -> object:
+            with monkeypatch.context() as patch:
+                patch.setattr(grasp_module, "MAX_OFFSET", math.inf)
+                return planner._evaluate(*args)
+
+    checked, unchecked = planner, Unchecked()
     scene, mask = _ramp_scene(40, rise=0.04)
     context = _Context(scene, mask, config)
     before, after = unchecked._evaluate(context, centre, along, 1.0), checked._evaluate(context, centre, along, 1.0)
@@ -320,9 +334,7 @@ def test_the_hand_body_is_left_to_physics_by_default(world: World, cfg) -> None:
     ]
     world.arrange([(KINDS["golf_ball"], [0.5, 0.0, 0.05], upright), *ring])
     scene = _scene(world)
-    checked = dataclasses.replace(OmegaConf.to_object(cfg.grasp), hand_clearance=-0.008)
-    assert AntipodalGraspPlanner(checked).plan(scene, world.target) is None  # the check refuses every candidate
-    plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)  # the default (None) leaves it to physics
+    plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)  # the hand's body is not checked
     assert plan is not None
     outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
     assert outcome.lifted and outcome.delivered  # the hand pressed the cans aside and took the ball

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from mssearch.bench import drop_alone
 from mssearch.cli import compose_config
+from mssearch.eval.graspable import drop_alone
 from mssearch.perception.scene import observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.sim import primitives
@@ -82,7 +82,7 @@ def test_a_flat_sponge_is_lifted_and_the_action_solver_iterations_restored(world
     lift and carry run at ``sim.grasp_solver_iterations``, and the actions' setting is back afterwards."""
     planner = AntipodalGraspPlanner(cfg.grasp)
     p = world.physics.p
-    for index in (0, 1, 3):  # drops that come to rest flat (mssearch bench graspable's drops)
+    for index in (0, 1, 3):  # drops that come to rest flat (scripts/graspable.py's drops)
         drop_alone(world, KINDS["sponge"], index)
         _, orientation = world.pose(world.target)
         assert abs(np.array(p.getMatrixFromQuaternion(orientation))[8]) > 0.99  # lying flat

@@ -11,7 +11,8 @@ from gymnasium.utils.env_checker import check_env
 
 import mssearch.rl  # noqa: F401  (registers mssearch/Push-v0)
 from mssearch.perception.free_space import push_reward
-from mssearch.rl.push_env import PushEnv, decode_action
+from mssearch.policies.learned.observations import decode_action
+from mssearch.rl.push_env import PushEnv, make_push_env
 from mssearch.sim import primitives
 from mssearch.sim.objects import builtin_kinds
 
@@ -33,7 +34,7 @@ def test_gymnasium_checker_passes(env: PushEnv) -> None:
 def test_torchrl_specs_pass() -> None:
     from torchrl.envs import GymWrapper, check_env_specs
 
-    wrapped = GymWrapper(PushEnv())
+    wrapped = GymWrapper(make_push_env())
     check_env_specs(wrapped)
     assert wrapped.action_spec.shape[-1] == 6
     wrapped.close()
@@ -60,7 +61,7 @@ def test_same_seed_same_episode(env: PushEnv) -> None:
 
 def test_episode_lasts_the_configured_pushes(env: PushEnv) -> None:
     env.reset(seed=1)
-    flags = [env.step(env.action_space.sample())[3] for _ in range(env.cfg.push_env.pushes)]
+    flags = [env.step(env.action_space.sample())[3] for _ in range(env.settings.pushes)]
     assert flags[-1] or not env.world.in_bin(env.ooi)
     assert not any(flags[:-1])
 
@@ -99,12 +100,12 @@ def test_reward_sign_clearing_vs_packing(env: PushEnv, away: bool, positive: boo
 
 
 def test_push_pixels_are_where_the_world_push_starts_and_ends(env: PushEnv) -> None:
-    from mssearch.rl.push_env import push_from_action, push_pixels
+    from mssearch.policies.learned.observations import push_from_action, push_pixels
 
     env.reset(seed=3)
     scene = env._scene
     for action in np.random.default_rng(0).uniform(-1, 1, (5, 6)):
-        start, direction, _ = push_from_action(scene, env._centre, action, env.cfg.sim.transit_height)
+        start, direction, _ = push_from_action(scene, env._centre, action, env.world.config.transit_height)
         start_uv, end_uv = push_pixels(scene, env._centre, action, float(start[2]), 0.1)
         depth = scene.camera_height - float(start[2])
         end = start[:2] + 0.1 * np.array([math.cos(direction), math.sin(direction)])
@@ -118,12 +119,12 @@ def test_observation_shows_what_lies_outside_the_bin_floor_as_walls(env: PushEnv
     import cv2
 
     from mssearch.perception.crops import OBSERVATION_SIZE, crop, crop_size_for
-    from mssearch.rl.push_env import height_crop, push_observation
+    from mssearch.policies.learned.observations import HEIGHT_SCALE, height_crop, push_observation
 
     env.world.arrange([(KINDS["tomato_soup_can"], [0.64, 0.19, 0.08], _yaw(0.0))])  # the bin's +x/+y corner
     env.ooi = env.world.target
     env._update(env._observe())
-    scene, scale = env._scene, env.cfg.push_env.height_scale
+    scene, scale = env._scene, HEIGHT_SCALE
     observed, plain = push_observation(scene, env._centre, scale)[0], height_crop(scene, env._centre, scale)[0]
     size = crop_size_for(scene.depth.shape[1])
     floor_share = cv2.resize(
@@ -139,9 +140,10 @@ def test_observation_shows_what_lies_outside_the_bin_floor_as_walls(env: PushEnv
 
 
 def test_wall_projection_replaces_a_push_into_a_wall_by_a_clear_one_and_reports_it() -> None:
-    from mssearch.rl.push_env import WallProjection, clear_push_from_action
+    from mssearch.policies.learned.observations import clear_push_from_action
+    from mssearch.rl.push_env import WallProjection
 
-    projected = WallProjection(PushEnv())
+    projected = WallProjection(make_push_env())
     env = projected.unwrapped
     try:
         projected.reset(seed=5)
@@ -150,7 +152,7 @@ def test_wall_projection_replaces_a_push_into_a_wall_by_a_clear_one_and_reports_
         env._update(env._observe())
 
         def clear(action: np.ndarray) -> bool:
-            return clear_push_from_action(env._scene, env._centre, action, 0.32, env.cfg.fsp.distance) is not None
+            return clear_push_from_action(env._scene, env._centre, action, 0.32, env.fsp.distance) is not None
 
         actions = [  # crop-edge starts pushing outwards, and the same start pushing inwards
             np.array([math.cos(a), math.sin(a), math.sin(a), math.cos(a), 0.0, 1.0], np.float32)
@@ -172,7 +174,7 @@ def test_wall_projection_replaces_a_push_into_a_wall_by_a_clear_one_and_reports_
 def test_wall_projection_is_seeded_by_reset() -> None:
     from mssearch.rl.push_env import WallProjection
 
-    projected = WallProjection(PushEnv())
+    projected = WallProjection(make_push_env())
     try:
         runs = []
         for _ in range(2):
@@ -185,7 +187,7 @@ def test_wall_projection_is_seeded_by_reset() -> None:
 
 
 def test_the_near_baseline_starts_its_clear_pushes_near_the_ooi(env: PushEnv) -> None:
-    from mssearch.rl.push_env import clear_push_from_action
+    from mssearch.policies.learned.observations import clear_push_from_action
     from mssearch.rl.push_eval import NEAR_RADIUS, NEAR_TRIES, random_feasible
 
     env.reset(seed=5)
@@ -193,4 +195,4 @@ def test_the_near_baseline_starts_its_clear_pushes_near_the_ooi(env: PushEnv) ->
     for _ in range(10):
         action = random_feasible(env, rng, NEAR_TRIES, NEAR_RADIUS)
         assert math.hypot(action[0], action[1]) < NEAR_RADIUS
-        assert clear_push_from_action(env._scene, env._centre, action, env.cfg.sim.transit_height, 0.1) is not None
+        assert clear_push_from_action(env._scene, env._centre, action, env.world.config.transit_height, 0.1) is not None

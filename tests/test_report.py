@@ -150,28 +150,20 @@ def test_the_evaluator_refuses_records_of_another_configuration(tmp_path: Path, 
 def test_the_comparable_config_ignores_what_does_not_change_an_episode(cfg) -> None:
     from omegaconf import OmegaConf
 
-    other = OmegaConf.merge(cfg, {"eval": {"episodes": 7, "workers": 3}, "train": {"lr": 1.0}, "sim": {"gui": True}})
+    other = OmegaConf.merge(
+        cfg, {"eval": {"episodes": 7, "workers": 3}, "sac": {"lr": 1.0}, "train": {"workers": 5}, "sim": {"gui": True}}
+    )
     assert comparable_config(other) == comparable_config(cfg)
     changed = OmegaConf.merge(cfg, {"eval": {"max_actions": 17}})
     assert config_id(comparable_config(changed)) != config_id(comparable_config(cfg))
 
 
-def test_the_repeat_guard_is_part_of_the_configuration(cfg) -> None:
-    from omegaconf import OmegaConf
-
-    off = OmegaConf.merge(cfg, {"hierarchy": {"repeat_iou": None}})
-    assert config_id(comparable_config(off)) != config_id(comparable_config(cfg))
-    assert differing_keys([comparable_config(off), comparable_config(cfg)]) == ["hierarchy.repeat_iou"]
-
-
-def test_the_push_fallback_is_part_of_a_learned_push_setups_configuration(cfg) -> None:
+def test_a_learned_setups_configuration_holds_its_checkpoints_hash(cfg) -> None:
     from omegaconf import OmegaConf
 
     learned = OmegaConf.merge(cfg, {"setup": {"id": 2, "push": "learned"}})
-    off, on = (OmegaConf.merge(learned, {"push": {"samples": n}}) for n in (0, 16))
-    assert config_id(comparable_config(off)) != config_id(comparable_config(on))
-    fsp_off, fsp_on = (OmegaConf.merge(cfg, {"push": {"samples": n}}) for n in (0, 16))  # setup 1 uses the FSP
-    assert comparable_config(fsp_off) == comparable_config(fsp_on)
+    assert "push.checkpoint.sha256" in comparable_config(learned)
+    assert "push.checkpoint.sha256" not in comparable_config(cfg)  # setup 1 uses the FSP
 
 
 def test_success_by_target_kind_and_the_kinds_never_retrieved(tmp_path: Path) -> None:

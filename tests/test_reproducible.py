@@ -14,9 +14,9 @@ import torch
 
 from mssearch.cli import compose_config
 from mssearch.eval.rollout import run_episode, timing_free
-from mssearch.policies import shipped
-from mssearch.policies.hierarchy import make_policy
-from mssearch.policies.numerics import ACTION_GRID, on_grid
+from mssearch.policies.learned import checkpoints as shipped
+from mssearch.policies.learned.numerics import ACTION_GRID, on_grid
+from mssearch.policies.setups import make_policy
 from mssearch.seeds import Split, split_seeds
 from mssearch.sim.factory import make_world
 

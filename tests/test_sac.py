@@ -33,7 +33,7 @@ def test_encoder_gets_gradients_from_the_critic_loss_only_path() -> None:
 
     cfg = compose_config(["command=train_push"])
     modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
-    loss = make_loss(modules, cfg)
+    loss = make_loss(modules, cfg.sac)
     batch = random_transitions(8)
     losses = loss(encode_batch(modules, batch))
     encoder = modules["encoder"].module
@@ -57,7 +57,7 @@ def test_td_targets_use_a_target_encoder_that_follows_the_encoder_by_tau() -> No
 
     cfg = compose_config(["command=train_push"])
     modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
-    loss = make_loss(modules, cfg)
+    loss = make_loss(modules, cfg.sac)
     target, online = modules["target_encoder"], modules["encoder"].module
     assert target is not online
     for p in target.parameters():  # make the two differ, so that the features tell which one was used
@@ -72,7 +72,7 @@ def test_td_targets_use_a_target_encoder_that_follows_the_encoder_by_tau() -> No
     buffer.extend(random_transitions(16))
     before = [p.detach().clone() for p in target.parameters()]
     optimizer = torch.optim.Adam(list(online.parameters()) + list(loss.parameters()), lr=1e-3)
-    update(buffer, modules, loss, optimizer, SoftUpdate(loss, tau=0.25), torch.device("cpu"), 0.25)
+    update(buffer.sample(), modules, loss, optimizer, SoftUpdate(loss, tau=0.25), 0.25)
     for old, new, source in zip(before, target.parameters(), online.parameters()):
         assert torch.allclose(new, 0.75 * old + 0.25 * source, atol=1e-6)
     assert any(not torch.equal(old, new) for old, new in zip(before, target.parameters()))
@@ -86,8 +86,12 @@ def test_smoke_run_writes_checkpoint_metrics_and_an_exported_policy(smoke_run: P
     assert exported["kind"] == "mssearch-push-policy" and "optimizer" not in exported
     assert (smoke_run / "learning_curve.png").stat().st_size > 0
     scalars = smoke_run / "logs" / "push" / "scalars"
+    # One return per finished episode (TorchRL's RewardSum): 8 episodes of 5 pushes, unless an OOI left the bin.
+    lengths = [float(line.split(",")[1]) for line in (scalars / "episode_length.csv").read_text().splitlines()]
+    assert len(lengths) == checkpoint["counters"]["episodes"] and set(lengths) <= {1.0, 2.0, 3.0, 4.0, 5.0}
+    assert len((scalars / "episode_return.csv").read_text().splitlines()) == len(lengths) >= 8
     for name in (
-        "reward_per_push",
+        "reward",
         "loss_qvalue",
         "eval_policy_reward_per_push",
         "eval_plugin_reward_per_push",
@@ -126,9 +130,9 @@ def test_the_plug_in_runs_a_setup_2_episode(smoke_run: Path, tmp_path: Path) -> 
 def test_plug_in_quality_is_a_probability(smoke_run: Path) -> None:
     import numpy as np
 
-    from mssearch.policies.learned_push import LearnedPushPolicy
+    from mssearch.policies.learned.push import LearnedPushPolicy
 
-    policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32)
+    policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.1, 0.32)
     action, value = policy.act(np.random.default_rng(0).random((1, 40, 40), dtype=np.float32))
     assert action.shape == (6,) and np.all(np.abs(action) <= 1.0) and np.isfinite(value)
 
@@ -138,10 +142,10 @@ def test_plug_in_traced_forward_is_the_modules_arithmetic(smoke_run: Path) -> No
     for no draws and for all of them, and follow the modules' parameters when they change (the trace shares them)."""
     import numpy as np
 
-    from mssearch.policies.learned_push import LearnedPushPolicy, _Candidates
-    from mssearch.policies.numerics import ACTION_GRID, NETWORK_DTYPE, PUSH_VALUE_GRID, on_grid
+    from mssearch.policies.learned.numerics import ACTION_GRID, NETWORK_DTYPE, PUSH_VALUE_GRID, on_grid
+    from mssearch.policies.learned.push import LearnedPushPolicy, _Candidates
 
-    policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32, samples=16)
+    policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.1, 0.32, samples=16)
     observation = np.random.default_rng(1).random((1, 40, 40), dtype=np.float32)
     eager = _Candidates(policy.encoder, policy.actor, policy.critic).eval()  # the module the plug-in traces, untraced
 
@@ -158,7 +162,7 @@ def test_plug_in_traced_forward_is_the_modules_arithmetic(smoke_run: Path) -> No
 
 
 def test_missing_or_corrupt_checkpoints_are_one_line_errors(tmp_path: Path) -> None:
-    from mssearch.policies.learned_push import load_push_policy
+    from mssearch.policies.learned.push import load_push_policy
 
     with pytest.raises(ConfigError, match="does not exist"):
         load_push_policy(tmp_path / "none.pt")
@@ -169,7 +173,7 @@ def test_missing_or_corrupt_checkpoints_are_one_line_errors(tmp_path: Path) -> N
 
 def test_resume_continues_counters_and_optimizer(smoke_run: Path, tmp_path: Path) -> None:
     before = torch.load(smoke_run / "checkpoint.pt", weights_only=False)
-    _smoke(tmp_path, "train.episodes=12", f"train.resume={smoke_run / 'checkpoint.pt'}", "train.init_random_steps=0")
+    _smoke(tmp_path, "sac.episodes=12", f"train.resume={smoke_run / 'checkpoint.pt'}", "sac.init_random_steps=0")
     after = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
     assert after["counters"]["frames"] == 60 > before["counters"]["frames"]
     assert after["counters"]["updates"] > before["counters"]["updates"]
@@ -204,7 +208,7 @@ def test_the_first_signal_only_flags_the_interruption_and_a_second_interrupts() 
     import os
     import signal
 
-    from mssearch.rl.setup import Interruption
+    from mssearch.rl.trainer import Interruption
 
     before = signal.getsignal(signal.SIGTERM)
     interruption = Interruption()
@@ -227,11 +231,11 @@ def test_sigterm_writes_a_final_checkpoint_that_resumes(tmp_path: Path) -> None:
     folder = tmp_path / "run"
     command = [sys.executable, "-m", "mssearch.cli", "train", "push", "+experiment=smoke", "train.progress=false"]
     # No periodic checkpoint or evaluation is due: only the interruption can write one.
-    settings = ["train.episodes=400", "train.checkpoint_every=100000", "train.eval_every=100000"]
+    settings = ["sac.episodes=400", "sac.checkpoint_every=100000", "sac.eval_every=100000"]
     process = subprocess.Popen(
         [*command, *settings, f"hydra.run.dir={folder}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
     )
-    rewards = folder / "logs" / "push" / "scalars" / "reward_per_push.csv"
+    rewards = folder / "logs" / "push" / "scalars" / "reward.csv"
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and process.poll() is None:
         if rewards.is_file() and len(rewards.read_text().splitlines()) >= 25:
@@ -247,7 +251,7 @@ def test_sigterm_writes_a_final_checkpoint_that_resumes(tmp_path: Path) -> None:
     assert f"interrupted at step {frames}; resume with train.resume={folder / 'checkpoint.pt'}" in output
     assert torch.load(folder / "push_policy.pt", weights_only=False)["kind"] == "mssearch-push-policy"
     resumed = tmp_path / "resumed"
-    _smoke(resumed, f"train.resume={folder / 'checkpoint.pt'}", f"train.episodes={frames // 5 + 2}")
+    _smoke(resumed, f"train.resume={folder / 'checkpoint.pt'}", f"sac.episodes={frames // 5 + 2}")
     assert torch.load(resumed / "checkpoint.pt", weights_only=False)["counters"]["frames"] == (frames // 5 + 2) * 5
 
 
@@ -259,15 +263,15 @@ def test_plug_in_falls_back_to_a_feasible_push_when_its_own_meets_a_wall(smoke_r
     from mssearch.perception.crops import mask_centre
     from mssearch.perception.scene import observe
     from mssearch.policies.geometry import hand_clear_of_bin
-    from mssearch.policies.learned_push import LearnedPushPolicy
-    from mssearch.rl.push_env import projection_offsets, push_from_action
+    from mssearch.policies.learned.observations import projection_offsets, push_from_action
+    from mssearch.policies.learned.push import LearnedPushPolicy
     from mssearch.sim.objects import builtin_kinds
 
     kind = next(kind for kind in builtin_kinds() if kind.name == "tomato_soup_can")
     world.arrange([(kind, [0.64, 0.19, 0.08], [0.0, 0.0, 0.0, 1.0])])  # near the bin's +x/+y corner
     scene = observe(world, world.render(), 1)
     centre = mask_centre(scene.masks[world.target])
-    policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32, samples=16)
+    policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.1, 0.32, samples=16)
     assert policy.offsets is not None  # trained with the wall projection (the default)
     policy.offsets = None  # first, as a policy trained without it: the fallback alone
     blocked = None
@@ -300,14 +304,19 @@ def test_plug_in_falls_back_to_a_feasible_push_when_its_own_meets_a_wall(smoke_r
 
 
 def test_an_export_trained_with_the_wall_projection_is_projected(smoke_run: Path, tmp_path: Path) -> None:
-    from mssearch.policies.learned_push import LearnedPushPolicy
+    from mssearch.policies.learned.push import LearnedPushPolicy
 
     payload = torch.load(smoke_run / "push_policy.pt", weights_only=False)
-    assert payload["meta"]["config"]["train"]["wall_projection"]  # the default of train push
-    payload["meta"]["config"]["train"]["wall_projection"] = False
+    assert payload["wall_projection"] and payload["meta"]["config"]["sac"]["wall_projection"]  # train push's default
+    payload["wall_projection"] = False
     torch.save(payload, tmp_path / "unprojected.pt")
-    assert LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32).offsets is not None
-    assert LearnedPushPolicy(tmp_path / "unprojected.pt", 0.3, 0.1, 0.32).offsets is None
+    assert LearnedPushPolicy(smoke_run / "push_policy.pt", 0.1, 0.32).offsets is not None
+    assert LearnedPushPolicy(tmp_path / "unprojected.pt", 0.1, 0.32).offsets is None
+    # An export from before the flag names it in its config's train section.
+    del payload["wall_projection"]
+    payload["meta"]["config"] = {"train": {"wall_projection": True}}
+    torch.save(payload, tmp_path / "older.pt")
+    assert LearnedPushPolicy(tmp_path / "older.pt", 0.1, 0.32).offsets is not None
 
 
 def test_plug_in_observes_what_its_policy_was_trained_on(smoke_run: Path, tmp_path: Path, world) -> None:
@@ -317,8 +326,8 @@ def test_plug_in_observes_what_its_policy_was_trained_on(smoke_run: Path, tmp_pa
 
     from mssearch.perception.crops import mask_centre
     from mssearch.perception.scene import observe
-    from mssearch.policies.learned_push import LearnedPushPolicy
-    from mssearch.rl.push_env import OBSERVATION, height_crop, push_observation
+    from mssearch.policies.learned.observations import OBSERVATION, height_crop, push_observation
+    from mssearch.policies.learned.push import LearnedPushPolicy
     from mssearch.sim.objects import builtin_kinds
 
     payload = torch.load(smoke_run / "push_policy.pt", weights_only=False)
@@ -327,27 +336,27 @@ def test_plug_in_observes_what_its_policy_was_trained_on(smoke_run: Path, tmp_pa
     world.arrange([(kind, [0.64, 0.19, 0.08], [0.0, 0.0, 0.0, 1.0])])  # near a corner: the two crops differ
     scene = observe(world, world.render(), 1)
     centre = mask_centre(scene.masks[world.target])
-    current = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32)
+    current = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.1, 0.32)
     assert np.array_equal(current.observation(scene, centre), push_observation(scene, centre, 0.3))
     del payload["observation"]
     torch.save(payload, tmp_path / "old.pt")
-    old = LearnedPushPolicy(tmp_path / "old.pt", 0.3, 0.1, 0.32)
+    old = LearnedPushPolicy(tmp_path / "old.pt", 0.1, 0.32)
     assert np.array_equal(old.observation(scene, centre), height_crop(scene, centre, 0.3))
     assert not np.array_equal(height_crop(scene, centre, 0.3), push_observation(scene, centre, 0.3))
     payload["observation"] = "rgb"
     torch.save(payload, tmp_path / "odd.pt")
     with pytest.raises(ConfigError, match="observes 'rgb'"):
-        LearnedPushPolicy(tmp_path / "odd.pt", 0.3, 0.1, 0.32)
+        LearnedPushPolicy(tmp_path / "odd.pt", 0.1, 0.32)
 
 
 def test_push_comparison_puts_every_policy_on_the_same_heaps(smoke_run: Path) -> None:
-    from mssearch.policies.learned_push import LearnedPushPolicy
-    from mssearch.rl.push_env import PushEnv
+    from mssearch.policies.learned.push import LearnedPushPolicy
+    from mssearch.rl.push_env import make_push_env
     from mssearch.rl.push_eval import compare
 
-    env = PushEnv(push_env={"heap": 4})
+    env = make_push_env({"push_env": {"heap": 4}})
     try:
-        table = compare(env, LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32, samples=16), 1)
+        table = compare(env, LearnedPushPolicy(smoke_run / "push_policy.pt", 0.1, 0.32, samples=16), 1)
     finally:
         env.close()
     rows = table.set_index("policy")
@@ -357,7 +366,7 @@ def test_push_comparison_puts_every_policy_on_the_same_heaps(smoke_run: Path) ->
     assert rows.loc["random, first of 17 clear of the walls", "executed"] >= rows.loc["random", "executed"]
     projected = rows.loc["learned, projected clear of the walls (as trained)", "executed"]
     assert projected >= rows.loc["learned, deterministic", "executed"]
-    penalty = env.cfg.push_env.infeasible_penalty
+    penalty = env.settings.infeasible_penalty
     assert (rows["reward_per_push"] >= penalty).all()
 
 
@@ -365,17 +374,18 @@ def test_the_critic_planner_picks_the_clear_draw_it_values_most(smoke_run: Path)
     """push_eval.critic_best: of its fresh uniform draws, the clear one with the highest Q (here a stand-in critic
     that prefers pushes starting near the OOI), never one that meets a wall; the policy's ``values`` are the
     critic's Q of the given actions, as in ``candidates``."""
-    from mssearch.policies.learned_push import LearnedPushPolicy
-    from mssearch.rl.push_env import PushEnv, clear_push_from_action
+    from mssearch.policies.learned.observations import clear_push_from_action
+    from mssearch.policies.learned.push import LearnedPushPolicy
+    from mssearch.rl.push_env import make_push_env
     from mssearch.rl.push_eval import critic_best
 
-    policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.3, 0.1, 0.32, samples=8)
+    policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.1, 0.32, samples=8)
     observation = np.random.default_rng(0).random((1, 40, 40), dtype=np.float32)
     _, values = policy.candidates(observation)
     assert np.allclose(policy.values(observation, policy.draws.numpy()), values[1:], atol=1e-5)
 
-    env = PushEnv(push_env={"heap": 6})
-    height, distance = env.cfg.sim.transit_height, env.cfg.fsp.distance
+    env = make_push_env({"push_env": {"heap": 6}})
+    height, distance = env.world.config.transit_height, env.fsp.distance
 
     class NearFirst:
         """Values a push that meets a wall most of all (so only the wall check keeps it out), else nearness."""
@@ -407,7 +417,7 @@ def test_with_the_wall_projection_the_executed_action_is_stored() -> None:
 
     from mssearch.rl.sac import EXECUTED, make_env, store_executed
 
-    cfg = compose_config(["command=train_push", "train.wall_projection=true", "push_env.heap=4"])
+    cfg = compose_config(["command=train_push", "sac.wall_projection=true", "push_env.heap=4"])
     from omegaconf import OmegaConf
 
     env = make_env(OmegaConf.to_container(cfg, resolve=True), seed=3)
@@ -416,6 +426,11 @@ def test_with_the_wall_projection_the_executed_action_is_stored() -> None:
         rollout = env.rollout(3, break_when_any_done=False)
     finally:
         env.close()
+    # The episode statistics the training loop logs: the running return and the step count of the episode.
+    assert not rollout.get(("next", "done")).any()
+    rewards = rollout.get(("next", "reward")).reshape(-1)
+    assert torch.allclose(rollout.get(("next", "episode_reward")).reshape(-1), rewards.cumsum(0))
+    assert rollout.get(("next", "step_count")).reshape(-1).tolist() == [1, 2, 3]
     executed = rollout.get(("next", EXECUTED)).clone()
     stored = store_executed(rollout)
     assert torch.equal(stored.get("action"), executed)

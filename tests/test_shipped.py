@@ -6,10 +6,10 @@ import pytest
 
 from mssearch.cli import compose_config
 from mssearch.eval.rollout import run_episode
-from mssearch.policies import shipped
-from mssearch.policies.hierarchy import make_policy
-from mssearch.policies.learned_asp import LearnedAsp
-from mssearch.policies.learned_push import LearnedPushPolicy
+from mssearch.policies.learned import checkpoints as shipped
+from mssearch.policies.learned.asp import LearnedAsp
+from mssearch.policies.learned.push import LearnedPushPolicy
+from mssearch.policies.setups import make_policy
 from mssearch.sim.factory import make_world
 from tests.conftest import assert_stop_is_consistent
 

@@ -8,13 +8,24 @@ bench:
   episodes: 4
   sweep_episodes: 1
 train:
+  workers: 1
+  eval_episodes: 1
+sac:
   episodes: 8
   updates_per_step: 1
   batch_size: 16
   buffer_size: 1000   # the replay is saved at its full capacity with every checkpoint
   init_random_steps: 10
-  workers: 1
   checkpoint_every: 20
   eval_every: 40
-  eval_episodes: 1
-  asp_max_steps: 5
+dqn:
+  episodes: 8
+  updates_per_step: 1
+  batch_size: 16
+  buffer_size: 1000
+  init_random_steps: 10
+  checkpoint_every: 20
+  eval_every: 40
+asp_env:
+  heap: 5
+  max_steps: 5

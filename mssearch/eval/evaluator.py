@@ -1,9 +1,10 @@
-"""``mssearch eval``: rollouts on the fixed heaps of a seed split, split up front over spawn-started workers.
+"""``mssearch eval``: rollouts on the fixed heaps of a seed split, over a pool of spawn-started worker processes.
 
-Each worker owns one world and one hierarchical policy, runs its share of the seeds and sends every finished
-record to the parent, which appends it to ``episodes.jsonl`` at once (flushed and fsynced). Running again into
-the same output dir resumes: seeds that already have a record are not run again. Episodes are a function of
-their seed alone (each trial rebuilds the world), so the records do not depend on the number of workers.
+Each worker owns one world and one hierarchical policy (:class:`EpisodeRunner`, built once per process) and runs
+the seeds it is handed; the parent appends every finished record to ``episodes.jsonl`` at once (flushed and
+fsynced). Running again into the same output dir resumes: seeds that already have a record are not run again.
+Episodes are a function of their seed alone (each trial rebuilds the world), so the records do not depend on the
+number of workers.
 
 The heaps are the first ``eval.episodes`` seeds of ``eval.split`` (``mssearch/seeds.py``): ``test`` by default,
 ``validation`` for every choice made while developing. Training draws from the ``train`` split, disjoint from both.
@@ -11,14 +12,14 @@ The heaps are the first ``eval.episodes`` seeds of ``eval.split`` (``mssearch/se
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
-import traceback
-from collections.abc import Iterator
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
-from queue import Empty
-from typing import Any
 
+import torch
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
@@ -32,83 +33,80 @@ from mssearch.eval.provenance import (
     write_provenance,
 )
 from mssearch.eval.provenance import config_id as provenance_id
+from mssearch.eval.recording import write_episode
 from mssearch.eval.records import RECORDS, RecordWriter, finished_seeds, read_records
 from mssearch.eval.report import write_reports
 from mssearch.eval.rollout import run_episode
 from mssearch.io import output_dir
+from mssearch.policies.setups import check_checkpoints, make_policy
 from mssearch.seeds import split_seeds
+from mssearch.sim.factory import make_world
+
+log = logging.getLogger(__name__)
 
 
-def evaluation_seeds(cfg: Any) -> list[int]:
+def evaluation_seeds(cfg: Config) -> list[int]:
     """``eval.seeds`` when given, else the first ``eval.episodes`` seeds of the split ``eval.split``."""
     if cfg.eval.seeds:
         return [int(seed) for seed in cfg.eval.seeds]
     return split_seeds(cfg.eval.split, cfg.eval.episodes)
 
 
-def split(seeds: list[int], workers: int) -> list[list[int]]:
-    """Seeds dealt round-robin into ``workers`` lists, up front (short episodes cannot starve long ones)."""
-    return [seeds[index::workers] for index in range(workers) if seeds[index::workers]]
-
-
-def recorded_seeds(cfg: Any) -> set[int]:
+def recorded_seeds(cfg: Config) -> set[int]:
     """The first ``eval.record`` evaluation seeds: their episodes get a video and a contact sheet."""
     return set(evaluation_seeds(cfg)[: cfg.eval.record])
 
 
-def _episodes(cfg: Any, seeds: list[int], folder: Path) -> Iterator[dict]:
-    """Run ``seeds`` in one world; yield each record as its episode ends."""
-    import torch
+class EpisodeRunner:
+    """One world and one hierarchical policy that run episodes of ``cfg`` by seed, stamped with the config's id
+    and the git commit (on every record: ``provenance.json`` holds the commit of the latest, resumed run only)."""
 
-    from mssearch.eval.recording import write_episode
-    from mssearch.policies.hierarchy import make_policy
-    from mssearch.sim.factory import make_world
+    def __init__(self, cfg: Config, folder: Path) -> None:
+        self.cfg, self.folder = cfg, folder
+        # eval.threads torch threads per worker (one core each by default: eval.workers counts cores). The records
+        # do not depend on it: what a network hands to the physics is rounded to a grid (policies/learned/numerics).
+        torch.set_num_threads(cfg.eval.threads)
+        self.world = make_world(cfg)
+        self.policy = make_policy(cfg)
+        self.recorded = recorded_seeds(cfg)
+        self.config_id = provenance_id(comparable_config(cfg))
+        self.commit = git_commit()
 
-    # eval.threads torch threads per worker (one core each by default: eval.workers counts cores). The records do
-    # not depend on it: what a network hands to the physics is rounded to a grid (mssearch/policies/numerics.py).
-    threads = torch.get_num_threads()
-    torch.set_num_threads(cfg.eval.threads)
-    world = make_world(cfg)
-    policy = make_policy(cfg)
-    recorded = recorded_seeds(cfg)
-    config_id = provenance_id(comparable_config(cfg))
-    commit = git_commit()  # on every record too: provenance.json holds the commit of the latest (resumed) run only
-    try:
-        for seed in seeds:
-            result = run_episode(
-                world,
-                policy,
-                seed,
-                cfg.heap,
-                cfg.setup.id,
-                cfg.eval.max_actions,
-                cfg.perception.min_target_pixels,
-                keep_steps=seed in recorded,
-            )
-            result.record["config_id"] = config_id
-            result.record["git_commit"] = commit
-            if seed in recorded:
-                video, sheet = write_episode(result.steps, folder / "videos", seed)
-                result.record["video"] = str(video.relative_to(folder))
-                result.record["contact_sheet"] = str(sheet.relative_to(folder))
-            yield result.record
-    finally:
-        world.close()
-        torch.set_num_threads(threads)
+    def run(self, seed: int) -> dict:
+        cfg = self.cfg
+        keep = seed in self.recorded
+        result = run_episode(
+            self.world,
+            self.policy,
+            seed,
+            cfg.heap,
+            cfg.setup.id,
+            cfg.eval.max_actions,
+            cfg.perception.min_target_pixels,
+            keep_steps=keep,
+        )
+        result.record["config_id"] = self.config_id
+        result.record["git_commit"] = self.commit
+        if keep:
+            video, sheet = write_episode(result.steps, self.folder / "videos", seed)
+            result.record["video"] = str(video.relative_to(self.folder))
+            result.record["contact_sheet"] = str(sheet.relative_to(self.folder))
+        return result.record
+
+    def close(self) -> None:
+        self.world.close()
 
 
-def _worker(config: dict, seeds: list[int], folder: str, queue: Any) -> None:
-    """A spawned worker: rebuild the typed config, run the seeds, send ('record', r), then ('done', None); a
-    user's mistake as ('usage', its line), anything else as ('error', its traceback)."""
-    try:
-        cfg = OmegaConf.merge(OmegaConf.structured(Config), config)
-        for record in _episodes(cfg, seeds, Path(folder)):
-            queue.put(("record", record))
-        queue.put(("done", None))
-    except ConfigError as error:  # the parent raises it again: one line, exit 2
-        queue.put(("usage", str(error)))
-    except BaseException:  # report, do not die silently: the parent prints it and stops
-        queue.put(("error", traceback.format_exc()))
+_RUNNER: EpisodeRunner | None = None  # a pool worker's own, built by its first task
+
+
+def _run_seed(config: dict, folder: str, seed: int) -> dict:
+    """A pool worker's task: the episode of ``seed``, in the worker's one world (built on its first task, so that
+    a user's mistake found then, a URDF that does not load, reaches the parent as the task's ConfigError)."""
+    global _RUNNER
+    if _RUNNER is None:
+        _RUNNER = EpisodeRunner(OmegaConf.merge(OmegaConf.structured(Config), config), Path(folder))
+    return _RUNNER.run(seed)
 
 
 def available_cores() -> int:
@@ -120,27 +118,23 @@ def available_cores() -> int:
 
 
 def concurrent_jobs() -> int:
-    """How many sweep jobs share this machine's cores: the joblib launcher's ``n_jobs`` (-1: one per core),
-    the local submitit launcher's jobs (one per core at most); 1 for a single run or a cluster job, which has
-    its own allocation."""
+    """How many sweep jobs share this machine's cores: a multirun launcher's ``n_jobs`` (joblib; -1: one per
+    core), else one per ``cpus_per_task`` cores (submitit; a SLURM job has its own allocation, which
+    :func:`available_cores` counts); 1 for a single run."""
     from hydra.core.hydra_config import HydraConfig
 
-    if not HydraConfig.initialized():
+    if not HydraConfig.initialized() or str(HydraConfig.get().mode) != "RunMode.MULTIRUN":
         return 1
-    hydra_cfg = HydraConfig.get()
-    if str(hydra_cfg.mode) != "RunMode.MULTIRUN":
-        return 1
-    launcher = hydra_cfg.launcher
-    target = str(launcher.get("_target_", ""))
-    if "joblib" in target.lower():
-        jobs = int(launcher.get("n_jobs", -1) or -1)
+    launcher = HydraConfig.get().launcher
+    if launcher.get("n_jobs") is not None:
+        jobs = int(launcher.n_jobs)
         return available_cores() if jobs < 0 else max(1, jobs)
-    if "LocalLauncher" in target and "submitit" in target:
-        return available_cores()
+    if launcher.get("cpus_per_task"):
+        return max(1, available_cores() // int(launcher.cpus_per_task))
     return 1
 
 
-def default_workers(cfg: Any) -> int:
+def default_workers(cfg: Config) -> int:
     """``eval.workers``, or (0) this job's share of the cores."""
     return int(cfg.eval.workers) or max(1, available_cores() // concurrent_jobs())
 
@@ -163,11 +157,9 @@ def check_folder(folder: Path, stamp: dict, records: list[dict] | None = None) -
         )
 
 
-def evaluate(cfg: Any, folder: Path | None = None) -> Path:
+def evaluate(cfg: Config, folder: Path | None = None) -> Path:
     """Run the missing episodes of ``cfg`` into ``folder`` (default: the run dir), then write the reports."""
-    from mssearch.policies.hierarchy import make_policy
-
-    make_policy(cfg)  # fail now, in one line, if the setup's components do not exist
+    check_checkpoints(cfg)  # fail now, in one line, if a checkpoint the setup needs is missing or wrong
     folder = Path(folder) if folder is not None else output_dir()
     folder.mkdir(parents=True, exist_ok=True)
     stamp = provenance(cfg)
@@ -183,59 +175,55 @@ def evaluate(cfg: Any, folder: Path | None = None) -> Path:
     )
     successes = 0
     with RecordWriter(path) as writer:
-        if workers <= 1:
-            for record in _episodes(cfg, todo, folder):
-                writer.write(record)
-                successes += record["success"]
-                progress.update()
-                progress.set_postfix(success=f"{successes}/{progress.n}")
+
+        def write(record: dict) -> None:
+            nonlocal successes
+            writer.write(record)
+            successes += record["success"]
+            progress.update()
+            progress.set_postfix(success=f"{successes}/{progress.n}")
+
+        if workers <= 1 and todo:
+            threads = torch.get_num_threads()
+            runner = EpisodeRunner(cfg, folder)
+            try:
+                for seed in todo:
+                    write(runner.run(seed))
+            finally:
+                runner.close()
+                torch.set_num_threads(threads)
         elif todo:
-            successes = _run_pool(cfg, todo, workers, folder, writer, progress)
+            _run_pool(cfg, todo, workers, folder, write)
     progress.close()
     wanted = set(evaluation_seeds(cfg))
     records = [record for record in read_records(path) if record["seed"] in wanted]
     if records:
         write_reports(records, folder)
         total = sum(r["success"] for r in records)
-        print(
-            f"setup {cfg.setup.id} heap {cfg.heap}: {total}/{len(records)} succeeded; records and reports in {folder}"
+        log.info(
+            "setup %s heap %s: %d/%d succeeded; records and reports in %s",
+            cfg.setup.id,
+            cfg.heap,
+            total,
+            len(records),
+            folder,
         )
     return folder
 
 
-def _run_pool(cfg: Any, todo: list[int], workers: int, folder: Path, writer: RecordWriter, progress: tqdm) -> int:
-    context = multiprocessing.get_context("spawn")
-    queue = context.Queue()
+def _run_pool(cfg: Config, todo: list[int], workers: int, folder: Path, write: Callable[[dict], None]) -> None:
+    """Run ``todo`` on ``workers`` spawned processes, one seed per task (a long episode does not hold up the
+    seeds behind it), and ``write`` each record as it arrives; a worker's ConfigError is raised here again."""
     config = OmegaConf.to_container(cfg, resolve=True)
-    processes = [
-        context.Process(target=_worker, args=(config, chunk, str(folder), queue), daemon=True)
-        for chunk in split(todo, workers)
-    ]
-    for process in processes:
-        process.start()
-    running, successes = len(processes), 0
-    try:
-        while running:
-            try:
-                kind, payload = queue.get(timeout=10)
-            except Empty:
-                if not any(process.is_alive() for process in processes):
-                    raise RuntimeError("every evaluation worker exited before finishing its seeds") from None
-                continue
-            if kind == "record":
-                writer.write(payload)
-                successes += payload["success"]
-                progress.update()
-                progress.set_postfix(success=f"{successes}/{progress.n}")
-            elif kind == "done":
-                running -= 1
-            elif kind == "usage":
-                raise ConfigError(payload)
-            else:
-                raise RuntimeError(f"an evaluation worker failed:\n{payload}")
-    finally:
-        for process in processes:
-            process.join(timeout=5)
-            if process.is_alive():
-                process.terminate()
-    return successes
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(workers, context) as pool:
+        pending = {pool.submit(_run_seed, config, str(folder), seed) for seed in todo}
+        try:
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    write(future.result())
+        except BaseException:
+            for future in pending:
+                future.cancel()
+            raise

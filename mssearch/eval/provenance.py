@@ -26,11 +26,14 @@ from typing import Any
 
 from omegaconf import OmegaConf
 
+from mssearch.config import Config
 from mssearch.io import atomic_write_text
-from mssearch.policies import shipped
+from mssearch.policies.learned import checkpoints as shipped
+from mssearch.policies.setups import component_name
+from mssearch.sim.factory import object_set_for
 
 PROVENANCE = "provenance.json"
-EPISODE_SECTIONS = ("sim", "objects", "perception", "grasp", "fsp", "hierarchy", "push_env")
+EPISODE_SECTIONS = ("sim", "objects", "perception", "grasp", "fsp")
 SWEPT = ("setup.id", "setup.asp", "setup.push", "heap")
 
 
@@ -42,17 +45,17 @@ def _flatten(prefix: str, value: Any, into: dict[str, Any]) -> None:
         into[prefix] = value
 
 
-def checkpoints(cfg: Any) -> dict[str, str]:
+def checkpoints(cfg: Config) -> dict[str, str]:
     """Setting -> path of the checkpoints the setup uses (shipped ones when none is given)."""
     used = {}
-    if _name(cfg.setup.push) == "learned":
+    if component_name(cfg.setup.push) == "learned":
         used["push.checkpoint"] = shipped.resolve(cfg.push.checkpoint, shipped.PUSH_FILE)
-    if _name(cfg.setup.asp) == "learned":
+    if component_name(cfg.setup.asp) == "learned":
         used["asp.checkpoint"] = shipped.resolve(cfg.asp.checkpoint, shipped.ASP_FILE)
     return {key: path for key, path in used.items() if path}
 
 
-def comparable_config(cfg: Any) -> dict[str, Any]:
+def comparable_config(cfg: Config) -> dict[str, Any]:
     """The settings that change an episode, as dotted keys (see the module docstring)."""
     plain = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
     flat: dict[str, Any] = {}
@@ -61,16 +64,14 @@ def comparable_config(cfg: Any) -> dict[str, Any]:
     flat.pop("sim.gui", None)  # a window does not change the physics
     flat["setup.id"], flat["setup.asp"], flat["setup.push"] = (
         int(cfg.setup.id),
-        _name(cfg.setup.asp),
-        _name(cfg.setup.push),
+        component_name(cfg.setup.asp),
+        component_name(cfg.setup.push),
     )
     flat["heap"] = int(cfg.heap)
     flat["eval.max_actions"] = int(cfg.eval.max_actions)
     if flat["setup.asp"] == "heuristic":
         flat["asp.grasp_threshold"] = float(cfg.asp.grasp_threshold)
         flat["asp.push_threshold"] = float(cfg.asp.push_threshold)
-    if flat["setup.push"] == "learned":
-        flat["push.samples"] = int(cfg.push.samples)  # the plug-in's wall fallback changes its pushes
     for key, path in checkpoints(cfg).items():
         flat[f"{key}.sha256"] = shipped.sha256(path)
     return dict(sorted(flat.items()))
@@ -138,11 +139,9 @@ def machine(threads: int) -> dict[str, Any]:
     }
 
 
-def provenance(cfg: Any) -> dict[str, Any]:
+def provenance(cfg: Config) -> dict[str, Any]:
     """The provenance record of an evaluation of ``cfg``."""
     from importlib.metadata import PackageNotFoundError, version
-
-    from mssearch.sim.factory import object_set_for
 
     comparable = comparable_config(cfg)
     try:
@@ -193,7 +192,3 @@ def differing_keys(configs: list[dict[str, Any]], ignore: tuple[str, ...] = SWEP
     """
     keys = sorted({key for config in configs for key in config} - set(ignore))
     return [key for key in keys if len({json.dumps(c[key], default=str) for c in configs if key in c}) > 1]
-
-
-def _name(value: Any) -> str:
-    return str(getattr(value, "value", value))

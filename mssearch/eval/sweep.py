@@ -8,33 +8,37 @@ and rewrites the report.
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
+from omegaconf import DictConfig
 
-from mssearch.config import ConfigError
+from mssearch.config import Config, ConfigError
 from mssearch.eval.merged import build_report
 from mssearch.io import output_dir
 
+log = logging.getLogger(__name__)
 
-def report(cfg: Any) -> Path:
+
+def report(cfg: Config) -> Path:
     """``mssearch report``: the report of ``report.paths`` in the run dir."""
     path = build_report(list(cfg.report.paths), output_dir())
-    print(f"report: {path}")
+    log.info("report: %s", path)
     return path
 
 
 class SweepReport(Callback):
     """Write the merged report of an ``eval`` sweep into its sweep dir."""
 
-    def on_multirun_end(self, config: Any, **kwargs: Any) -> None:
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         if config.get("command") != "eval":
             return
         folder = Path(config.hydra.sweep.dir)
         try:
             path = build_report([folder], folder / "report")
         except ConfigError as error:  # e.g. every job failed before writing a record
-            print(f"sweep report: not written ({error})")
+            log.warning("sweep report: not written (%s)", error)
             return
-        print(f"sweep report: {path}")
+        log.info("sweep report: %s", path)

@@ -24,8 +24,8 @@ def crop_size_for(image_width: int) -> int:
 def mask_centre(mask: np.ndarray) -> tuple[float, float]:
     """Centroid (u, v) of a boolean mask's pixels; raises ValueError for an empty mask.
 
-    The pixels are gathered inside the mask's bounding box (found with row/column ``any``): on a 640x480 mask
-    of one object 0.1 ms, where ``np.nonzero`` over the whole image takes ~1 ms and ``cv2.moments`` ~0.8 ms.
+    The pixels are gathered inside the mask's bounding box (found with row/column ``any``): for one object's mask
+    about ten times faster than ``np.nonzero`` or ``cv2.moments`` over the whole image (docs/design.md).
     """
     rows = np.flatnonzero(mask.any(axis=1))
     if rows.size == 0:

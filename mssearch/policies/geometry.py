@@ -10,9 +10,9 @@ import numpy as np
 from mssearch.perception.scene import SceneObservation
 
 # The closed hand spans this far (m) to each side along the fingers' closing axis and (with a margin) this far
-# across it; its body starts this far above the tool point, and the fingertips end this far below it
-# (shared/notes/pybullet.md). The closed fingers (two 2 cm wide pads) fit in a square of FINGER_HALF_SIZE around
-# the tool point.
+# across it; its body starts this far above the tool point, and the fingertips end this far below it (the
+# Panda URDF of pybullet_data, docs/design.md). The closed fingers (two 2 cm wide pads) fit in a square of
+# FINGER_HALF_SIZE around the tool point.
 HAND_HALF_SPAN = 0.104
 HAND_HALF_THICKNESS = 0.01
 HAND_ABOVE_TOOL = 0.035

@@ -5,22 +5,21 @@ structure: sample antipodal grasp candidates on the OOI's mask, reject the infea
 robustness under perturbation.
 
 A candidate is a grasp centre on the OOI's mask and an image-plane axis angle. Centres lie deep inside the mask,
-plus, where part of the mask is too wide for the open hand, up to ``grasp.thin_centres`` on its narrower parts (a
+plus, where part of the mask is too wide for the open hand, up to ``THIN_CENTRES`` on its narrower parts (a
 mug's handle beside its body). Along the axis, the two contacts are where the axis leaves the OOI's mask; their
 inward surface normals (the gradient of the smoothed mask, i.e. of the object's depth edges seen from above) must
 lie inside the friction cone around the closing direction (antipodal). It is feasible when the object's width there
-fits the open pads' 77.8 mm gap less ``fit_margin``, the pads' centre can go at least ``min_depth`` below the local top
+fits the open pads' 77.8 mm gap less ``FIT_MARGIN``, the pads' centre can go at least ``min_depth`` below the local top
 (for a thin object: the fingertips past its mid-height) while both open fingers descend without touching anything
 (their footprints on the height map stay below the fingertips), and where the hand would be lower than the bin
 walls, both its ends stay inside the bin. The pads close symmetrically at that height, so the hand centres on the
-part of the axis where the OOI's top reaches them when that part's middle lies more than ``max_offset`` off the
+part of the axis where the OOI's top reaches them when that part's middle lies more than ``MAX_OFFSET`` off the
 contacts' midpoint (a box lying tilted, whose silhouette's middle is not the middle of what the pads meet), and
 opens wide enough to clear both contacts from there; where the open hand cannot, the candidate is refused. Where
 the OOI is hollow (a standing bowl or mug, :meth:`_Context.solid_part`), candidates are also planned on its rim, the
 mask less its cavity, so that one finger goes down inside (Dex-Net samples its contacts on depth edges, which a rim
-has). Like
-GQ-CNN, it does not check the hand's body above the fingers against the neighbours by default
-(``grasp.hand_clearance``): physics decides what a neighbour in its way does. The robust quality in [0, 1] is the
+has). Like GQ-CNN, it does not check the hand's body above the fingers against the neighbours: physics decides what a
+neighbour in its way does. The robust quality in [0, 1] is the
 share of ``perturbations`` draws (centre, angle, friction coefficient) that stay antipodal, feasible and
 collision-free; the best nominal candidates are scored this way and the most robust one is returned.
 """
@@ -36,13 +35,16 @@ from omegaconf import OmegaConf
 
 from mssearch.config import GraspConfig
 from mssearch.perception.scene import SceneObservation
-from mssearch.sim.panda import PAD_GAP_OPEN
+from mssearch.sim.panda import FIT_MARGIN, PAD_GAP_OPEN
 
 # Fingertips are 11 mm below the pads' centre (the grasp target link); the hand body starts 35 mm above it.
 TIP_BELOW_PADS = 0.011
 HAND_ABOVE_PADS = 0.035
 HAND_HALF_SPAN = 0.104
-HAND_HALF_WIDTH = 0.03
+# Design constants of the planner (docs/decisions.md says what each replaced and what it measured).
+THIN_CENTRES, THIN_SPACING = 8, 0.008  # extra centres on a mask's parts narrower than the open hand, 8 mm apart
+MAX_OFFSET = 0.003  # m: the pads' slice of the OOI off the contacts' midpoint beyond which the hand re-centres
+RIM_DEPTH = 0.01  # m: a cavity this deep below the OOI's rim is also grasped on the rim, one finger inside
 
 
 @dataclass
@@ -76,12 +78,12 @@ class AntipodalGraspPlanner:
     def __init__(self, config: GraspConfig) -> None:
         # A plain dataclass, not an OmegaConf node: attribute access on DictConfig costs ~5 us in the hot loop.
         self.config = config if isinstance(config, GraspConfig) else OmegaConf.to_object(config)
-        self.max_width = PAD_GAP_OPEN - self.config.fit_margin
+        self.max_width = PAD_GAP_OPEN - FIT_MARGIN
 
     def plan(self, scene: SceneObservation, ooi: int) -> PlannedGrasp | None:
         """The most robust grasp of object ``ooi``, or None when no candidate is feasible (quality -1).
 
-        Candidates are planned on the OOI's mask, then, where it has a cavity (``rim_depth``), on its rim: the mask
+        Candidates are planned on the OOI's mask, then, where it has a cavity (``RIM_DEPTH``), on its rim: the mask
         less the cavity, so that one finger goes down inside it (:meth:`_Context.solid_part`); the most robust of
         both wins."""
         mask = scene.masks.get(ooi)
@@ -91,8 +93,8 @@ class AntipodalGraspPlanner:
         rng = np.random.default_rng(config.seed)
         context = _Context(scene, mask, config)
         best, quality = self._most_robust(context, rng, None, -1.0)
-        if config.rim_depth is not None and quality < 1.0:  # nothing is more robust than 1
-            rim = context.solid_part(config.rim_depth, config.finger_width * config.finger_thickness)
+        if quality < 1.0:  # nothing is more robust than 1
+            rim = context.solid_part(RIM_DEPTH, config.finger_width * config.finger_thickness)
             if rim is not None:
                 best, quality = self._most_robust(_Context(scene, rim, config), rng, best, quality)
         return None if best is None else self._to_world(scene, best, quality)
@@ -111,8 +113,7 @@ class AntipodalGraspPlanner:
         """The feasible antipodal candidates on ``context``'s outline, widest friction margin first."""
         nominal = []
         centres = context.centres(self.config.centres)
-        if self.config.thin_centres > 0:
-            centres += context.thin_centres(self.config.thin_centres, self.max_width, self.config.thin_spacing)
+        centres += context.thin_centres(THIN_CENTRES, self.max_width, THIN_SPACING)
         for centre in centres:
             for index in range(self.config.angles):
                 angle = math.pi * index / self.config.angles
@@ -168,37 +169,30 @@ class AntipodalGraspPlanner:
         opening = min(PAD_GAP_OPEN, width + 2 * config.width_margin)
         pad_height = self._pad_height(context, middle, direction, half_width, half_width, opening, top)
         shift = 0.0
-        if config.max_offset is not None:
-            # The pads close symmetrically at pad_height, so the slice of the OOI that reaches that high must lie
-            # centred between them, or the first pad to touch it pushes it over (a box lying tilted, a can on its
-            # rim): on 24 heaps of 20, such grasps lifted 7 of 38 times, centred ones 43 of 60. Where it is not, the
-            # hand moves onto the slice's middle, if it can open wide enough to clear both contacts from there, and
-            # the slice must then be centred at the pads' height there; else the candidate is refused.
-            offset = self._slice_offset(profile, pad_height, top)
-            if abs(offset) * pixel > config.max_offset:
-                clear = half_width + abs(offset)  # px from the slice's middle to the farther contact
-                if 2.0 * clear * pixel > self.max_width:
-                    return None
-                shift, middle, width = offset, middle + offset * direction, 2.0 * clear * pixel
-                opening = min(PAD_GAP_OPEN, width + 2 * config.width_margin)
-                pad_height = self._pad_height(
-                    context, middle, direction, half_width + shift, half_width - shift, opening, top
-                )
-                if abs(self._slice_offset(profile, pad_height, top) - shift) * pixel > config.max_offset:
-                    return None
+        # The pads close symmetrically at pad_height, so the slice of the OOI that reaches that high must lie centred
+        # between them, or the first pad to touch it pushes it over (a box lying tilted, a can on its rim). Where it
+        # is not, the hand moves onto the slice's middle if it can open wide enough to clear both contacts from
+        # there, and the slice must then be centred at the pads' height there; else the candidate is refused.
+        offset = self._slice_offset(profile, pad_height, top)
+        if abs(offset) * pixel > MAX_OFFSET:
+            clear = half_width + abs(offset)  # px from the slice's middle to the farther contact
+            if 2.0 * clear * pixel > self.max_width:
+                return None
+            shift, middle, width = offset, middle + offset * direction, 2.0 * clear * pixel
+            opening = min(PAD_GAP_OPEN, width + 2 * config.width_margin)
+            pad_height = self._pad_height(
+                context, middle, direction, half_width + shift, half_width - shift, opening, top
+            )
+            if abs(self._slice_offset(profile, pad_height, top) - shift) * pixel > MAX_OFFSET:
+                return None
         # Deep enough: the pads' centre ``min_depth`` below the top, or, for an object too thin for that (the
         # pads' centre cannot go below floor + 12 mm), the fingertips past its mid-height, where its silhouette
         # (the contacts above) is widest.
         tips_below_top = top - (pad_height - TIP_BELOW_PADS)
         if top - pad_height < config.min_depth and tips_below_top < (top - context.scene.floor_height) / 2.0:
             return None
-        across = np.array([-direction[1], direction[0]])
         hand_bottom = pad_height + HAND_ABOVE_PADS
         span = context.hand_span
-        if config.hand_clearance is not None:
-            hand = middle + span[:, None, None] * direction + context.hand_sides[None, :, None] * across
-            if context.heights_at(hand.reshape(-1, 2)).max() > hand_bottom - config.hand_clearance:
-                return None
         if hand_bottom < context.scene.wall_height + config.clearance:
             for end in (middle + span[0] * direction, middle + span[-1] * direction):
                 point = context.scene.world_point(end[0], end[1], context.depth_at_centre)
@@ -278,7 +272,6 @@ class _Context:
         pixel = self.metres_per_pixel
         self.finger_spread = np.linspace(-config.finger_width / 2.0, config.finger_width / 2.0, 5) / pixel
         self.hand_span = np.linspace(-HAND_HALF_SPAN, HAND_HALF_SPAN, 25) / pixel
-        self.hand_sides = np.linspace(-HAND_HALF_WIDTH, HAND_HALF_WIDTH, 3) / pixel
 
     def solid_part(self, rim_depth: float, min_area: float) -> np.ndarray | None:
         """The mask less its cavity, or None where the cavity is smaller than ``min_area`` (m^2; a fingertip's).

@@ -3,7 +3,7 @@ interest the action selection policy (ASP) picks skip | grasp | push from the qu
 policies report (q in [0, 1], or -1 when a policy finds no action).
 
 ASPs and push policies are plug-ins behind two small protocols; a setup (``conf/setup/N.yaml``) names which
-ones are composed, so setups differ by components, not by branches in the code.
+ones are composed (``mssearch/policies/setups.py``), so setups differ by components, not by branches in the code.
 """
 
 from __future__ import annotations
@@ -11,18 +11,18 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
-from mssearch.config import ConfigError
 from mssearch.perception.scene import SceneObservation
-from mssearch.policies import shipped
-from mssearch.policies.fsp import FreeSpacePushPolicy, PlannedPush
-from mssearch.policies.grasp import AntipodalGraspPlanner, PlannedGrasp
+from mssearch.policies.fsp import PlannedPush
+from mssearch.policies.grasp import PlannedGrasp
 
 INFEASIBLE = -1.0
 ACTIONS = ("skip", "grasp", "push")
+# A push that left its OOI's visible mask overlapping the one before by at least this IoU did not move it.
+REPEAT_IOU = 0.95
 
 
 class PushPolicy(Protocol):
@@ -78,11 +78,10 @@ class RepeatGuard:
     the object moved, or a neighbour covered or uncovered part of it, the block lifts. Facing the same scene, the
     same push policy plans the same push again (a ball against the wall, pushed 25 times), where moving on to the
     next ranked object changes the scene. Grasps are not guarded: a failed grasp nudges its object, and a retry
-    often lifts it (on the validation heaps, a foam brick's sixth grasp); guarding them cost setup 4 three
-    successes in 40 heaps of 20 (docs/history.md).
+    often lifts it (docs/decisions.md).
     """
 
-    def __init__(self, iou: float) -> None:
+    def __init__(self, iou: float = REPEAT_IOU) -> None:
         self.iou = iou
         self._futile: dict[int, np.ndarray] = {}  # OOI -> its mask after a push that did not move it
         self.blocked = 0
@@ -172,55 +171,3 @@ class HierarchicalPolicy:
             1000 * (pushed - planned),
             1000 * (done - pushed),
         )
-
-
-def _learned_push(cfg: Any) -> PushPolicy:
-    from mssearch.policies.learned_push import LearnedPushPolicy
-
-    path = shipped.resolve(cfg.push.checkpoint, shipped.PUSH_FILE)
-    if path is None:
-        raise ConfigError(
-            f"setup={cfg.setup.id} uses the learned push policy: give push.checkpoint=PATH "
-            "(a push_policy.pt written by 'mssearch train push'; this installation ships none)"
-        )
-    return LearnedPushPolicy(
-        path, cfg.push_env.height_scale, cfg.fsp.distance, cfg.sim.transit_height, cfg.push.samples
-    )
-
-
-PUSH_POLICIES: dict[str, Callable[[Any], PushPolicy]] = {
-    "fsp": lambda cfg: FreeSpacePushPolicy(cfg.fsp),
-    "learned": _learned_push,
-}
-
-
-def _learned_asp(cfg: Any) -> ActionSelection:
-    from mssearch.policies.learned_asp import LearnedAsp
-
-    path = shipped.resolve(cfg.asp.checkpoint, shipped.ASP_FILE)
-    if path is None:
-        raise ConfigError(
-            f"setup={cfg.setup.id} uses the learned action selection policy: give asp.checkpoint=PATH "
-            "(an asp_policy.pt written by 'mssearch train asp'; this installation ships none)"
-        )
-    return LearnedAsp(path, cfg.push_env.height_scale)
-
-
-ACTION_SELECTIONS: dict[str, Callable[[Any], ActionSelection]] = {
-    "heuristic": lambda cfg: HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold),
-    "learned": _learned_asp,
-}
-
-
-def make_policy(cfg: Any, asp: ActionSelection | None = None) -> HierarchicalPolicy:
-    """The hierarchy that ``cfg.setup`` names (raises ConfigError for components that do not exist yet); ``asp``
-    replaces the setup's ASP (the ASP's training env, where the agent being trained chooses)."""
-    asp_name = getattr(cfg.setup.asp, "value", cfg.setup.asp)
-    push_name = getattr(cfg.setup.push, "value", cfg.setup.push)
-    repeat_iou = cfg.hierarchy.repeat_iou
-    return HierarchicalPolicy(
-        grasp_policy=AntipodalGraspPlanner(cfg.grasp),
-        push_policy=PUSH_POLICIES[push_name](cfg),
-        asp=asp if asp is not None else ACTION_SELECTIONS[asp_name](cfg),
-        repeat_guard=RepeatGuard(repeat_iou) if repeat_iou is not None else None,
-    )

@@ -19,7 +19,7 @@ def read_scalar(folder: Path, name: str) -> pd.DataFrame:
 def plot_learning_curve(
     run: Path,
     experiment: str = "push",
-    metric: str = "reward_per_push",
+    metric: str = "reward",
     window: int = 250,
     ylabel: str = "reward per push (Eq. 1, cm)",
 ) -> Path:

@@ -1,263 +1,178 @@
 """``mssearch train asp``: DQN (paper §V-B, §VI-C) with TorchRL on the action-selection sub-POMDP.
 
 TorchRL's ``DQNLoss`` (double DQN, a delayed target network updated softly), a ``QValueActor`` with an
-``EGreedyModule`` (epsilon annealed over ``train.eps_steps`` environment steps), a replay buffer and a collector
-over ``train.workers`` simulation processes; ``train.updates_per_step`` updates per collected step.
-
-Warm-up (``train.asp_warmup``): the first ``train.init_random_steps`` steps fill the replay buffer before the first
-update, with uniform random actions (``random``, the default) or with the heuristic ASP's choices explored
-epsilon-greedily at ``train.eps_init`` (``heuristic``; the epsilon schedule starts after it). Not in the paper: on
-heaps of 20 random choices rarely retrieve the target, so the first replay holds almost no +20 to learn from,
-where the heuristic ASP retrieves over 40% of the targets with the learned push (docs/history.md); DQN is off-policy,
-so its targets stay those of the greedy policy.
-
-Mirrors (``train.symmetry``, off by default, not in the paper): every replay sample mirrored about a random centre
-line of the bin (``MirrorAugmentation`` in ``mssearch/rl/symmetry.py``).
+``EGreedyModule`` (epsilon annealed over ``dqn.eps_steps`` environment steps after ``dqn.init_random_steps``
+uniform ones), plugged into the loop both trainers share (``mssearch/rl/trainer.py``): ``dqn.updates_per_step``
+updates per collected step. The budget is ``dqn.episodes`` episodes. With ``dqn.symmetry`` every replay sample is
+mirrored about a random centre line of the bin (``MirrorAugmentation``, not in the paper).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
-from tensordict.nn import TensorDictModuleBase
-from tqdm import tqdm
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.data import OneHot
+from torchrl.envs import EnvBase, GymWrapper
+from torchrl.modules import EGreedyModule, QValueActor
+from torchrl.objectives import DQNLoss, SoftUpdate
 
+from mssearch.config import AspConfig, Config, DqnConfig
+from mssearch.policies.hierarchy import ACTIONS, HeuristicAsp
+from mssearch.policies.learned.checkpoints import ASP_KIND
+from mssearch.policies.learned.networks import QNetwork
+from mssearch.policies.learned.observations import SCALAR_IS_TARGET, SCALAR_Q_GRASP
+from mssearch.rl.asp_env import make_asp_env
 from mssearch.rl.curves import plot_learning_curve
-from mssearch.rl.files import load_replay, loss_state, prune_replays, save_atomic, save_replay
-from mssearch.rl.networks import QNetwork
-from mssearch.rl.sac import load_checkpoint
-from mssearch.rl.setup import Interruption, make_collection, resumed_baselines, shutdown, start_run
+from mssearch.rl.files import load_checkpoint, load_replay, loss_state, prune_replays, save_atomic, save_replay
 from mssearch.rl.symmetry import MirrorAugmentation
+from mssearch.rl.trainer import (
+    CHECKPOINT,
+    Run,
+    Schedule,
+    make_collector,
+    make_environment,
+    make_logger,
+    make_replay_buffer,
+    resumed_baselines,
+    start_run,
+    train_loop,
+)
+from mssearch.seeds import Split, split_seeds
 
-CHECKPOINT = "checkpoint.pt"
 EXPORT = "asp_policy.pt"
-POLICY_KIND = "mssearch-asp-policy"
 
 
-def make_env(config: dict, seed: int | None = None) -> Any:
-    from torchrl.envs import GymWrapper
-
-    from mssearch.rl.asp_env import ActionSelectionEnv
-
-    env = GymWrapper(ActionSelectionEnv(config))
-    if seed is not None:
-        env.set_seed(seed)
-    return env
+def make_env(config: dict, seed: int | None = None) -> EnvBase:
+    """The ASP env of a root ``config`` (a plain dict in a worker process) for TorchRL."""
+    return make_environment(GymWrapper(make_asp_env(config)), seed)
 
 
-class HeuristicWarmup(TensorDictModuleBase):
-    """While ``active``, replaces the Q actor's ``action`` by the heuristic ASP's choice for the observation's
-    (q_grasp, q_push) (its scalars 2 and 3), one-hot. Written by hand: a rule over two observation entries, which no
-    TorchRL module expresses; the rule itself is ``HeuristicAsp.select``."""
-
-    in_keys = ["scalars", "action"]
-    out_keys = ["action"]
-
-    def __init__(self, grasp_threshold: float, push_threshold: float) -> None:
-        super().__init__()
-        self.choose = heuristic_index(grasp_threshold, push_threshold)
-        self.active = False
-
-    def forward(self, tensordict: Any) -> Any:
-        if not self.active:
-            return tensordict
-        action, scalars = tensordict.get("action"), tensordict.get("scalars")
-        chosen = torch.zeros_like(action).reshape(-1, action.shape[-1])
-        for row, values in enumerate(scalars.reshape(-1, scalars.shape[-1]).tolist()):
-            chosen[row, self.choose(values)] = 1
-        tensordict.set("action", chosen.reshape(action.shape))
-        return tensordict
-
-
-def make_modules(action_spec: Any, train: Any, asp: Any = None) -> dict[str, Any]:
-    """Q-network, greedy Q actor, the warm-up's heuristic (thresholds of ``asp``, the root config's ``asp``
-    section; the heuristic ASP's defaults without it), epsilon-greedy exploration and the collection policy."""
-    from tensordict.nn import TensorDictModule, TensorDictSequential
-    from torchrl.modules import EGreedyModule, QValueActor
-
+def make_modules(action_spec: Any, dqn: DqnConfig) -> dict[str, Any]:
+    """Q-network, greedy Q actor, epsilon-greedy exploration and the collection policy."""
     network = QNetwork()
     actor = QValueActor(
         TensorDictModule(network, in_keys=["image", "scalars"], out_keys=["action_value"]),
         in_keys=["image", "scalars"],
         spec=action_spec,
     )
-    greedy = EGreedyModule(
-        action_spec, eps_init=train.eps_init, eps_end=train.eps_end, annealing_num_steps=train.eps_steps
-    )
-    from mssearch.config import AspConfig
-
-    thresholds = asp if asp is not None else AspConfig()
-    warmup = HeuristicWarmup(thresholds.grasp_threshold, thresholds.push_threshold)
-    return {
-        "network": network,
-        "actor": actor,
-        "warmup": warmup,
-        "greedy": greedy,
-        "policy": TensorDictSequential(actor, warmup, greedy),
-    }
+    greedy = EGreedyModule(action_spec, eps_init=dqn.eps_init, eps_end=dqn.eps_end, annealing_num_steps=dqn.eps_steps)
+    return {"network": network, "actor": actor, "greedy": greedy, "policy": TensorDictSequential(actor, greedy)}
 
 
-def make_loss(modules: dict, train: Any) -> Any:
-    from torchrl.objectives import DQNLoss
-
+def make_loss(modules: dict, dqn: DqnConfig) -> DQNLoss:
+    """Double DQN with a delayed target network, ``dqn.gamma``."""
     loss = DQNLoss(modules["actor"], delay_value=True, double_dqn=True, loss_function="l2")
-    loss.make_value_estimator(gamma=train.gamma)
+    loss.make_value_estimator(gamma=dqn.gamma)
     return loss
 
 
-def train_asp(cfg: Any) -> Path:
-    """Run (or resume) DQN training; checkpoints, metrics and the exported Q-network go into the run dir."""
-    from torchrl.data import OneHot
-    from torchrl.objectives import SoftUpdate
+class Dqn:
+    """DQN in the shared loop (:class:`~mssearch.rl.trainer.Algorithm`): modules, loss, optimizer, target updates,
+    epsilon, checkpoints and exports, and the periodic evaluation of the greedy policy against the heuristic ASP on
+    the validation heaps."""
 
-    run = start_run(cfg)
-    folder, train, device, config, threads, workers = (
-        run.folder,
-        run.train,
-        run.device,
-        run.config,
-        run.threads,
-        run.workers,
-    )
-    state: dict[str, Any] = {"frames": 0, "updates": 0, "episodes": 0}
-    checkpoint = load_checkpoint(train.resume) if train.resume else None
-    if checkpoint is not None:
+    def __init__(self, cfg: Config, run: Run) -> None:
+        self.cfg, self.run = cfg, run
+        self.modules = make_modules(OneHot(3), cfg.dqn)
+        self.loss = make_loss(self.modules, cfg.dqn)
+        self.loss.to(run.device)
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.dqn.lr)
+        self.updater = SoftUpdate(self.loss, tau=cfg.dqn.tau)
+        self.buffer = make_replay_buffer(
+            cfg.dqn.buffer_size, cfg.dqn.batch_size, MirrorAugmentation() if cfg.dqn.symmetry else None
+        )
+        self.eval_env = make_asp_env(run.config)
+        self.reference: dict[str, float] = {}
+
+    def resume(self, path: str, state: dict) -> None:
+        checkpoint = load_checkpoint(path)
         state.update(checkpoint["counters"])
-    modules = make_modules(OneHot(3), train, cfg.asp)
-    heuristic_warmup = train.asp_warmup == "heuristic"
+        self.modules["network"].load_state_dict(checkpoint["network"])
+        self.loss.load_state_dict(checkpoint["loss"], strict=False)
+        self.optimizer.load_state_dict(checkpoint["optimizer"])
+        self.modules["greedy"].eps.copy_(torch.as_tensor(checkpoint["epsilon"]))
+        load_replay(self.buffer, path, checkpoint.get("replay"))
 
-    def warming_up() -> bool:
-        return heuristic_warmup and state["frames"] < train.init_random_steps
+    def store(self, batch: TensorDictBase) -> TensorDictBase:
+        return batch
 
-    modules["warmup"].active = warming_up()
-    loss = make_loss(modules, train)
-    loss.to(device)
-    optimizer = torch.optim.Adam(loss.parameters(), lr=train.lr)
-    updater = SoftUpdate(loss, tau=train.tau)
-    if checkpoint is not None:
-        modules["network"].load_state_dict(checkpoint["network"])
-        loss.load_state_dict(checkpoint["loss"], strict=False)
-        optimizer.load_state_dict(checkpoint["optimizer"])
-        modules["greedy"].eps.copy_(torch.as_tensor(checkpoint["epsilon"]))
-    from mssearch.rl.asp_env import ActionSelectionEnv, episode_step_limit
+    def collected(self, steps: int) -> dict[str, float]:
+        self.modules["greedy"].step(steps)
+        return {"epsilon": float(self.modules["greedy"].eps)}
 
-    total = train.episodes * episode_step_limit(train, cfg.heap)  # at most; episodes end early on the rollout's stops
-    remaining = max(0, total - state["frames"]) if state["episodes"] < train.episodes else 0
-    collector, buffer, logger = make_collection(
-        run, make_env, modules["policy"], state["frames"], total, "asp", random_warmup=not heuristic_warmup
+    def update(self, sample: TensorDictBase) -> dict[str, float]:
+        value = self.loss(sample)["loss"]
+        self.optimizer.zero_grad()
+        value.backward()
+        self.optimizer.step()
+        self.updater.step()
+        return {"loss": float(value.detach())}
+
+    def save(self, state: dict) -> None:
+        state["baselines"] = self.reference
+        _checkpoint(self.run.folder, self.modules, self.loss, self.optimizer, self.buffer, state, self.run.config)
+        plot_learning_curve(
+            self.run.folder, experiment="asp", metric="episode_return", window=20, ylabel="episode return"
+        )
+
+    def evaluate(self, state: dict) -> dict[str, float]:
+        """Greedy policy vs the heuristic ASP (once per run) on the validation heaps."""
+        heaps = self.run.train.eval_episodes
+        scores = evaluate_asp(self.eval_env, greedy_choice(self.modules["network"]), heaps)
+        if not self.reference:
+            heuristic = evaluate_asp(self.eval_env, heuristic_choice(self.cfg.asp), heaps)
+            self.reference.update({f"heuristic_{key}": value for key, value in heuristic.items()})
+        return {**{f"policy_{key}": value for key, value in scores.items()}, **self.reference}
+
+    def close(self) -> None:
+        self.eval_env.close()
+
+
+def train_asp(cfg: Config) -> Path:
+    """Run (or resume) DQN training; checkpoints, metrics and the exported Q-network go into the run dir."""
+    run = start_run(cfg)
+    dqn = Dqn(cfg, run)
+    state: dict[str, Any] = {"frames": 0, "updates": 0, "episodes": 0}
+    if run.train.resume:
+        dqn.resume(run.train.resume, state)
+    dqn.reference = resumed_baselines(state, baseline_conditions(cfg))
+    total = cfg.dqn.episodes * cfg.asp_env.max_steps  # at most; episodes end early on the rollout's stops
+    collector = make_collector(run, make_env, dqn.modules["policy"], state["frames"], total, cfg.dqn.init_random_steps)
+    schedule = Schedule(
+        total=total,
+        init_random_steps=cfg.dqn.init_random_steps,
+        updates_per_step=cfg.dqn.updates_per_step,
+        batch_size=cfg.dqn.batch_size,
+        checkpoint_every=cfg.dqn.checkpoint_every,
+        eval_every=cfg.dqn.eval_every,
+        episodes=cfg.dqn.episodes,
+        evaluate_at_end=True,
     )
-    if train.symmetry:
-        buffer.append_transform(MirrorAugmentation())
-    if checkpoint is not None:
-        load_replay(buffer, train.resume, checkpoint.get("replay"))
-    progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train asp", disable=not train.progress)
-    returns: list[float] = []
-    episode_return = np.zeros(workers)
-    eval_env = ActionSelectionEnv(config)
-    reference: dict[str, float] = resumed_baselines(state, baseline_conditions(cfg))
-    next_eval = state["frames"] + train.eval_every
-    evaluated = [state["frames"]]
-
-    def evaluate_now() -> None:
-        """Greedy policy vs the heuristic ASP (once per run) on the fixed evaluation heaps, logged."""
-        scores = evaluate_asp(eval_env, greedy_choice(modules["network"]), train.eval_episodes)
-        if not reference:
-            heuristic = evaluate_asp(eval_env, heuristic_choice(cfg), train.eval_episodes)
-            reference.update({f"heuristic_{key}": value for key, value in heuristic.items()})
-        for name, value in {**{f"policy_{k}": v for k, v in scores.items()}, **reference}.items():
-            logger.log_scalar(f"eval_{name}", value, step=state["frames"])
-        evaluated[0] = state["frames"]
-
-    next_checkpoint = state["frames"] + train.checkpoint_every
-    start_frames = state["frames"]
-    interruption = Interruption()  # from here SIGTERM or Ctrl-C ends the loop after its batch
     try:
-        for batch in collector if remaining else []:
-            if state["frames"] == start_frames:
-                torch.set_num_threads(threads)  # the workers have started now
-            batch = batch.reshape(-1)
-            buffer.extend(batch.cpu())
-            state["frames"] += batch.numel()
-            if not modules["warmup"].active:  # a heuristic warm-up explores at eps_init; the schedule starts after
-                modules["greedy"].step(batch.numel())
-            modules["warmup"].active = warming_up()
-            rewards = batch.get(("next", "reward")).flatten().numpy()
-            dones = batch.get(("next", "done")).flatten().numpy()
-            for index, (reward, done) in enumerate(zip(rewards, dones)):
-                episode_return[index % workers] += reward
-                if done:
-                    returns.append(float(episode_return[index % workers]))
-                    logger.log_scalar("episode_return", returns[-1], step=state["frames"])
-                    episode_return[index % workers] = 0.0
-                    state["episodes"] += 1
-            if state["frames"] >= train.init_random_steps and len(buffer) >= train.batch_size:
-                for _ in range(train.updates_per_step * batch.numel()):
-                    sample = buffer.sample().to(device)
-                    value = loss(sample)["loss"]
-                    optimizer.zero_grad()
-                    value.backward()
-                    optimizer.step()
-                    updater.step()
-                    state["updates"] += 1
-                collector.update_policy_weights_()
-                logger.log_scalar("loss", float(value.detach()), step=state["frames"])
-            logger.log_scalar("epsilon", float(modules["greedy"].eps), step=state["frames"])
-            progress.update(batch.numel())
-            progress.set_postfix(
-                episodes=state["episodes"],
-                ret=f"{np.mean(returns[-20:]):+.1f}" if returns else "-",
-                eps=f"{float(modules['greedy'].eps):.2f}",
-            )
-            if state["frames"] >= next_checkpoint:
-                _checkpoint(folder, modules, loss, optimizer, buffer, state, config)
-                next_checkpoint += train.checkpoint_every
-            if state["frames"] >= next_eval:
-                evaluate_now()
-                next_eval += train.eval_every
-            if state["episodes"] >= train.episodes or interruption.happened:  # the budget is episodes, not frames
-                break
-        if state["frames"] > evaluated[0] and not interruption.happened:  # the final policy is always evaluated
-            evaluate_now()
-    except Exception:
-        if not interruption.happened:  # after Ctrl-C a worker may fail first (it gets the signal too)
-            raise
+        train_loop(run, collector, dqn.buffer, make_logger(run, "asp"), dqn, state, schedule, "train asp")
     finally:
-        interruption.restore()
-        progress.close()
-        shutdown(collector, interruption.happened)
-        eval_env.close()
-    state["baselines"] = reference
-    _checkpoint(folder, modules, loss, optimizer, buffer, state, config)
-    plot_learning_curve(folder, experiment="asp", metric="episode_return", window=20, ylabel="episode return")
-    interruption.report(folder, state["frames"], CHECKPOINT)
-    print(f"trained {state['frames']} steps, {state['updates']} updates; checkpoint and {EXPORT} in {folder}")
-    return folder
+        dqn.close()
+    return run.folder
 
 
-def baseline_conditions(cfg: Any) -> dict:
+def baseline_conditions(cfg: Config) -> dict:
     """What the baselines' periodic scores depend on: the evaluation heaps (heap size, how many, the setup's
-    qualities) and, when it is not the paper's -1, the skip reward (the returns' units). Checkpoints written before
-    the skip reward existed hold the first three only, which their runs match."""
-    conditions = {"heap": cfg.heap, "heaps": cfg.train.eval_episodes, "setup": cfg.setup.id}
-    if cfg.train.asp_skip_reward != -1.0:
-        conditions["skip_reward"] = cfg.train.asp_skip_reward
-    return conditions
+    qualities)."""
+    return {"heap": cfg.asp_env.heap, "heaps": cfg.train.eval_episodes, "setup": cfg.setup.id}
 
 
-def evaluate_asp(env: Any, choose: Any, episodes: int) -> dict[str, float]:
+def evaluate_asp(env: Any, choose: Callable[[Any, dict], int], episodes: int) -> dict[str, float]:
     """Success rate and mean return of ``choose(env, observation) -> action index`` on fixed evaluation heaps
     (the first ``episodes`` heaps of the ``validation`` split, disjoint from training and test heaps), and
     ``target_grasp_rate``: of the choices for the perceived target while its grasp was feasible (is_target 1,
     q_grasp >= 0), the share that grasped (the heuristic ASP at grasp threshold 0: 1.0; 0 when no such choice came
-    up). A learned ASP that pushes or skips
-    a graspable target throws away the one action that can end the episode (docs/history.md)."""
-    from mssearch.policies.hierarchy import ACTIONS
-    from mssearch.rl.asp_env import SCALAR_IS_TARGET, SCALAR_Q_GRASP
-    from mssearch.seeds import Split, split_seeds
-
+    up). A learned ASP that pushes or skips a graspable target throws away the one action that can end the
+    episode."""
     successes, total, feasible, grasped = 0, 0.0, 0, 0
     for episode, scene_seed in enumerate(split_seeds(Split.validation, episodes)):
         observation, _ = env.reset(seed=episode, options={"scene_seed": scene_seed})
@@ -279,7 +194,7 @@ def evaluate_asp(env: Any, choose: Any, episodes: int) -> dict[str, float]:
     }
 
 
-def greedy_choice(network: Any) -> Any:
+def greedy_choice(network: torch.nn.Module) -> Callable[[Any, dict], int]:
     def choose(_: Any, observation: dict) -> int:
         with torch.no_grad():
             device = next(network.parameters()).device
@@ -292,17 +207,15 @@ def greedy_choice(network: Any) -> Any:
     return choose
 
 
-def heuristic_index(grasp_threshold: float, push_threshold: float) -> Any:
+def heuristic_index(grasp_threshold: float, push_threshold: float) -> Callable[[Any], int]:
     """``choose(scalars) -> action index``: the heuristic ASP's choice for an observation's scalars (q_grasp and
     q_push at 2 and 3)."""
-    from mssearch.policies.hierarchy import ACTIONS, HeuristicAsp
-
     asp = HeuristicAsp(grasp_threshold, push_threshold)
     return lambda scalars: ACTIONS.index(asp.select(None, 0, float(scalars[2]), float(scalars[3])))
 
 
-def heuristic_choice(cfg: Any) -> Any:
-    choose = heuristic_index(cfg.asp.grasp_threshold, cfg.asp.push_threshold)
+def heuristic_choice(asp: AspConfig) -> Callable[[Any, dict], int]:
+    choose = heuristic_index(asp.grasp_threshold, asp.push_threshold)
     return lambda env, observation: choose(observation["scalars"])
 
 
@@ -327,7 +240,7 @@ def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, buffer: 
     # The inference weights too, at every checkpoint: an interrupted run still has a policy to evaluate.
     save_atomic(
         {
-            "kind": POLICY_KIND,
+            "kind": ASP_KIND,
             "network": modules["network"].state_dict(),
             "meta": {
                 "frames": state["frames"],

@@ -1,4 +1,4 @@
-"""Checkpoint files: atomic saves, and loads whose every failure is a one-line ConfigError naming the file."""
+"""Training files: atomic checkpoint saves and the replay buffers beside them."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import torch
 from omegaconf import OmegaConf
 
 from mssearch.config import Config, ConfigError
+from mssearch.policies.learned.checkpoints import load_file
 
 
 def save_atomic(payload: dict, path: Path) -> None:
@@ -67,26 +68,16 @@ def load_replay(buffer: Any, checkpoint: str | Path, entry: dict | None) -> int:
 
 def loss_state(loss: Any) -> dict:
     """A TorchRL loss's state dict without the stride-0 views of shared parameters, which ``load_state_dict``
-    rejects; they are restored from the modules themselves (shared/notes/torchrl-0.14.md)."""
+    rejects; they are restored from the modules themselves (TorchRL 0.14)."""
     return {key: value for key, value in loss.state_dict().items() if not (value.dim() and value.stride(0) == 0)}
 
 
-def load_file(path: str | Path, setting: str, kind: str | None = None, what: str = "a checkpoint") -> dict:
-    """The payload of ``path``; ``setting`` names the override that gave it (e.g. ``push.checkpoint``), ``kind``
-    the payload's expected ``kind`` field, ``what`` how to describe a right file in the message."""
-    path = Path(path).expanduser()
-    if not path.is_file():
-        raise ConfigError(f"{setting}={path} does not exist; give {what}")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as error:  # noqa: BLE001 - any unpickling failure means a corrupt file
-        raise ConfigError(f"{setting}={path} is not readable ({type(error).__name__}); give {what}") from None
-    if kind is not None and (not isinstance(payload, dict) or payload.get("kind") != kind):
-        raise ConfigError(f"{setting}={path} is not {what}")
-    return payload
+def load_checkpoint(path: str | Path) -> dict:
+    """A training checkpoint to resume from (one-line ConfigError when missing or corrupt)."""
+    return load_file(path, "train.resume", None, "a checkpoint.pt written by 'mssearch train'")
 
 
-def env_config(config: Any, overrides: dict[str, Any]) -> Any:
+def env_config(config: Config | dict | None, overrides: dict[str, Any]) -> Config:
     """The typed root config for an environment: the schema, merged with ``config`` and dotted ``overrides``."""
     base = OmegaConf.structured(Config)
     cfg = OmegaConf.merge(base, config) if config is not None else base

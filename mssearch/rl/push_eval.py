@@ -7,7 +7,7 @@ no push scores like an infeasible push). :func:`compare` and :func:`plugin_rewar
 with its wall fallback (the deterministic push or, when that meets a wall, the critic's best feasible draw;
 mssearch/policies/learned_push.py) and, as its fair baseline, random pushes drawn until one passes the same wall
 check (as many tries as the plug-in has candidates), and the deterministic push projected clear of the walls as
-``train.wall_projection`` does in training. A stronger hand-made baseline: random clear pushes that start near the
+``sac.wall_projection`` does in training. A stronger hand-made baseline: random clear pushes that start near the
 OOI (``NEAR_RADIUS``). And the critic alone as a planner (:func:`critic_best`), which tells what the critic learned
 apart from what the actor made of it."""
 
@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from mssearch.policies.fsp import FreeSpacePushPolicy
-from mssearch.policies.learned_push import LearnedPushPolicy
+from mssearch.policies.learned.push import LearnedPushPolicy
 from mssearch.rl.push_env import PushEnv, WallProjection
 from mssearch.seeds import Split, split_seeds
 
@@ -55,9 +55,8 @@ def push_rewards(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], epi
 
 
 Chooser = Callable[[PushEnv, np.ndarray], Any]
-# A hand-made baseline a learned policy should beat: random clear pushes that start near the OOI. On 2,868 random
-# clear pushes of training heaps, those starting within 0.6 (relative units; the crop's half-width is 1) earned
-# +0.18 cm per push, those from farther out +0.00 (scripts/push_reward_fit.py's data; docs/push_training/).
+# A hand-made baseline a learned policy should beat: random clear pushes that start within NEAR_RADIUS of the OOI
+# (relative units; the crop's half-width is 1), where random pushes gain free space (docs/push_training/).
 NEAR_RADIUS = 0.6
 NEAR_TRIES = 200
 
@@ -67,7 +66,7 @@ def baseline_choosers(env: PushEnv, tries: int) -> dict[str, Chooser]:
     learned plug-in's own candidate count), random clear pushes starting near the OOI (``NEAR_RADIUS``) and the
     FSP, each with its own seeded generator."""
     rng, filtered, near = np.random.default_rng(0), np.random.default_rng(0), np.random.default_rng(0)
-    fsp = FreeSpacePushPolicy(env.cfg.fsp)
+    fsp = FreeSpacePushPolicy(env.fsp)
     return {
         "random": lambda e, o: rng.uniform(-1, 1, 6).astype(np.float32),
         "random_feasible": lambda e, o: random_feasible(e, filtered, tries),

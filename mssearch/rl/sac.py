@@ -1,87 +1,86 @@
 """``mssearch train push``: SAC (paper §IV-B, §VI-C) with TorchRL on the push sub-POMDP.
 
-Factories build the env, the shared encoder, actor, twin critics, loss, collector and replay buffer; the loop
-collects one push per environment worker, stores it, and runs ``train.updates_per_step`` SAC updates per
-collected step.
+Factories build the env, the shared encoder, actor, twin critics and loss; :func:`train_push` plugs them into the
+loop both trainers share (``mssearch/rl/trainer.py``): one push per environment worker, stored, then
+``sac.updates_per_step`` SAC updates per collected push.
 
-Encoder sharing (``shared/notes/torchrl-0.14.md``): SACLoss silently copies an encoder that is part of both the
-actor and the critics. Here the encoder is *outside* the loss: each update encodes the batch once (``feature``
-and ``("next", "feature")``), the critics and the actor read the feature, and :class:`FeatureSACLoss` detaches
-it in the actor loss, so the one encoder is trained by the critic loss (as in SAC-AE / DrQ) and is the very
-module the collector's policy uses. This is also the fast path (one encoder pass per batch, not one per head).
-
-The TD target's features, ``("next", "feature")``, come from a *target encoder*, a copy of the encoder soft-updated
-with the critics' target heads (``train.tau``), so that the target critics see the features of the encoder they
-lag behind, as in SAC-AE. With the online encoder there instead, the lagging target heads met features that had
-moved on, and the critics diverged: on a run of 3,000 steps their Q values reached 1-24 cm where returns are about
--1 to 1, with no difference between pushes into a wall and free ones (docs/push_training/README.md).
+Encoder sharing: TorchRL's SACLoss silently copies an encoder that is part of both the actor and the critics. Here
+the encoder is *outside* the loss: each update encodes the batch once (``feature`` and ``("next", "feature")``),
+the critics and the actor read the feature, and the actor loss sees it detached, so the one encoder is trained by
+the critic loss (as in SAC-AE / DrQ) and is the very module the collector's policy uses. The TD target's
+features come from a *target encoder*, a copy soft-updated with the critics' target heads (``sac.tau``), so
+that the target critics see the features of the encoder they lag behind (docs/training.md: with the online
+encoder there the critics diverged).
 """
 
 from __future__ import annotations
 
 import copy
-import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
-from tqdm import tqdm
+from torchrl.data import Bounded, Unbounded
+from torchrl.envs import EnvBase, GymWrapper
+from torchrl.envs.libs.gym import default_info_dict_reader
+from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.objectives import SACLoss, SoftUpdate
 
+from mssearch.config import Config, SacConfig
+from mssearch.policies.learned.checkpoints import PUSH_KIND
+from mssearch.policies.learned.networks import ActorHead, CriticHead, Encoder
+from mssearch.policies.learned.observations import OBSERVATION
+from mssearch.policies.learned.push import FALLBACK_SAMPLES, LearnedPushPolicy
 from mssearch.rl.curves import plot_learning_curve
-from mssearch.rl.files import load_file, load_replay, loss_state, prune_replays, save_atomic, save_replay
-from mssearch.rl.networks import ActorHead, CriticHead, Encoder
-from mssearch.rl.setup import Interruption, make_collection, resumed_baselines, shutdown, start_run
+from mssearch.rl.files import load_checkpoint, load_replay, loss_state, prune_replays, save_atomic, save_replay
+from mssearch.rl.push_env import WallProjection, make_push_env
+from mssearch.rl.push_eval import baselines, plugin_reward_per_push, policy_reward_per_push
 from mssearch.rl.symmetry import D4Augmentation
+from mssearch.rl.trainer import (
+    CHECKPOINT,
+    Run,
+    Schedule,
+    make_collector,
+    make_environment,
+    make_logger,
+    make_replay_buffer,
+    resumed_baselines,
+    start_run,
+    train_loop,
+)
 
-CHECKPOINT = "checkpoint.pt"
 EXECUTED = "executed_action"  # the info key of push_env.WallProjection, read into ("next", EXECUTED)
 GRAD_CLIP = 10.0  # gradient-norm clip of each update: keeps one bad batch from blowing up the critics
 EXPORT = "push_policy.pt"
 
 
-def _feature_sac_loss() -> type:
-    """The SACLoss subclass, built on first use so that importing this module does not import torchrl."""
-    from torchrl.objectives import SACLoss
+class FeatureSACLoss(SACLoss):
+    """SACLoss whose actor loss sees a detached ``feature``: only the critic loss trains the encoder."""
 
-    class _FeatureSACLoss(SACLoss):
-        """SACLoss whose actor loss sees a detached ``feature``: only the critic loss trains the encoder."""
-
-        def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
-            detached = tensordict.clone(False)
-            detached.set("feature", tensordict.get("feature").detach())
-            return super().actor_loss(detached)
-
-    return _FeatureSACLoss
+    def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        detached = tensordict.clone(False)
+        detached.set("feature", tensordict.get("feature").detach())
+        return super().actor_loss(detached)
 
 
-def make_env(config: dict, seed: int | None = None) -> Any:
-    """The push env wrapped for TorchRL (one PyBullet client per env, made in the process that steps it); with
-    ``train.wall_projection`` inside :class:`~mssearch.rl.push_env.WallProjection`, whose executed action the
-    wrapper reads into ``("next", "executed_action")``."""
-    from torchrl.data import Unbounded
-    from torchrl.envs import GymWrapper
-    from torchrl.envs.libs.gym import default_info_dict_reader
-
-    from mssearch.rl.push_env import PushEnv, WallProjection
-
-    projected = bool(config.get("train", {}).get("wall_projection", False))
-    env = GymWrapper(WallProjection(PushEnv(config)) if projected else PushEnv(config))
+def make_env(config: dict, seed: int | None = None) -> EnvBase:
+    """The push env of a root ``config`` (a plain dict in a worker process) for TorchRL: one PyBullet client per
+    env, made in the process that steps it; with ``sac.wall_projection`` inside :class:`WallProjection`, whose
+    executed action the wrapper reads into ``("next", "executed_action")``."""
+    projected = bool(config.get("sac", {}).get("wall_projection", SacConfig.wall_projection))
+    env = make_push_env(config)
+    env = GymWrapper(WallProjection(env) if projected else env)
     if projected:
         spec = Unbounded(shape=(6,), dtype=torch.float32)
         env.set_info_dict_reader(default_info_dict_reader([EXECUTED], spec=[spec]))
-    if seed is not None:
-        env.set_seed(seed)
-    return env
+    return make_environment(env, seed)
 
 
 def make_modules(action_spec: Any) -> dict[str, Any]:
     """Encoder, its target copy, actor (reads ``feature``), critic (reads ``feature`` and ``action``), collection
     policy."""
-    from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
-
     encoder = TensorDictModule(Encoder(1), in_keys=["observation"], out_keys=["feature"])
     actor = ProbabilisticActor(
         TensorDictModule(ActorHead(), in_keys=["feature"], out_keys=["loc", "scale"]),
@@ -97,24 +96,23 @@ def make_modules(action_spec: Any) -> dict[str, Any]:
     return {"encoder": encoder, "target_encoder": target_encoder, "actor": actor, "critic": critic, "policy": policy}
 
 
-def make_loss(modules: dict[str, Any], cfg: Any) -> Any:
-    loss = _feature_sac_loss()(
+def make_loss(modules: dict[str, Any], sac: SacConfig) -> FeatureSACLoss:
+    """Twin critics with delayed targets, automatic entropy from ``sac.alpha_init``, ``sac.gamma``."""
+    loss = FeatureSACLoss(
         actor_network=modules["actor"],
         qvalue_network=modules["critic"],
         num_qvalue_nets=2,
         loss_function="l2",
         delay_qvalue=True,
-        alpha_init=cfg.train.alpha_init,
+        alpha_init=sac.alpha_init,
     )
-    loss.make_value_estimator(gamma=cfg.train.gamma)
+    loss.make_value_estimator(gamma=sac.gamma)
     return loss
 
 
 def random_transitions(size: int) -> TensorDictBase:
     """``size`` synthetic push transitions (random observations, actions and rewards, none terminal): what a
     benchmark or test of the update needs, without an env."""
-    from tensordict import TensorDict
-
     return TensorDict(
         {
             "observation": torch.rand(size, 1, 40, 40),
@@ -144,16 +142,9 @@ def soft_update(target: torch.nn.Module, source: torch.nn.Module, tau: float) ->
     torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
 
 
-def load_checkpoint(path: str | Path) -> dict:
-    """A training checkpoint to resume from (one-line ConfigError when missing or corrupt)."""
-    return load_file(path, "train.resume", None, "a checkpoint.pt written by 'mssearch train'")
-
-
 def export_policy(modules: dict[str, Any], loss: Any, path: Path, meta: dict) -> None:
     """Inference weights only: encoder, actor head and the first critic head, the observation they were trained
-    on (``push_env.OBSERVATION``), plus metadata."""
-    from mssearch.rl.push_env import OBSERVATION
-
+    on (``observations.OBSERVATION``), whether with the wall projection, plus metadata."""
     # The loss holds the critics' parameters stacked (one row per critic), keyed like "module.net.0.weight".
     critic_state = {
         "net." + key.split("net.", 1)[1]: value.detach().clone()
@@ -161,8 +152,9 @@ def export_policy(modules: dict[str, Any], loss: Any, path: Path, meta: dict) ->
     }
     save_atomic(
         {
-            "kind": "mssearch-push-policy",
+            "kind": PUSH_KIND,
             "observation": OBSERVATION,
+            "wall_projection": bool(meta.get("config", {}).get("sac", {}).get("wall_projection", False)),
             "encoder": modules["encoder"].module.state_dict(),
             "actor": modules["actor"].module[0].module.state_dict(),
             "critic": critic_state,
@@ -172,109 +164,94 @@ def export_policy(modules: dict[str, Any], loss: Any, path: Path, meta: dict) ->
     )
 
 
-def train_push(cfg: Any) -> Path:
-    """Run (or resume) SAC training; checkpoints, metrics and the exported policy go into the run dir."""
-    from torchrl.data import Bounded
-    from torchrl.objectives import SoftUpdate
+class Sac:
+    """SAC in the shared loop (:class:`~mssearch.rl.trainer.Algorithm`): modules, loss, optimizer, target updates,
+    checkpoints, exports and the periodic evaluation of the plug-in against random pushes and the FSP."""
 
-    from mssearch.policies.learned_push import FALLBACK_SAMPLES, LearnedPushPolicy
-    from mssearch.rl.push_env import PushEnv
-    from mssearch.rl.push_eval import baselines, plugin_reward_per_push, policy_reward_per_push
+    def __init__(self, cfg: Config, run: Run) -> None:
+        self.cfg, self.run, self.sac = cfg, run, cfg.sac
+        self.modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
+        self.loss = make_loss(self.modules, cfg.sac)
+        for module in (self.modules["encoder"], self.modules["target_encoder"], self.loss):
+            module.to(run.device)
+        parameters = list(self.modules["encoder"].parameters()) + list(self.loss.parameters())
+        self.optimizer = torch.optim.Adam(parameters, lr=cfg.sac.lr)
+        self.updater = SoftUpdate(self.loss, tau=cfg.sac.tau)
+        self.buffer = make_replay_buffer(
+            cfg.sac.buffer_size, cfg.sac.batch_size, D4Augmentation() if cfg.sac.symmetry else None
+        )
+        self.eval_env = make_push_env(run.config)
+        self.reference: dict[str, float] = {}
 
-    run = start_run(cfg)
-    folder, train, device, config, threads = run.folder, run.train, run.device, run.config, run.threads
-    modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
-    loss = make_loss(modules, cfg)
-    for module in (modules["encoder"], modules["target_encoder"], loss):
-        module.to(device)
-    parameters = list(modules["encoder"].parameters()) + list(loss.parameters())
-    optimizer = torch.optim.Adam(parameters, lr=train.lr)
-    updater = SoftUpdate(loss, tau=train.tau)
-    state = {"frames": 0, "updates": 0, "episodes": 0}
-    if train.resume:
-        checkpoint = load_checkpoint(train.resume)
-        modules["encoder"].module.load_state_dict(checkpoint["encoder"])
+    def resume(self, path: str, state: dict) -> None:
+        checkpoint = load_checkpoint(path)
+        self.modules["encoder"].module.load_state_dict(checkpoint["encoder"])
         # Checkpoints from before the target encoder existed resume with a fresh copy of the encoder.
-        modules["target_encoder"].load_state_dict(checkpoint.get("target_encoder", checkpoint["encoder"]))
-        loss.load_state_dict(checkpoint["loss"], strict=False)
-        optimizer.load_state_dict(checkpoint["optimizer"])
+        self.modules["target_encoder"].load_state_dict(checkpoint.get("target_encoder", checkpoint["encoder"]))
+        self.loss.load_state_dict(checkpoint["loss"], strict=False)
+        self.optimizer.load_state_dict(checkpoint["optimizer"])
         state.update(checkpoint["counters"])
-    total = train.episodes * cfg.push_env.pushes
-    remaining = max(0, total - state["frames"])
-    collector, buffer, logger = make_collection(run, make_env, modules["policy"], state["frames"], total, "push")
-    if train.symmetry:
-        buffer.append_transform(D4Augmentation())
-    if train.resume:
-        load_replay(buffer, train.resume, checkpoint.get("replay"))
-    progress = tqdm(total=total, initial=state["frames"], unit="step", desc="train push", disable=not train.progress)
-    rewards: list[float] = []
-    eval_env = PushEnv(config)
-    conditions = {"heap": cfg.push_env.heap, "pushes": cfg.push_env.pushes, "heaps": train.eval_episodes}
-    reference: dict[str, float] = resumed_baselines(state, conditions)
-    next_checkpoint = state["frames"] + train.checkpoint_every
-    next_eval = state["frames"] + train.eval_every
-    clock, start_frames = time.perf_counter(), state["frames"]
-    interruption = Interruption()  # from here SIGTERM or Ctrl-C ends the loop after its batch
+        load_replay(self.buffer, path, checkpoint.get("replay"))
+
+    def store(self, batch: TensorDictBase) -> TensorDictBase:
+        return store_executed(batch)
+
+    def collected(self, steps: int) -> dict[str, float]:
+        return {}
+
+    def update(self, sample: TensorDictBase) -> dict[str, float]:
+        return update(sample, self.modules, self.loss, self.optimizer, self.updater, self.sac.tau)
+
+    def save(self, state: dict) -> None:
+        state["baselines"] = self.reference
+        _checkpoint(self.run.folder, self.modules, self.loss, self.optimizer, self.buffer, state, self.run.config)
+        export_policy(self.modules, self.loss, self.run.folder / EXPORT, _export_meta(state, self.run.config))
+        plot_learning_curve(self.run.folder)
+
+    def evaluate(self, state: dict) -> dict[str, float]:
+        """The deterministic policy and the plug-in (with its wall fallback) on the validation heaps, beside the
+        baselines, measured once per run."""
+        export_policy(self.modules, self.loss, self.run.folder / EXPORT, _export_meta(state, self.run.config))
+        plugin = LearnedPushPolicy(
+            self.run.folder / EXPORT, self.cfg.fsp.distance, self.cfg.sim.transit_height, FALLBACK_SAMPLES
+        )
+        heaps = self.run.train.eval_episodes
+        scores = {
+            "policy_reward_per_push": policy_reward_per_push(self.eval_env, plugin, heaps),
+            "plugin_reward_per_push": plugin_reward_per_push(self.eval_env, plugin, heaps),
+        }
+        if "random_feasible_reward_per_push" not in self.reference:  # a run resumed from before it existed
+            self.reference.update(baselines(self.eval_env, heaps, 1 + FALLBACK_SAMPLES))
+        return {**scores, **self.reference}
+
+    def close(self) -> None:
+        self.eval_env.close()
+
+
+def train_push(cfg: Config) -> Path:
+    """Run (or resume) SAC training; checkpoints, metrics and the exported policy go into the run dir."""
+    run = start_run(cfg)
+    sac = Sac(cfg, run)
+    state = {"frames": 0, "updates": 0, "episodes": 0}
+    if run.train.resume:
+        sac.resume(run.train.resume, state)
+    conditions = {"heap": cfg.push_env.heap, "pushes": cfg.push_env.pushes, "heaps": run.train.eval_episodes}
+    sac.reference = resumed_baselines(state, conditions)
+    total = cfg.sac.episodes * cfg.push_env.pushes
+    collector = make_collector(run, make_env, sac.modules["policy"], state["frames"], total, cfg.sac.init_random_steps)
+    schedule = Schedule(
+        total=total,
+        init_random_steps=cfg.sac.init_random_steps,
+        updates_per_step=cfg.sac.updates_per_step,
+        batch_size=cfg.sac.batch_size,
+        checkpoint_every=cfg.sac.checkpoint_every,
+        eval_every=cfg.sac.eval_every,
+    )
     try:
-        for batch in collector if remaining else []:
-            if state["frames"] == start_frames:
-                torch.set_num_threads(threads)  # the workers have started now
-            batch = store_executed(batch.reshape(-1))
-            buffer.extend(batch.cpu())
-            state["frames"] += batch.numel()
-            rewards.extend(batch.get(("next", "reward")).flatten().tolist())
-            state["episodes"] += int(batch.get(("next", "done")).sum())
-            if state["frames"] >= train.init_random_steps and len(buffer) >= train.batch_size:
-                for _ in range(train.updates_per_step * batch.numel()):
-                    metrics = update(buffer, modules, loss, optimizer, updater, device, train.tau)
-                    state["updates"] += 1
-                collector.update_policy_weights_()
-                for name, value in metrics.items():
-                    logger.log_scalar(name, value, step=state["frames"])
-            mean_reward = float(np.mean(rewards[-50:])) if rewards else 0.0
-            logger.log_scalar(
-                "reward_per_push", float(np.mean(batch.get(("next", "reward")).tolist())), step=state["frames"]
-            )
-            progress.update(batch.numel())
-            rate = (state["frames"] - start_frames) / (time.perf_counter() - clock)
-            progress.set_postfix(reward=f"{mean_reward:+.3f}", steps_s=f"{rate:.2f}")
-            if state["frames"] >= next_checkpoint:
-                _checkpoint(folder, modules, loss, optimizer, buffer, state, config)
-                export_policy(modules, loss, folder / EXPORT, _export_meta(state, config))
-                next_checkpoint += train.checkpoint_every
-            if state["frames"] >= next_eval:
-                export_policy(modules, loss, folder / EXPORT, _export_meta(state, config))
-                samples = cfg.push.samples or FALLBACK_SAMPLES
-                plugin = LearnedPushPolicy(
-                    folder / EXPORT, cfg.push_env.height_scale, cfg.fsp.distance, cfg.sim.transit_height, samples
-                )
-                scores = {
-                    "policy_reward_per_push": policy_reward_per_push(eval_env, plugin, train.eval_episodes),
-                    "plugin_reward_per_push": plugin_reward_per_push(eval_env, plugin, train.eval_episodes),
-                }
-                if "random_feasible_reward_per_push" not in reference:  # a run resumed from before it existed
-                    reference.update(baselines(eval_env, train.eval_episodes, 1 + samples))
-                for name, value in {**scores, **reference}.items():
-                    logger.log_scalar(f"eval_{name}", value, step=state["frames"])
-                plot_learning_curve(folder)
-                next_eval += train.eval_every
-            if interruption.happened:
-                break
-    except Exception:
-        if not interruption.happened:  # after Ctrl-C a worker may fail first (it gets the signal too)
-            raise
+        train_loop(run, collector, sac.buffer, make_logger(run, "push"), sac, state, schedule, "train push")
     finally:
-        interruption.restore()
-        progress.close()
-        shutdown(collector, interruption.happened)
-        eval_env.close()
-    state["baselines"] = reference
-    _checkpoint(folder, modules, loss, optimizer, buffer, state, config)
-    export_policy(modules, loss, folder / EXPORT, _export_meta(state, config))
-    plot_learning_curve(folder)
-    interruption.report(folder, state["frames"], CHECKPOINT)
-    print(f"trained {state['frames']} steps, {state['updates']} updates; checkpoint and {EXPORT} in {folder}")
-    return folder
+        sac.close()
+    return run.folder
 
 
 def store_executed(batch: TensorDictBase) -> TensorDictBase:
@@ -287,11 +264,10 @@ def store_executed(batch: TensorDictBase) -> TensorDictBase:
 
 
 def update(
-    buffer: Any, modules: dict, loss: Any, optimizer: Any, updater: Any, device: torch.device, tau: float
-) -> dict:
+    batch: TensorDictBase, modules: dict, loss: Any, optimizer: Any, updater: Any, tau: float
+) -> dict[str, float]:
     """One SAC update on a sampled batch, then the target heads' and the target encoder's soft updates; returns
     the loss values."""
-    batch = buffer.sample().to(device)
     batch = encode_batch(modules, batch)
     losses = loss(batch)
     total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]

@@ -2,7 +2,7 @@
 
 Pixel coordinates are (u, v): u to the right (columns), v down (rows). Depth is metric z-depth along the
 optical axis (m). TinyRenderer's principal point is (W/2, H/2 - 1), not the textbook ((W-1)/2, (H-1)/2): with
-the textbook value deprojection is off by half a pixel (see ``shared/notes/pybullet.md``).
+the textbook value deprojection is off by half a pixel (docs/design.md).
 """
 
 from __future__ import annotations

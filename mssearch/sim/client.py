@@ -11,7 +11,6 @@ import os
 import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 
 @contextlib.contextmanager
@@ -39,8 +38,7 @@ with _quiet_stdout(2):
 import pybullet_data  # noqa: E402
 from pybullet_utils.bullet_client import BulletClient  # noqa: E402
 
-if TYPE_CHECKING:
-    from mssearch.sim.objects import ObjectKind
+from mssearch.sim.objects import ObjectKind, ObjectSetError, ellipsoid_mesh  # noqa: E402
 
 DATA_PATH = Path(pybullet_data.getDataPath())
 _SHAPES = {
@@ -107,8 +105,6 @@ class Physics:
 
         Primitive parts become one compound shape; an ellipsoid (a kind's only part) becomes a convex mesh.
         """
-        from mssearch.sim.objects import ellipsoid_mesh
-
         if kind.parts[0].shape == "ellipsoid":
             vertices, indices = ellipsoid_mesh([s * scale for s in kind.parts[0].size])
             collision = self.p.createCollisionShape(pybullet.GEOM_MESH, vertices=vertices)
@@ -136,8 +132,6 @@ class Physics:
         self, path: Path, position: Sequence[float], orientation: Sequence[float], scale: float, mass: float | None
     ) -> int:
         """Load an object URDF; a file that does not load raises ``ObjectSetError`` naming it."""
-        from mssearch.sim.objects import ObjectSetError
-
         try:
             with _quiet_stdout():  # the URDF parser's own error lines; the ObjectSetError names the file in one
                 body = self.p.loadURDF(str(path), list(position), list(orientation), globalScaling=scale)

@@ -1,9 +1,9 @@
 """Grasps planned from ground truth (object poses and the built-in kinds' geometry).
 
-Not a policy: the grasp policy plans from the depth image (issue 3). This oracle lets the tests and the
-benchmark exercise the grasp primitive without perception: it picks the horizontal closing direction along
+Not a policy: the grasp policy plans from the depth image (``mssearch/policies/grasp.py``). This oracle lets the
+tests and the benchmark exercise the grasp primitive without perception: it picks the horizontal closing direction along
 which the object is narrowest, and a pad height near the object's centre (for curved objects slightly below it,
-or they squeeze out; ``shared/notes/pybullet.md``).
+or they squeeze out).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 Frames: world, z up. The tool point is link 11 ``panda_grasptarget`` (between the pads). A top-down hand has
 orientation ``euler(pi, 0, yaw)``; its fingers close along the world direction at angle ``yaw - pi/2``
 (the inverse of :func:`hand_yaw_for_axis`). Inverse kinematics runs in a second DIRECT client with its own
-Panda, so that the world is never disturbed by IK queries (``shared/notes/pybullet.md``).
+Panda, so that the world is never disturbed by IK queries.
 """
 
 from __future__ import annotations
@@ -20,8 +20,10 @@ FINGER_JOINTS = [9, 10]
 TOOL_LINK = 11
 HAND_LINKS = [8, 9, 10, 11]
 FINGER_OPEN = 0.04
-# Pad gap at full opening (m): 77.8 mm, not the nominal 80 mm (measured, shared/notes/pybullet.md).
+# Pad gap at full opening (m): 77.8 mm, not the nominal 80 mm (measured in PyBullet).
 PAD_GAP_OPEN = 0.0778
+# What an object must leave of that gap to be grasped: the 73 mm gelatin box lying flat fits, with 3 mm.
+FIT_MARGIN = 0.003
 HOME_JOINTS = [0.0, -0.6, 0.0, -2.4, 0.0, 1.8, math.pi / 4]
 URDF = "franka_panda/panda.urdf"
 

@@ -207,7 +207,7 @@ class World:
             self.objects[body] = kind.name
         self.target = next(iter(self.objects))
         steps, settled = self.settle(self.config.settle_max_seconds)
-        # 20 solver iterations during actions change no outcome and are 30-40% faster (shared/notes/pybullet.md).
+        # Fewer solver iterations during actions than while settling: the same outcomes, faster (docs/design.md).
         self.physics.set_solver_iterations(self.config.action_solver_iterations)
         return steps, settled
 
@@ -351,8 +351,8 @@ class World:
 
     # ----------------------------------------------------------------- perception
     def render(self, hide_robot: bool = True) -> Frame:
-        """Render the camera; with ``hide_robot`` the Panda is transparent (it is not part of the observation
-        and its triangles cost ~20 ms)."""
+        """Render the camera; with ``hide_robot`` the Panda is transparent (it is not part of the observation,
+        and rendering its triangles is most of a frame's cost)."""
         p = self.physics.p
         if hide_robot and not self.physics.gui:
             for link in self._panda_colors:

@@ -1,26 +1,20 @@
 """The learned push policy as a plug-in of the hierarchy (setups 2 and 4, paper §IV).
 
 Loads an exported ``push_policy.pt`` (inference weights of ``mssearch train push``) and runs it in plain torch:
-the OOI's 40x40 crop (the observation the export names, ``push_env.OBSERVATIONS``) -> encoder -> the actor's
+the OOI's 40x40 crop (the observation the export names, ``observations.OBSERVATIONS``) -> encoder -> the actor's
 deterministic action tanh(loc) -> a push. Quality: the critic's value of that action squashed by a logistic,
 ``q = 1 / (1 + exp(-Q))``; Q is in the reward's units (centimetres of free space, paper Eq. 1), so 0.5 means no
 expected gain, as for the FSP. The networks run in float64 and their actions and values are rounded to fixed
-grids, so that the same observation gives the same push on every machine (``mssearch/policies/numerics.py``).
+grids, so that the same observation gives the same push on every machine (``numerics.py``).
 
 Feasibility: a push whose hand or fingers would meet a bin wall (``hand_clear_of_bin``, the check the FSP uses)
-is not proposed. A policy trained with the wall projection (``train.wall_projection``, recorded in its export)
-has such a push replaced by the first clear one of a fixed set of perturbations of it, as in training
-(``push_env.project_action``), its quality the critic's value of the push executed. When the push is still one
-that meets a wall and ``samples`` > 0 (``push.samples``; 0 by default,
-see PushPolicyConfig for why), the plug-in falls back to ``samples`` uniform draws
-from the action space and proposes the feasible one the critic values most; with none feasible (or
-``samples=0``) the push is infeasible (None, quality -1). The draws are fixed (seed 0, drawn once, relative to the
-OOI's crop), so the same observation gives the same push. Why: the trained actor has not learned where the walls
-are (more than half of its deterministic pushes in the push env are refused at a wall, each costing the
-infeasible penalty), while the check is geometry on the observation and costs ~0.05 ms per candidate. Why
-uniform draws, not the actor's own TanhNormal: its draws cluster around the deterministic action (scale
-0.3-0.6 before the tanh, means near +-1), and on 10 evaluation heaps that fallback still had 64% of its
-pushes refused.
+is not proposed. A policy trained with the wall projection (recorded in its export) has such a push replaced by
+the first clear one of a fixed set of perturbations of it, as in training (``observations.project_action``), its
+quality the critic's value of the push executed. With ``samples`` > 0 (0 in the hierarchy; the periodic
+evaluation of training uses ``FALLBACK_SAMPLES``), a push that still meets a wall falls back to that many fixed
+uniform draws from the action space, ranked by the critic; with none feasible the push is infeasible (None,
+quality -1). The draws are drawn once (seed 0, relative to the OOI's crop), so the same observation gives the
+same push.
 """
 
 from __future__ import annotations
@@ -35,18 +29,31 @@ from mssearch.config import ConfigError
 from mssearch.perception.crops import mask_centre
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.fsp import PlannedPush
-from mssearch.policies.numerics import ACTION_GRID, NETWORK_DTYPE, PUSH_VALUE_GRID, logistic_quality, on_grid
-from mssearch.rl.files import load_file
-from mssearch.rl.networks import ActorHead, CriticHead, Encoder
-from mssearch.rl.push_env import OBSERVATIONS, clear_push_from_action, project_action, projection_offsets, push_pixels
+from mssearch.policies.learned.checkpoints import PUSH_KIND, load_file
+from mssearch.policies.learned.networks import ActorHead, CriticHead, Encoder
+from mssearch.policies.learned.numerics import ACTION_GRID, NETWORK_DTYPE, PUSH_VALUE_GRID, logistic_quality, on_grid
+from mssearch.policies.learned.observations import (
+    OBSERVATIONS,
+    clear_push_from_action,
+    project_action,
+    projection_offsets,
+    push_pixels,
+)
 
-POLICY_KIND = "mssearch-push-policy"
-FALLBACK_SAMPLES = 16  # the fallback's draws where it is measured (bench push_reward, training) and push.samples=0
+FALLBACK_SAMPLES = 16  # the wall fallback's draws where training and scripts/push_reward.py measure it
 
 
 def load_push_policy(path: str | Path) -> dict:
     """The exported weights; a missing, corrupt or wrong-kind file is a one-line ConfigError naming it."""
-    return load_file(path, "push.checkpoint", POLICY_KIND, "a push_policy.pt written by 'mssearch train push'")
+    return load_file(path, "push.checkpoint", PUSH_KIND, "a push_policy.pt written by 'mssearch train push'")
+
+
+def trained_with_projection(payload: dict) -> bool:
+    """Whether an exported push policy was trained with the wall projection (exports before the ``sac`` section
+    name it under ``train`` in their config)."""
+    if "wall_projection" in payload:
+        return bool(payload["wall_projection"])
+    return bool(payload.get("meta", {}).get("config", {}).get("train", {}).get("wall_projection", False))
 
 
 class _Candidates(torch.nn.Module):
@@ -66,9 +73,7 @@ class _Candidates(torch.nn.Module):
 class LearnedPushPolicy:
     """See the module docstring."""
 
-    def __init__(
-        self, path: str | Path, height_scale: float, distance: float, transit_height: float, samples: int = 0
-    ) -> None:
+    def __init__(self, path: str | Path, distance: float, transit_height: float, samples: int = 0) -> None:
         payload = load_push_policy(path)
         self.encoder, self.actor, self.critic = Encoder(1), ActorHead(), CriticHead()
         try:
@@ -87,23 +92,19 @@ class LearnedPushPolicy:
                 f"push.checkpoint={path} observes {observation!r}; this version knows {sorted(OBSERVATIONS)}"
             )
         self.observe = OBSERVATIONS[observation]
-        self.height_scale, self.distance, self.transit_height = height_scale, distance, transit_height
+        self.distance, self.transit_height = distance, transit_height
         if samples < 0:
-            raise ConfigError(f"push.samples={samples} is negative; valid: 0 (no fallback) or more")
+            raise ValueError(f"samples={samples} is negative; valid: 0 (no fallback) or more")
         self.samples = int(samples)
         # A generator seeded afresh would draw these same actions on every call: draw them once.
         draws = torch.rand((self.samples, 6), generator=torch.Generator().manual_seed(0)) * 2 - 1
         self.draws = draws.to(NETWORK_DTYPE)
         self.meta = payload.get("meta", {})
-        # A policy trained with the wall projection (train.wall_projection) had its pushes into a wall replaced by
-        # the first clear perturbation: its actions mean that, so here they get the same (with fixed draws).
-        trained = self.meta.get("config", {}).get("train", {})
-        self.offsets = projection_offsets() if trained.get("wall_projection", False) else None
-        # Traced once: the same arithmetic on the same parameters as the modules (tests compare them), at about 75%
-        # of the eager forward's cost, since Python dispatch over ~20 small modules is much of it at batch 1
-        # (0.31 vs 0.40 ms on an idle core of this machine). The trace keeps the draws' count dynamic.
-        # torch 2.13 marks TorchScript deprecated; torch.export's module measured 0.84 ms here, slower than eager,
-        # and torch.compile needs a C++ toolchain, so the trace stays (with its warning silenced) while it works.
+        # A policy trained with the wall projection had its pushes into a wall replaced by the first clear
+        # perturbation: its actions mean that, so here they get the same (with fixed draws).
+        self.offsets = projection_offsets() if trained_with_projection(payload) else None
+        # Traced once: the same arithmetic as the modules (tests compare them), faster than eager dispatch over ~20
+        # small modules at batch 1 (docs/design.md). The trace keeps the draws' count dynamic.
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)
             example = (torch.zeros((1, 1, 40, 40), dtype=NETWORK_DTYPE), torch.zeros((2, 6), dtype=NETWORK_DTYPE))
@@ -111,7 +112,7 @@ class LearnedPushPolicy:
 
     def observation(self, scene: SceneObservation, centre: tuple[float, float]) -> np.ndarray:
         """The (1, 40, 40) crop around ``centre`` that this policy was trained to observe."""
-        return self.observe(scene, centre, self.height_scale)
+        return self.observe(scene, centre)
 
     @torch.no_grad()
     def act(self, observation: np.ndarray) -> tuple[np.ndarray, float]:

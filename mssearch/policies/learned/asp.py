@@ -3,7 +3,7 @@
 Loads an exported ``asp_policy.pt`` (``mssearch train asp``) and picks the action with the highest Q value for
 the observation of paper §V-A; an infeasible choice becomes skip in the hierarchy, as in training. The network
 runs in float64 and its Q-values are rounded to a grid before the argmax (ties: the first action), so that the
-same observation gives the same choice on every machine (``mssearch/policies/numerics.py``).
+same observation gives the same choice on every machine (``mssearch/policies/learned/numerics.py``).
 """
 
 from __future__ import annotations
@@ -16,23 +16,21 @@ import torch
 from mssearch.config import ConfigError
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.hierarchy import ACTIONS
-from mssearch.policies.numerics import ASP_VALUE_GRID, NETWORK_DTYPE, on_grid
-from mssearch.rl.asp_env import asp_observation
-from mssearch.rl.files import load_file
-from mssearch.rl.networks import QNetwork
-
-POLICY_KIND = "mssearch-asp-policy"
+from mssearch.policies.learned.checkpoints import ASP_KIND, load_file
+from mssearch.policies.learned.networks import QNetwork
+from mssearch.policies.learned.numerics import ASP_VALUE_GRID, NETWORK_DTYPE, on_grid
+from mssearch.policies.learned.observations import asp_observation
 
 
 def load_asp_policy(path: str | Path) -> dict:
     """The exported Q-network; a missing, corrupt or wrong-kind file is a one-line ConfigError naming it."""
-    return load_file(path, "asp.checkpoint", POLICY_KIND, "an asp_policy.pt written by 'mssearch train asp'")
+    return load_file(path, "asp.checkpoint", ASP_KIND, "an asp_policy.pt written by 'mssearch train asp'")
 
 
 class LearnedAsp:
     """Greedy action of the trained Q-network."""
 
-    def __init__(self, path: str | Path, height_scale: float) -> None:
+    def __init__(self, path: str | Path) -> None:
         payload = load_asp_policy(path)
         self.network = QNetwork()
         try:
@@ -42,12 +40,11 @@ class LearnedAsp:
                 f"asp.checkpoint={path} does not match the Q-network ({str(error).splitlines()[0]})"
             ) from None
         self.network.to(NETWORK_DTYPE).eval()
-        self.height_scale = height_scale
 
     @torch.no_grad()
     def values(self, scene: SceneObservation, ooi: int, q_grasp: float, q_push: float) -> np.ndarray:
         """The Q-values of ``ACTIONS`` for ``ooi``, on their grid."""
-        observation = asp_observation(scene, ooi, q_grasp, q_push, self.height_scale)
+        observation = asp_observation(scene, ooi, q_grasp, q_push)
         values = self.network(
             torch.from_numpy(observation["image"])[None].to(NETWORK_DTYPE),
             torch.from_numpy(observation["scalars"])[None].to(NETWORK_DTYPE),

@@ -1,4 +1,5 @@
-"""The trained policies shipped inside the package (``mssearch/checkpoints/``), used when no checkpoint is given.
+"""Checkpoint files of the learned policies: the ones shipped inside the package (``mssearch/checkpoints/``),
+used when no checkpoint is given, and loading whose every failure is a one-line ConfigError naming the file.
 
 ``mssearch/checkpoints/MANIFEST.json`` lists each file with its SHA-256; each has a model card beside it
 (``push_policy.md``, ``asp_policy.md``): the command that trained it, the budget used, its curve and evaluation.
@@ -11,9 +12,14 @@ import hashlib
 import json
 from pathlib import Path
 
-SHIPPED = Path(__file__).resolve().parent.parent / "checkpoints"
+import torch
+
+from mssearch.config import ConfigError
+
+SHIPPED = Path(__file__).resolve().parents[2] / "checkpoints"
 MANIFEST = SHIPPED / "MANIFEST.json"
 PUSH_FILE, ASP_FILE = "push_policy.pt", "asp_policy.pt"
+PUSH_KIND, ASP_KIND = "mssearch-push-policy", "mssearch-asp-policy"  # the ``kind`` of an exported file
 
 
 def sha256(path: str | Path) -> str:
@@ -41,3 +47,18 @@ def resolve(given: str | None, name: str) -> str | None:
 def manifest() -> dict[str, dict]:
     """File name -> its manifest entry (``sha256``, ``bytes``, ``card``, training summary)."""
     return json.loads(MANIFEST.read_text()) if MANIFEST.is_file() else {}
+
+
+def load_file(path: str | Path, setting: str, kind: str | None = None, what: str = "a checkpoint") -> dict:
+    """The payload of ``path``; ``setting`` names the override that gave it (e.g. ``push.checkpoint``), ``kind``
+    the payload's expected ``kind`` field, ``what`` how to describe a right file in the message."""
+    path = Path(path).expanduser()
+    if not path.is_file():
+        raise ConfigError(f"{setting}={path} does not exist; give {what}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as error:  # noqa: BLE001 - any unpickling failure means a corrupt file
+        raise ConfigError(f"{setting}={path} is not readable ({type(error).__name__}); give {what}") from None
+    if kind is not None and (not isinstance(payload, dict) or payload.get("kind") != kind):
+        raise ConfigError(f"{setting}={path} is not {what}")
+    return payload

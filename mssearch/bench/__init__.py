@@ -1,0 +1,45 @@
+"""``mssearch bench SUITE``: speed figures, printed as a table and saved as JSON in the run dir.
+
+Suites: ``sim`` (heaps, rendering, physics, primitives; ``sim.py``), ``policies`` (planning ms, episodes per hour;
+``policies.py``), ``push`` and ``asp`` (training envs, updates, learned plug-ins; ``training.py``), ``sweep`` (the
+8-cell benchmark sweep; ``sweep.py``). Quality experiments are scripts (``scripts/``), not suites.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable
+from pathlib import Path
+
+import pandas as pd
+
+from mssearch.bench.common import Row
+from mssearch.bench.policies import bench_policies
+from mssearch.bench.sim import bench_sim
+from mssearch.bench.sweep import bench_sweep
+from mssearch.bench.training import bench_asp, bench_push
+from mssearch.config import Config
+from mssearch.io import atomic_write_text, output_dir
+
+log = logging.getLogger(__name__)
+
+SUITES: dict[str, Callable[[Config], list[Row]]] = {
+    "sim": bench_sim,
+    "policies": bench_policies,
+    "push": bench_push,
+    "asp": bench_asp,
+    "sweep": bench_sweep,
+}
+
+
+def bench(cfg: Config) -> Path:
+    """Run the suite ``bench.suite``, print a table and write ``bench.output`` (JSON) into the run dir."""
+    rows = SUITES[cfg.bench.suite](cfg)
+    table = pd.DataFrame([row.__dict__ for row in rows])
+    with pd.option_context("display.max_colwidth", 80, "display.width", 200):
+        print(table.to_string(index=False, float_format=lambda value: f"{value:.4g}"))
+    path = output_dir() / cfg.bench.output
+    atomic_write_text(path, json.dumps([row.__dict__ for row in rows], indent=2))
+    log.info("wrote %s", path)
+    return path

@@ -1,0 +1,84 @@
+"""Suite ``policies``: planning ms of the grasp planner and the FSP for every visible object of 20-object heaps,
+and setup-1 rollouts on 20-object heaps: wall seconds per executed action and episodes per hour with 1 and with 2
+workers (the same seeds)."""
+
+from __future__ import annotations
+
+import copy
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mssearch.bench.common import BENCH_SEED, Row
+from mssearch.config import Config
+from mssearch.eval.evaluator import evaluate
+from mssearch.eval.records import read_records
+from mssearch.perception.scene import observe
+from mssearch.policies.fsp import FreeSpacePushPolicy
+from mssearch.policies.grasp import AntipodalGraspPlanner
+from mssearch.sim.factory import make_world
+
+
+def bench_policies(cfg: Config) -> list[Row]:
+    """The ``policies`` suite; see the module docstring."""
+    rows: list[Row] = []
+    world = make_world(cfg)
+    grasp_planner, push_policy = AntipodalGraspPlanner(cfg.grasp), FreeSpacePushPolicy(cfg.fsp)
+    timings: dict[str, list[float]] = {"grasp": [], "fsp": []}
+    feasible = {"grasp": 0, "fsp": 0}
+    try:
+        for index in range(cfg.bench.repeats):
+            world.new_trial(BENCH_SEED + index, 20)
+            scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+            for ooi in scene.masks:
+                for name, policy in (("grasp", grasp_planner), ("fsp", push_policy)):
+                    start = time.perf_counter()
+                    plan = policy.plan(scene, ooi)
+                    timings[name].append(1000 * (time.perf_counter() - start))
+                    feasible[name] += plan is not None
+    finally:
+        world.close()
+    for name, label in (("grasp", "grasp planning"), ("fsp", "FSP planning")):
+        values = timings[name]
+        rows.append(
+            Row(
+                f"{label} per object, 20 objects (median)",
+                float(np.median(values)),
+                "ms",
+                f"p95 {np.percentile(values, 95):.1f} ms, n={len(values)}, feasible {feasible[name]}",
+            )
+        )
+    per_hour = {}
+    with tempfile.TemporaryDirectory() as folder:
+        for workers in (1, 2):
+            run = copy.deepcopy(cfg)
+            run.heap, run.eval.workers, run.eval.progress = 20, workers, False
+            run.eval.seeds = [BENCH_SEED + index for index in range(cfg.bench.episodes)]
+            start = time.perf_counter()
+            evaluate(run, Path(folder) / f"workers{workers}")
+            seconds = time.perf_counter() - start
+            per_hour[workers] = 3600.0 * cfg.bench.episodes / seconds
+            records = read_records(Path(folder) / f"workers{workers}" / "episodes.jsonl")
+            actions = [action for record in records for action in record["actions"]]
+            rows.append(
+                Row(
+                    f"setup-1 episodes per hour, 20 objects, {workers} worker(s)",
+                    per_hour[workers],
+                    "episodes/h",
+                    f"{cfg.bench.episodes} episodes in {seconds:.1f} s, worker start included",
+                )
+            )
+            if workers == 1 and actions:
+                wall = sum(record["wall_s"] for record in records)
+                rows.append(
+                    Row(
+                        "setup-1 wall s per executed action, 20 objects",
+                        wall / len(actions),
+                        "s",
+                        f"{len(actions)} actions; planning, execution, observation and heap building",
+                    )
+                )
+    rows.append(Row("speed-up of 2 workers over 1", per_hour[2] / per_hour[1], "x"))
+    return rows

@@ -1,0 +1,207 @@
+"""Suites ``push`` and ``asp``: the training envs' steps/s, an update's ms, the learned plug-ins' planning ms, and
+the paper's push budget projected from them."""
+
+from __future__ import annotations
+
+import functools
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict
+from torchrl.data import Bounded, OneHot
+from torchrl.envs import ParallelEnv
+from torchrl.objectives import SoftUpdate
+
+from mssearch.bench.common import BENCH_SEED, Row, median_seconds
+from mssearch.config import Config
+from mssearch.perception.scene import observe
+from mssearch.policies.learned.asp import LearnedAsp
+from mssearch.policies.learned.checkpoints import ASP_KIND
+from mssearch.policies.learned.observations import SCALARS
+from mssearch.policies.learned.push import LearnedPushPolicy
+from mssearch.rl import dqn, sac
+from mssearch.rl.asp_env import make_asp_env
+from mssearch.rl.symmetry import D4Augmentation, MirrorAugmentation
+from mssearch.rl.trainer import make_replay_buffer
+from mssearch.sim.factory import make_world
+
+
+def bench_push(cfg: Config) -> list[Row]:
+    """The ``push`` suite: push-env steps/s with 1 and 2 workers (random actions, TorchRL ParallelEnv for 2), SAC
+    update ms at batch 256, learned-push planning ms, and the paper's budget projected."""
+    rows: list[Row] = []
+    config = OmegaConf.to_container(cfg, resolve=True)
+    steps = cfg.bench.repeats * 3
+    rates = {}
+    for workers in (1, 2):
+        fns = [functools.partial(sac.make_env, config, BENCH_SEED + index) for index in range(workers)]
+        env = fns[0]() if workers == 1 else ParallelEnv(workers, fns)
+        try:
+            env.rollout(2, break_when_any_done=False)
+            start = time.perf_counter()
+            env.rollout(steps, break_when_any_done=False)
+            rates[workers] = steps * workers / (time.perf_counter() - start)
+        finally:
+            env.close()
+        rows.append(
+            Row(
+                f"push env steps/s, {workers} worker(s)",
+                rates[workers],
+                "steps/s",
+                f"random actions{', wall-projected' if cfg.sac.wall_projection else ''}, heap {cfg.push_env.heap}, "
+                f"{cfg.push_env.width}x{cfg.push_env.height}",
+            )
+        )
+    modules = sac.make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
+    loss = sac.make_loss(modules, cfg.sac)
+    optimizer = torch.optim.Adam(list(modules["encoder"].parameters()) + list(loss.parameters()), lr=3e-4)
+    updater = SoftUpdate(loss, tau=0.005)
+    timings = {}
+    for augmentation in (None, D4Augmentation()):
+        buffer = make_replay_buffer(2048, 256, augmentation)
+        buffer.extend(sac.random_transitions(2048))
+        timings[augmentation is not None] = 1000 * median_seconds(
+            lambda buffer=buffer: sac.update(buffer.sample(), modules, loss, optimizer, updater, 0.005), 20
+        )
+    update_ms, augmented_ms = timings[False], timings[True]
+    rows.append(Row("SAC update, batch 256", update_ms, "ms", f"{torch.get_num_threads()} torch threads"))
+    rows.append(
+        Row("SAC update, batch 256, sac.symmetry", augmented_ms, "ms", "the D4 augmentation of each sample included")
+    )
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "push_policy.pt"
+        # Trained as train push is configured (by default with the wall projection, whose pushes into a wall the
+        # plug-in projects): the planning measured is that of such a policy.
+        sac.export_policy(modules, loss, path, {"config": {"sac": {"wall_projection": bool(cfg.sac.wall_projection)}}})
+        policy = LearnedPushPolicy(path, cfg.fsp.distance, cfg.sim.transit_height)
+        world = make_world(cfg)
+        try:
+            world.new_trial(BENCH_SEED, 20)
+            scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+            torch.set_num_threads(1)
+            for ooi in scene.masks:  # warm-up: the first calls of a fresh process are slower
+                policy.plan(scene, ooi)
+            times = []
+            # Ten passes over every visible object: a median of fewer samples is noisy on a shared machine.
+            for ooi in list(scene.masks) * 10:
+                start = time.perf_counter()
+                policy.plan(scene, ooi)
+                times.append(1000 * (time.perf_counter() - start))
+        finally:
+            world.close()
+    rows.append(
+        Row(
+            "learned push planning per push, 1 thread",
+            float(np.median(times)),
+            "ms",
+            f"p95 {np.percentile(times, 95):.2f} ms, n={len(times)}",
+        )
+    )
+    budget = cfg.sac.episodes * cfg.push_env.pushes
+    # The first sac.init_random_steps steps collect without updates; each later one runs updates_per_step.
+    updated = max(0, budget - cfg.sac.init_random_steps)
+    step_ms = augmented_ms if cfg.sac.symmetry else update_ms
+    seconds = budget / rates[2] + updated * cfg.sac.updates_per_step * step_ms / 1000.0
+    rows.append(
+        Row(
+            "paper budget (12k episodes x 5 pushes, 5 updates/step), 2 workers",
+            seconds / 3600.0,
+            "hours",
+            f"{budget} steps at 1/{rates[2]:.2f} s + {updated} x {cfg.sac.updates_per_step} x {step_ms:.0f} ms",
+        )
+    )
+    return rows
+
+
+def bench_asp(cfg: Config) -> list[Row]:
+    """The ``asp`` suite: action-selection env steps/s (random choices, heaps of 20, planning and execution
+    included), DQN update ms at batch 128, and the learned ASP's decision ms."""
+    rows: list[Row] = []
+    env = make_asp_env({"asp_env": {"heap": 20}})
+    rng = np.random.default_rng(0)
+    steps, start = 0, time.perf_counter()
+    try:
+        for episode in range(max(1, cfg.bench.repeats // 2)):
+            env.reset(seed=BENCH_SEED + episode)
+            done = False
+            while not done:
+                *_, terminated, truncated, _ = env.step(int(rng.integers(0, 3)))
+                steps += 1
+                done = terminated or truncated
+        seconds = time.perf_counter() - start
+        rows.append(
+            Row(
+                "ASP env steps/s, 20 objects, 1 worker",
+                steps / seconds,
+                "steps/s",
+                f"{steps} random choices, heap building included",
+            )
+        )
+    finally:
+        env.close()
+    modules = dqn.make_modules(OneHot(3), cfg.dqn)
+    loss = dqn.make_loss(modules, cfg.dqn)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=1e-4)
+    updater = SoftUpdate(loss, tau=0.005)
+    size = 1024
+    # As train asp samples: the mirrors' cost is part of each update.
+    buffer = make_replay_buffer(size, 128, MirrorAugmentation() if cfg.dqn.symmetry else None)
+    actions = torch.nn.functional.one_hot(torch.randint(0, 3, (size,)), 3)
+    buffer.extend(
+        TensorDict(
+            {
+                "image": torch.rand(size, 2, 40, 40),
+                "scalars": torch.rand(size, SCALARS),
+                "action": actions,
+                ("next", "image"): torch.rand(size, 2, 40, 40),
+                ("next", "scalars"): torch.rand(size, SCALARS),
+                ("next", "reward"): torch.randn(size, 1),
+                ("next", "done"): torch.zeros(size, 1, dtype=torch.bool),
+                ("next", "terminated"): torch.zeros(size, 1, dtype=torch.bool),
+            },
+            batch_size=[size],
+        )
+    )
+
+    def dqn_update() -> None:
+        value = loss(buffer.sample())["loss"]
+        optimizer.zero_grad()
+        value.backward()
+        optimizer.step()
+        updater.step()
+
+    dqn_update()
+    rows.append(
+        Row(
+            "DQN update, batch 128" + (", mirrored samples" if cfg.dqn.symmetry else ""),
+            1000 * median_seconds(dqn_update, 20),
+            "ms",
+            f"{torch.get_num_threads()} torch threads",
+        )
+    )
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "asp_policy.pt"
+        torch.save({"kind": ASP_KIND, "network": modules["network"].state_dict()}, path)
+        policy = LearnedAsp(path)
+    world = make_world(cfg)
+    try:
+        world.new_trial(BENCH_SEED, 20)
+        scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+        torch.set_num_threads(1)
+        objects = list(scene.masks)
+        decision_ms = 1000 * median_seconds(lambda: [policy.select(scene, ooi, 0.5, 0.6) for ooi in objects], 10)
+    finally:
+        world.close()
+    rows.append(
+        Row(
+            "learned ASP decision per object, 1 thread",
+            decision_ms / len(objects),
+            "ms",
+            "the plug-in: observation crops, float64 Q-network, values on their grid, argmax",
+        )
+    )
+    return rows

@@ -1,0 +1,80 @@
+"""The setups of paper Table IV as compositions: the config's ``setup`` names an ASP and a push policy, and
+:func:`make_policy` builds the hierarchy from them, each component from its own config section."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from mssearch.config import Config, ConfigError
+from mssearch.policies.fsp import FreeSpacePushPolicy
+from mssearch.policies.grasp import AntipodalGraspPlanner
+from mssearch.policies.hierarchy import ActionSelection, HeuristicAsp, HierarchicalPolicy, PushPolicy, RepeatGuard
+from mssearch.policies.learned import checkpoints
+from mssearch.policies.learned.asp import LearnedAsp, load_asp_policy
+from mssearch.policies.learned.push import LearnedPushPolicy, load_push_policy
+
+
+def _learned_push(cfg: Config) -> PushPolicy:
+    path = checkpoints.resolve(cfg.push.checkpoint, checkpoints.PUSH_FILE)
+    if path is None:
+        raise ConfigError(
+            f"setup={cfg.setup.id} uses the learned push policy: give push.checkpoint=PATH "
+            "(a push_policy.pt written by 'mssearch train push'; this installation ships none)"
+        )
+    return LearnedPushPolicy(path, cfg.fsp.distance, cfg.sim.transit_height)
+
+
+def _learned_asp(cfg: Config) -> ActionSelection:
+    path = checkpoints.resolve(cfg.asp.checkpoint, checkpoints.ASP_FILE)
+    if path is None:
+        raise ConfigError(
+            f"setup={cfg.setup.id} uses the learned action selection policy: give asp.checkpoint=PATH "
+            "(an asp_policy.pt written by 'mssearch train asp'; this installation ships none)"
+        )
+    return LearnedAsp(path)
+
+
+PUSH_POLICIES: dict[str, Callable[[Config], PushPolicy]] = {
+    "fsp": lambda cfg: FreeSpacePushPolicy(cfg.fsp),
+    "learned": _learned_push,
+}
+ACTION_SELECTIONS: dict[str, Callable[[Config], ActionSelection]] = {
+    "heuristic": lambda cfg: HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold),
+    "learned": _learned_asp,
+}
+
+
+def component_name(value: object) -> str:
+    """A setup's component name, from its enum or its plain string (configs rebuilt in worker processes)."""
+    return str(getattr(value, "value", value))
+
+
+def make_policy(cfg: Config, asp: ActionSelection | None = None) -> HierarchicalPolicy:
+    """The hierarchy that ``cfg.setup`` names (a ConfigError, one line, for a component whose checkpoint is
+    missing); ``asp`` replaces the setup's ASP (the ASP's training env, where the agent being trained chooses)."""
+    return HierarchicalPolicy(
+        grasp_policy=AntipodalGraspPlanner(cfg.grasp),
+        push_policy=PUSH_POLICIES[component_name(cfg.setup.push)](cfg),
+        asp=asp if asp is not None else ACTION_SELECTIONS[component_name(cfg.setup.asp)](cfg),
+        repeat_guard=RepeatGuard(),
+    )
+
+
+def check_checkpoints(cfg: Config) -> dict[str, str]:
+    """Setting -> path of each checkpoint the setup uses (the shipped one where none is given), each loaded once to
+    check that it is the right kind of file; a missing or wrong one is a one-line ConfigError. Cheap: no network
+    is built (each worker builds its own)."""
+    used = {}
+    if component_name(cfg.setup.push) == "learned":
+        path = checkpoints.resolve(cfg.push.checkpoint, checkpoints.PUSH_FILE)
+        if path is None:
+            _learned_push(cfg)  # raises the ConfigError that says what to give
+        load_push_policy(path)
+        used["push.checkpoint"] = path
+    if component_name(cfg.setup.asp) == "learned":
+        path = checkpoints.resolve(cfg.asp.checkpoint, checkpoints.ASP_FILE)
+        if path is None:
+            _learned_asp(cfg)
+        load_asp_policy(path)
+        used["asp.checkpoint"] = path
+    return used
