@@ -107,6 +107,27 @@ def _expand(overrides: Sequence[str]) -> list[list[str]]:
     return [list(combination) for combination in itertools.product(*choices)]
 
 
+def _moved_hint(overrides: Sequence[str]) -> str:
+    """For a ``train.KEY`` that is now an algorithm's setting: where it lives (the trainers' schemas split)."""
+    from dataclasses import fields
+
+    from mssearch.config import DqnConfig, SacConfig, TrainConfig
+
+    common = {field.name for field in fields(TrainConfig)}
+    for override in overrides:
+        key = override.partition("=")[0].lstrip("+~")
+        name = key.removeprefix("train.")
+        if key.startswith("train.") and name not in common:
+            homes = [
+                f"{section}.{name}"
+                for section, schema in (("sac", SacConfig), ("dqn", DqnConfig))
+                if name in {field.name for field in fields(schema)}
+            ]
+            if homes:
+                return f"; the trainers' own settings moved: use {' or '.join(homes)}"
+    return ""
+
+
 def compose_config(overrides: Sequence[str]) -> Config:
     """Compose the root config with ``overrides`` (no run dir, no logging); raise :class:`UsageError`."""
     register_configs()
@@ -121,7 +142,7 @@ def compose_config(overrides: Sequence[str]) -> Config:
         options = ", ".join(error.options or [])
         raise UsageError(f"{found[1]}={found[2]} is not an option; valid: {options}") from None
     except (HydraException, OmegaConfBaseException, ValueError) as error:
-        raise UsageError(_one_line(error)) from None
+        raise UsageError(_one_line(error) + _moved_hint(overrides)) from None
     finally:
         GlobalHydra.instance().clear()
 

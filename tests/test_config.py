@@ -137,3 +137,15 @@ def _leaves(node: dict, prefix: str = "") -> list[str]:
     for key, value in node.items():
         keys += _leaves(value, f"{prefix}{key}.") if isinstance(value, dict) else [f"{prefix}{key}"]
     return keys
+
+
+def test_a_trainer_setting_under_train_says_where_it_moved() -> None:
+    with pytest.raises(UsageError) as error:
+        compose_config(["train.episodes=5"])
+    assert str(error.value).endswith("use sac.episodes or dqn.episodes") and "\n" not in str(error.value)
+    with pytest.raises(UsageError) as error:
+        compose_config(["train.alpha_init=0.2"])
+    assert str(error.value).endswith("use sac.alpha_init")
+    with pytest.raises(UsageError) as error:  # a plain typo gets no hint
+        compose_config(["train.wrokers=2"])
+    assert "moved" not in str(error.value)

@@ -29,7 +29,7 @@ from omegaconf import OmegaConf
 from mssearch.config import Config
 from mssearch.io import atomic_write_text
 from mssearch.policies.learned import checkpoints as shipped
-from mssearch.policies.setups import component_name
+from mssearch.policies.setups import checkpoint_paths, component_name
 from mssearch.sim.factory import object_set_for
 
 PROVENANCE = "provenance.json"
@@ -43,16 +43,6 @@ def _flatten(prefix: str, value: Any, into: dict[str, Any]) -> None:
             _flatten(f"{prefix}.{key}" if prefix else str(key), item, into)
     else:
         into[prefix] = value
-
-
-def checkpoints(cfg: Config) -> dict[str, str]:
-    """Setting -> path of the checkpoints the setup uses (shipped ones when none is given)."""
-    used = {}
-    if component_name(cfg.setup.push) == "learned":
-        used["push.checkpoint"] = shipped.resolve(cfg.push.checkpoint, shipped.PUSH_FILE)
-    if component_name(cfg.setup.asp) == "learned":
-        used["asp.checkpoint"] = shipped.resolve(cfg.asp.checkpoint, shipped.ASP_FILE)
-    return {key: path for key, path in used.items() if path}
 
 
 def comparable_config(cfg: Config) -> dict[str, Any]:
@@ -72,7 +62,7 @@ def comparable_config(cfg: Config) -> dict[str, Any]:
     if flat["setup.asp"] == "heuristic":
         flat["asp.grasp_threshold"] = float(cfg.asp.grasp_threshold)
         flat["asp.push_threshold"] = float(cfg.asp.push_threshold)
-    for key, path in checkpoints(cfg).items():
+    for key, path in checkpoint_paths(cfg).items():
         flat[f"{key}.sha256"] = shipped.sha256(path)
     return dict(sorted(flat.items()))
 
@@ -165,7 +155,9 @@ def provenance(cfg: Config) -> dict[str, Any]:
             "targets": len(targets),
             "targets_sha256": hashlib.sha256("\n".join(targets).encode()).hexdigest()[:12],
         },
-        "checkpoints": {key: {"path": path, "sha256": shipped.sha256(path)} for key, path in checkpoints(cfg).items()},
+        "checkpoints": {
+            key: {"path": path, "sha256": shipped.sha256(path)} for key, path in checkpoint_paths(cfg).items()
+        },
         "config": comparable,
     }
 

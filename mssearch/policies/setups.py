@@ -60,21 +60,27 @@ def make_policy(cfg: Config, asp: ActionSelection | None = None) -> Hierarchical
     )
 
 
-def check_checkpoints(cfg: Config) -> dict[str, str]:
-    """Setting -> path of each checkpoint the setup uses (the shipped one where none is given), each loaded once to
-    check that it is the right kind of file; a missing or wrong one is a one-line ConfigError. Cheap: no network
-    is built (each worker builds its own)."""
+def checkpoint_paths(cfg: Config) -> dict[str, str]:
+    """Setting -> path of each checkpoint the setup uses (the shipped one where none is given); a learned component
+    with neither is left out (:func:`check_checkpoints` says so)."""
     used = {}
     if component_name(cfg.setup.push) == "learned":
-        path = checkpoints.resolve(cfg.push.checkpoint, checkpoints.PUSH_FILE)
-        if path is None:
-            _learned_push(cfg)  # raises the ConfigError that says what to give
-        load_push_policy(path)
-        used["push.checkpoint"] = path
+        used["push.checkpoint"] = checkpoints.resolve(cfg.push.checkpoint, checkpoints.PUSH_FILE)
     if component_name(cfg.setup.asp) == "learned":
-        path = checkpoints.resolve(cfg.asp.checkpoint, checkpoints.ASP_FILE)
-        if path is None:
+        used["asp.checkpoint"] = checkpoints.resolve(cfg.asp.checkpoint, checkpoints.ASP_FILE)
+    return {key: path for key, path in used.items() if path}
+
+
+def check_checkpoints(cfg: Config) -> dict[str, str]:
+    """:func:`checkpoint_paths`, each file loaded once to check that it is the right kind; a missing or wrong one
+    is a one-line ConfigError. Cheap: no network is built (each worker builds its own)."""
+    paths = checkpoint_paths(cfg)
+    if component_name(cfg.setup.push) == "learned":
+        if "push.checkpoint" not in paths:
+            _learned_push(cfg)  # raises the ConfigError that says what to give
+        load_push_policy(paths["push.checkpoint"])
+    if component_name(cfg.setup.asp) == "learned":
+        if "asp.checkpoint" not in paths:
             _learned_asp(cfg)
-        load_asp_policy(path)
-        used["asp.checkpoint"] = path
-    return used
+        load_asp_policy(paths["asp.checkpoint"])
+    return paths

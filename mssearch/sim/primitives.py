@@ -2,7 +2,7 @@
 
 The Panda runs under position control; pushes and grasps act on the objects only through simulated contacts.
 A grasp holds its object by friction alone: no constraint attaches it, and no object in the bin is moved by
-hand. Two shortcuts are allowed by the spec and switched by config (``sim.kinematic_transit``,
+hand. Two shortcuts, in free space only, are switched by config (``sim.kinematic_transit``,
 ``sim.kinematic_carry``): free-space transit of the arm, checked to touch nothing, is done by setting joint
 states; and after a lift has proved a grasp, arm and object are carried over the destination kinematically. There
 a target is lowered in physics until it is just above the table, the fingers open, and the primitive returns once
