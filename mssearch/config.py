@@ -319,6 +319,20 @@ class DqnConfig:
 
 
 @dataclass
+class GraspDataConfig:
+    """Grasp candidates labelled in physics (``mssearch/rl/grasp_data.py``): ``states`` heaps per shard (sizes
+    drawn from ``heaps``, played for 0 to ``max_actions`` actions of setup 1 first), ``candidates`` per visible
+    object; shard ``shard`` of the data seeded by ``seed``."""
+
+    heaps: list[int] = field(default_factory=lambda: [10, 20])
+    max_actions: int = 10
+    candidates: int = 8
+    states: int = 100
+    shard: int = 0
+    seed: int = 0
+
+
+@dataclass
 class BenchConfig:
     """``mssearch bench``: which suite to run, how many repetitions of each primitive and how many episodes;
     suite ``sweep``: episodes per setup x heap job and the Hydra launcher (basic, joblib, submitit_local)."""
@@ -358,6 +372,7 @@ class Config:
     train: TrainConfig = field(default_factory=TrainConfig)
     sac: SacConfig = field(default_factory=SacConfig)
     dqn: DqnConfig = field(default_factory=DqnConfig)
+    grasp_data: GraspDataConfig = field(default_factory=GraspDataConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     bench: BenchConfig = field(default_factory=BenchConfig)
     report: ReportConfig = field(default_factory=ReportConfig)
@@ -369,7 +384,7 @@ def register_configs() -> None:
     store.store(name="base_config", node=Config)
 
 
-BENCH_SUITES = ("sim", "policies", "push", "asp", "sweep")
+BENCH_SUITES = ("sim", "policies", "push", "asp", "grasp", "sweep")
 SWEEP_LAUNCHERS = ("basic", "joblib", "submitit_local")
 
 

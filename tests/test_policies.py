@@ -339,3 +339,36 @@ def test_the_hand_body_is_left_to_physics_by_default(world: World, cfg) -> None:
     outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
     assert outcome.lifted and outcome.delivered  # the hand pressed the cans aside and took the ball
     assert all(world.in_bin(body) for body in world.objects if body != world.target)
+
+
+def test_the_grasp_crop_turns_the_closing_axis_onto_its_rows_at_a_fixed_metric_scale() -> None:
+    from mssearch.policies.learned.observations import GRASP_CROP, grasp_crop
+
+    # A 10 mm wide, 40 mm high bar at 1 mm per px, running along image angle 0.6 rad through (90, 90).
+    rows, cols = np.mgrid[:180, :180]
+    along = np.array([math.cos(0.6), math.sin(0.6)])
+    offset_across = np.abs(-(cols - 90) * along[1] + (rows - 90) * along[0])
+    offset_along = np.abs((cols - 90) * along[0] + (rows - 90) * along[1])
+    bar = (offset_across <= 5) & (offset_along <= 50)
+    scene = dataclasses.replace(
+        _synthetic_scene({}, target=None),
+        depth=np.full(bar.shape, 1.0, np.float32),
+        heights=np.where(bar, 0.04, 0.0),
+        fx=1000.0,
+        camera_height=1.0,
+    )
+    pad_height = 0.0
+    across = 0.6 + math.pi / 2  # the closing axis across the bar
+    crop = grasp_crop(scene, bar, (90.0, 90.0), across, pad_height)
+    assert crop.shape == (2, GRASP_CROP, GRASP_CROP) and crop.dtype == np.float32
+    # The bar runs down the crop's middle columns; 10 mm at 4 mm per px is 2-3 columns; heights relative to the pads.
+    middle = crop[:, GRASP_CROP // 2]
+    occupied = np.flatnonzero(middle[1] > 0.5)
+    assert 2 <= len(occupied) <= 3 and abs(occupied.mean() - (GRASP_CROP - 1) / 2) <= 1
+    assert middle[0, occupied].max() == pytest.approx(0.4, abs=0.05) and middle[0, 0] == pytest.approx(0.0)
+    length = np.count_nonzero(crop[1, :, occupied[0]] > 0.5)  # the bar's 100 mm at 4 mm per px, of the 128 mm
+    assert 24 <= length <= 26
+    # Along the bar instead, it fills the crop's middle rows; the grasp turned by 180 degrees is the crop flipped.
+    assert np.array_equal(grasp_crop(scene, bar, (90.0, 90.0), 0.6, pad_height)[1].T > 0.5, crop[1] > 0.5)
+    turned = grasp_crop(scene, bar, (90.0, 90.0), across + math.pi, pad_height)
+    assert np.allclose(turned, crop[:, ::-1, ::-1], atol=1e-4)

@@ -1,8 +1,9 @@
 """``mssearch bench SUITE``: speed figures, printed as a table and saved as JSON in the run dir.
 
 Suites: ``sim`` (heaps, rendering, physics, primitives; ``sim.py``), ``policies`` (planning ms, episodes per hour;
-``policies.py``), ``push`` and ``asp`` (training envs, updates, learned plug-ins; ``training.py``), ``sweep`` (the
-8-cell benchmark sweep; ``sweep.py``). Quality experiments are scripts (``scripts/``), not suites.
+``policies.py``), ``push``, ``asp`` and ``grasp`` (training envs, updates, learned plug-ins, grasp labels;
+``training.py``), ``sweep`` (the 8-cell benchmark sweep; ``sweep.py``). Quality experiments are scripts
+(``scripts/``), not suites.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from mssearch.bench.common import Row
 from mssearch.bench.policies import bench_policies
 from mssearch.bench.sim import bench_sim
 from mssearch.bench.sweep import bench_sweep
-from mssearch.bench.training import bench_asp, bench_push
+from mssearch.bench.training import bench_asp, bench_grasp, bench_push
 from mssearch.config import Config
 from mssearch.io import atomic_write_text, output_dir
 
@@ -29,6 +30,7 @@ SUITES: dict[str, Callable[[Config], list[Row]]] = {
     "policies": bench_policies,
     "push": bench_push,
     "asp": bench_asp,
+    "grasp": bench_grasp,
     "sweep": bench_sweep,
 }
 

@@ -1,5 +1,5 @@
-"""Suites ``push`` and ``asp``: the training envs' steps/s, an update's ms, the learned plug-ins' planning ms, and
-the paper's push budget projected from them."""
+"""Suites ``push``, ``asp`` and ``grasp``: the training envs' steps/s and grasp labels per second, an update's ms,
+the learned plug-ins' planning ms, and the paper's push budget projected from them."""
 
 from __future__ import annotations
 
@@ -25,6 +25,7 @@ from mssearch.policies.learned.observations import SCALARS
 from mssearch.policies.learned.push import LearnedPushPolicy
 from mssearch.rl import dqn, sac
 from mssearch.rl.asp_env import make_asp_env
+from mssearch.rl.grasp_data import collect_shard, listed_parts
 from mssearch.rl.symmetry import D4Augmentation, MirrorAugmentation
 from mssearch.rl.trainer import make_replay_buffer
 from mssearch.sim.factory import make_world
@@ -205,3 +206,25 @@ def bench_asp(cfg: Config) -> list[Row]:
         )
     )
     return rows
+
+
+def bench_grasp(cfg: Config) -> list[Row]:
+    """The ``grasp`` suite: grasp candidates labelled in physics per second by one worker (heaps built, played,
+    saved; every candidate restored and executed; ``mssearch/rl/grasp_data.py``), with what the labels hold."""
+    states = max(1, cfg.bench.repeats // 2)
+    run = OmegaConf.merge(cfg, {"grasp_data": {"states": states, "seed": BENCH_SEED}})
+    with tempfile.TemporaryDirectory() as folder:
+        start = time.perf_counter()
+        collect_shard(run, Path(folder))
+        seconds = time.perf_counter() - start
+        parts = [np.load(Path(folder) / entry["part"]) for entry in listed_parts(Path(folder))]
+    lifted = np.concatenate([part["lifted"] for part in parts])
+    executed = np.concatenate([part["executed"] for part in parts])
+    accepted = np.concatenate([part["analytic"] >= 0 for part in parts])
+    detail = f"{states} states of heaps {list(cfg.grasp_data.heaps)}, {len(lifted)} candidates, state building included"
+    return [
+        Row("labelled grasps per second, 1 worker", len(lifted) / seconds, "grasps/s", detail),
+        Row("labelled grasps: executed", float(executed.mean()), "share", "the rest refused by reach or bin walls"),
+        Row("labelled grasps: lifted the object", float(lifted.mean()), "share", f"{int(lifted.sum())} positives"),
+        Row("labelled grasps: accepted by the analytic planner", float(accepted.mean()), "share", "quality >= 0"),
+    ]

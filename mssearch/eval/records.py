@@ -25,7 +25,7 @@ class RecordWriter:
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        _drop_partial_line(self.path)
+        drop_partial_line(self.path)
         self.stream = open(self.path, "a", encoding="utf-8")
 
     def write(self, record: dict) -> None:
@@ -43,7 +43,7 @@ class RecordWriter:
         self.close()
 
 
-def _drop_partial_line(path: Path) -> None:
+def drop_partial_line(path: Path) -> None:
     """A run killed mid-write can leave a last line without its newline: cut it so appends stay valid."""
     if not path.exists() or path.stat().st_size == 0:
         return

@@ -306,8 +306,52 @@ def push(
 def grasp(world: World, centre: Sequence[float], axis_angle: float, width: float, depth: float) -> Outcome:
     """Top-down parallel-jaw grasp: open to ``width`` (m, pad gap), approach over ``centre`` (a world point on
     the object's top surface, m), lower the pads' centre to ``depth`` (m) below it, close with
-    ``sim.finger_force`` along world angle ``axis_angle`` (rad), lift. A lifted object is carried to the drop
-    region if it is the world's target, into the secondary bin otherwise, and released there."""
+    ``sim.finger_force`` along world angle ``axis_angle`` (rad), lift (:func:`lift`). A lifted object is carried to
+    the drop region if it is the world's target, into the secondary bin otherwise, and released there."""
+    clock = time.perf_counter()
+    outcome, motion, chosen = _squeeze_and_lift(world, centre, axis_angle, width, depth)
+    if motion is None:
+        outcome.wall_s = time.perf_counter() - clock
+        return outcome
+    config = world.config
+    try:
+        if outcome.lifted:
+            held = outcome.grasped
+            assert held is not None
+            outcome.destination = "drop_region" if held == world.target else "secondary_bin"
+            outcome.at_rest = _carry(world, motion, held, outcome.destination, chosen)
+            outcome.delivered = bool(
+                world.in_drop_region(held) if outcome.destination == "drop_region" else world.in_secondary_bin(held)
+            )
+        else:
+            motion.fingers(FINGER_OPEN, max_steps=48)
+    finally:
+        world.physics.set_solver_iterations(config.action_solver_iterations)
+    motion.go_home()
+    world.panda.set_fingers(FINGER_OPEN)
+    outcome.sim_steps = motion.steps
+    outcome.wall_s = time.perf_counter() - clock
+    return outcome
+
+
+def lift(world: World, centre: Sequence[float], axis_angle: float, width: float, depth: float) -> Outcome:
+    """The first half of :func:`grasp`, the same motions in the same physics: approach, descend, squeeze, lift by
+    ``sim.lift_height``; the hand stays up holding whatever it lifted (``grasped``, ``lifted``). What a grasp
+    label needs: the world is restored afterwards (``World.restore``), so nothing is carried or released."""
+    clock = time.perf_counter()
+    outcome, motion, _ = _squeeze_and_lift(world, centre, axis_angle, width, depth)
+    world.physics.set_solver_iterations(world.config.action_solver_iterations)
+    if motion is not None:
+        outcome.sim_steps = motion.steps
+    outcome.wall_s = time.perf_counter() - clock
+    return outcome
+
+
+def _squeeze_and_lift(
+    world: World, centre: Sequence[float], axis_angle: float, width: float, depth: float
+) -> tuple[Outcome, Motion | None, float]:
+    """Approach, descend, squeeze and lift; returns the outcome so far, the motion (None when refused before any
+    contact) and the hand's yaw. Leaves the solver at ``sim.grasp_solver_iterations`` when it moved."""
     clock = time.perf_counter()
     motion = Motion(world)
     config = world.config
@@ -321,35 +365,19 @@ def grasp(world: World, centre: Sequence[float], axis_angle: float, width: float
     chosen, reason = _choose_heading(motion, hand_yaw_for_axis(axis_angle), [*descent, lift_point])
     if chosen is None or not motion.transit(above, chosen):
         world.panda.set_fingers(FINGER_OPEN)
-        return _refused("grasp", reason if chosen is None else "blocked", clock)
+        return _refused("grasp", reason if chosen is None else "blocked", clock), None, 0.0
     heights = {body: world.pose(body)[0][2] for body in world.objects}
     motion.descend(centre[:2], config.transit_height, float(grasp_point[2]), chosen)
     # The squeeze, lift and carry with more solver iterations (sim.grasp_solver_iterations): at the actions' 20, a
-    # light object squeezed at 20 N per finger spins out between the pads (the 6 g sponge lifted 2 / 10 alone).
+    # light object squeezed at 20 N per finger spins out between the pads.
     world.physics.set_solver_iterations(config.grasp_solver_iterations)
-    try:
-        motion.fingers(0.0)
-        motion.line(lift_point, chosen, config.lift_speed)
-        held = _held_object(world)
-        lifted = bool(held is not None and world.pose(held)[0][2] - heights[held] > 0.5 * config.lift_height)
-        outcome = Outcome("grasp", True, "ok", bin_collision=motion.bin_contact, grasped=held, lifted=lifted)
-        if lifted:
-            assert held is not None
-            outcome.destination = "drop_region" if held == world.target else "secondary_bin"
-            outcome.at_rest = _carry(world, motion, held, outcome.destination, chosen)
-            outcome.delivered = bool(
-                world.in_drop_region(held) if outcome.destination == "drop_region" else world.in_secondary_bin(held)
-            )
-        else:
-            outcome.reason = "not_lifted"
-            motion.fingers(FINGER_OPEN, max_steps=48)
-    finally:
-        world.physics.set_solver_iterations(config.action_solver_iterations)
-    motion.go_home()
-    world.panda.set_fingers(FINGER_OPEN)
-    outcome.sim_steps = motion.steps
-    outcome.wall_s = time.perf_counter() - clock
-    return outcome
+    motion.fingers(0.0)
+    motion.line(lift_point, chosen, config.lift_speed)
+    held = _held_object(world)
+    lifted = bool(held is not None and world.pose(held)[0][2] - heights[held] > 0.5 * config.lift_height)
+    outcome = Outcome("grasp", True, "ok" if lifted else "not_lifted", bin_collision=motion.bin_contact)
+    outcome.grasped, outcome.lifted = held, lifted
+    return outcome, motion, chosen
 
 
 def _held_object(world: World) -> int | None:

@@ -18,7 +18,7 @@ from mssearch.config import BinConfig, SimConfig
 from mssearch.sim.camera import Camera, Frame
 from mssearch.sim.client import Physics
 from mssearch.sim.objects import ObjectKind, ObjectSet, UrdfKind, check_loadable
-from mssearch.sim.panda import Panda
+from mssearch.sim.panda import FINGER_OPEN, HOME_JOINTS, Panda
 
 BIN_COLOR = (0.55, 0.55, 0.6, 1.0)
 DROP_COLOR = (0.1, 0.8, 0.2, 1.0)
@@ -210,6 +210,19 @@ class World:
         # Fewer solver iterations during actions than while settling: the same outcomes, faster (docs/design.md).
         self.physics.set_solver_iterations(self.config.action_solver_iterations)
         return steps, settled
+
+    def save_state(self) -> int:
+        """Save the physics state in memory (PyBullet ``saveState``): a heap built once for many grasp trials.
+        Valid until the next :meth:`new_trial` or :meth:`arrange`, which reset the simulation."""
+        return int(self.physics.p.saveState())
+
+    def restore_state(self, state: int) -> None:
+        """Return to a state of :meth:`save_state`, the arm at home and the fingers open: positions and velocities
+        come back, the motors' targets (which a state does not hold) are set again. Restore before every trial,
+        the first included: a trial run straight after saving differs by millimetres from one after restoring."""
+        self.physics.p.restoreState(stateId=state)
+        self.panda.set_joints(HOME_JOINTS)
+        self.panda.set_fingers(FINGER_OPEN)
 
     def arrange(
         self, placements: Sequence[tuple[ObjectKind | UrdfKind, Sequence[float], Sequence[float]]], target: int = 0

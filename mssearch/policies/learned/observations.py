@@ -164,3 +164,29 @@ def asp_observation(
         "image": np.stack([heights, mask_crop]).astype(np.float32),
         "scalars": np.array([x_rel, y_rel, q_grasp, q_push, float(ooi == scene.perception.target)], np.float32),
     }
+
+
+GRASP_CROP = 32  # px a side of a grasp's crop
+GRASP_CROP_METRES = 0.128  # what the crop spans: the open hand (77.8 mm) and its fingers, with room beside them
+GRASP_DEPTH_SCALE = 0.1  # m of height above or below the pads' centre that map to +-1
+
+
+def grasp_crop(
+    scene: SceneObservation, mask: np.ndarray, centre_uv: tuple[float, float], angle: float, pad_height: float
+) -> np.ndarray:
+    """The (2, 32, 32) input of a grasp-quality network (Dex-Net 2.0's GQ-CNN style): the height map around the
+    grasp centre (u, v), rotated so that the closing axis (image angle ``angle``, rad) runs along the crop's rows,
+    at a fixed metric scale (``GRASP_CROP_METRES`` across, whatever the depth), as heights relative to the pads'
+    centre (``pad_height``, m; / ``GRASP_DEPTH_SCALE``, clipped to [-1, 1]); and the OOI's ``mask`` the same way
+    (channel 1). A crop of a grasp rotated by 180° about its centre is the crop flipped both ways."""
+    metres = scene.metres_per_pixel(scene.camera_height - pad_height)
+    scale = GRASP_CROP * metres / GRASP_CROP_METRES  # output px per image px
+    rotation = cv2.getRotationMatrix2D((float(centre_uv[0]), float(centre_uv[1])), math.degrees(angle), scale)
+    rotation[:, 2] += (GRASP_CROP - 1) / 2.0 - np.asarray(centre_uv, dtype=float)
+    size = (GRASP_CROP, GRASP_CROP)
+    heights = cv2.warpAffine(
+        scene.heights.astype(np.float32), rotation, size, flags=cv2.INTER_LINEAR, borderValue=float(scene.floor_height)
+    )
+    occupied = cv2.warpAffine(mask.astype(np.float32), rotation, size, flags=cv2.INTER_LINEAR, borderValue=0.0)
+    relative = np.clip((heights - pad_height) / GRASP_DEPTH_SCALE, -1.0, 1.0)
+    return np.stack([relative, occupied]).astype(np.float32)

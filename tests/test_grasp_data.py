@@ -1,0 +1,88 @@
+"""Grasp candidates labelled in physics: the same candidate from the same saved state gets the same label, the
+analytic baseline and the planner's own grasp are in the data, and a shard resumes without loss or duplicates."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mssearch.cli import compose_config
+from mssearch.perception.scene import observe
+from mssearch.policies.grasp import AntipodalGraspPlanner
+from mssearch.rl.grasp_data import (
+    MANIFEST,
+    collect_shard,
+    label,
+    listed_parts,
+    planned_candidates,
+    sample_candidates,
+)
+from mssearch.sim.factory import make_world
+
+SMALL = ["grasp_data.candidates=2", "grasp_data.heaps=[6]", "grasp_data.max_actions=1", "heap=6"]
+
+
+def test_a_candidate_reexecuted_from_the_same_saved_state_gets_the_same_label() -> None:
+    cfg = compose_config(["heap=10"])
+    world = make_world(cfg)
+    try:
+        world.new_trial(1234, 10)
+        state = world.save_state()
+        scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+        planner = AntipodalGraspPlanner(cfg.grasp)
+        rng = np.random.default_rng(0)
+        candidates = [c for ooi in sorted(scene.masks) for c in planned_candidates(scene, ooi, planner, rng, 0)]
+        candidates += sample_candidates(scene, sorted(scene.masks)[0], rng, 3, cfg.grasp)
+        assert candidates
+        poses = [world.pose(body)[0] for body in world.objects]
+        first = [label(world, state, scene, candidate) for candidate in candidates]
+        again = [label(world, state, scene, candidate) for candidate in reversed(candidates)][::-1]
+        assert first == again
+        assert any(outcome["lifted"] for outcome in first)  # the planner's grasps lift something here
+        world.restore_state(state)  # and the heap is where it was saved
+        assert all(np.allclose(world.pose(body)[0], pose, atol=1e-9) for body, pose in zip(world.objects, poses))
+    finally:
+        world.close()
+
+
+def test_candidates_span_the_mask_and_the_analytic_checks_reject_some() -> None:
+    cfg = compose_config(["heap=10"])
+    world = make_world(cfg)
+    try:
+        world.new_trial(1234, 10)
+        scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+        ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
+        candidates = sample_candidates(scene, ooi, np.random.default_rng(0), 40, cfg.grasp)
+        mask = scene.masks[ooi]
+        assert len(candidates) == 40
+        assert all(mask[int(round(c.centre_uv[1])), int(round(c.centre_uv[0]))] for c in candidates)
+        assert all(0.0 < c.opening <= 0.0778 and c.pad_height < c.top for c in candidates)
+        qualities = [AntipodalGraspPlanner(cfg.grasp).quality_at(scene, ooi, c.centre_uv, c.angle) for c in candidates]
+        assert min(qualities) == -1.0 and all(-1.0 <= q <= 1.0 for q in qualities)
+    finally:
+        world.close()
+
+
+@pytest.mark.slow
+def test_a_shard_resumes_after_a_kill_without_loss_or_double_counting(tmp_path: Path) -> None:
+    one = collect_shard(compose_config([*SMALL, "grasp_data.states=1"]), tmp_path / "shard")
+    first = (one / "part_000000.npz").read_bytes()
+    # Killed after writing part 1 but before listing it: the part is written again, and listed once.
+    (one / "part_000001.npz").write_bytes(b"half a file")
+    collect_shard(compose_config([*SMALL, "grasp_data.states=2"]), one)
+    entries = listed_parts(one)
+    assert [entry["part"] for entry in entries] == ["part_000000.npz", "part_000001.npz"]
+    assert (one / "part_000000.npz").read_bytes() == first
+    # The same shard elsewhere gives the same data; a cut last manifest line is ignored.
+    fresh = collect_shard(compose_config([*SMALL, "grasp_data.states=2"]), tmp_path / "fresh")
+    for name in ("part_000000.npz", "part_000001.npz"):
+        ours, theirs = np.load(one / name), np.load(fresh / name)
+        assert all(np.array_equal(ours[key], theirs[key]) for key in ours.files)
+        assert len(ours["lifted"]) == next(e["candidates"] for e in entries if e["part"] == name)
+    with open(one / MANIFEST, "a") as manifest:
+        manifest.write('{"part": "part_0000')
+    assert len(listed_parts(one)) == 2
+    collect_shard(compose_config([*SMALL, "grasp_data.states=3"]), one)  # resumes after the cut line
+    assert [entry["part"] for entry in listed_parts(one)] == [f"part_{n:06d}.npz" for n in range(3)]
