@@ -41,8 +41,9 @@ common overrides:
 
 COMMANDS_HELP = {
     "train": (
-        "train a learned policy: 'push' (SAC, paper §IV) or 'asp' (DQN, paper §V)",
-        "  train.workers=2 train.resume=PATH   and the algorithm's section: sac.* (push) or dqn.* (asp)\n",
+        "train a learned policy: 'push' (SAC, paper §IV), 'asp' (DQN, paper §V) or 'grasp' (grasp quality)",
+        "  train.workers=2 train.resume=PATH   and the algorithm's section: sac.* (push), dqn.* (asp),\n"
+        "  grasp_data.* and grasp_train.* (grasp)\n",
     ),
     "eval": (
         "run rollouts of one setup and heap size and write the paper's tables",
@@ -221,7 +222,7 @@ def _parser() -> argparse.ArgumentParser:
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         if name == "train":
-            sub.add_argument("policy", choices=["push", "asp"], help="which policy to train")
+            sub.add_argument("policy", choices=["push", "asp", "grasp"], help="which policy to train")
         if name == "report":
             sub.add_argument("paths", nargs="*", metavar="PATH", help="run or sweep folders to merge")
         if name == "bench":
@@ -239,6 +240,7 @@ def _tasks() -> dict[str, Callable[[Any], Any]]:
     from mssearch.eval.sweep import report
     from mssearch.render import render
     from mssearch.rl.dqn import train_asp
+    from mssearch.rl.grasp_train import train_grasp
     from mssearch.rl.sac import train_push
 
     return {
@@ -247,6 +249,7 @@ def _tasks() -> dict[str, Callable[[Any], Any]]:
         "eval": evaluate,
         "train_push": train_push,
         "train_asp": train_asp,
+        "train_grasp": train_grasp,
         "report": report,
     }
 

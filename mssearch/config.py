@@ -333,6 +333,20 @@ class GraspDataConfig:
 
 
 @dataclass
+class GraspTrainConfig:
+    """The grasp-quality network's supervised training (``mssearch/rl/grasp_train.py``): ``epochs`` over the
+    candidates in batches of ``batch_size``, Adam at ``lr`` with ``weight_decay``; ``data`` names more shard
+    folders to train on beside the run's own."""
+
+    epochs: int = 30
+    batch_size: int = 256
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    seed: int = 0
+    data: list[str] = field(default_factory=list)
+
+
+@dataclass
 class BenchConfig:
     """``mssearch bench``: which suite to run, how many repetitions of each primitive and how many episodes;
     suite ``sweep``: episodes per setup x heap job and the Hydra launcher (basic, joblib, submitit_local)."""
@@ -373,6 +387,7 @@ class Config:
     sac: SacConfig = field(default_factory=SacConfig)
     dqn: DqnConfig = field(default_factory=DqnConfig)
     grasp_data: GraspDataConfig = field(default_factory=GraspDataConfig)
+    grasp_train: GraspTrainConfig = field(default_factory=GraspTrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     bench: BenchConfig = field(default_factory=BenchConfig)
     report: ReportConfig = field(default_factory=ReportConfig)

@@ -11,13 +11,12 @@ import pytest
 from mssearch.cli import compose_config
 from mssearch.perception.scene import observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
+from mssearch.policies.learned.grasp_candidates import planned_candidates, sample_candidates
 from mssearch.rl.grasp_data import (
     MANIFEST,
     collect_shard,
     label,
     listed_parts,
-    planned_candidates,
-    sample_candidates,
 )
 from mssearch.sim.factory import make_world
 

@@ -29,3 +29,10 @@ dqn:
 asp_env:
   heap: 5
   max_steps: 5
+grasp_data:
+  heaps: [5]
+  states: 2
+  candidates: 2
+  max_actions: 2
+grasp_train:
+  epochs: 2

@@ -18,8 +18,9 @@ from mssearch.config import ConfigError
 
 SHIPPED = Path(__file__).resolve().parents[2] / "checkpoints"
 MANIFEST = SHIPPED / "MANIFEST.json"
-PUSH_FILE, ASP_FILE = "push_policy.pt", "asp_policy.pt"
+PUSH_FILE, ASP_FILE, GRASP_FILE = "push_policy.pt", "asp_policy.pt", "grasp_policy.pt"
 PUSH_KIND, ASP_KIND = "mssearch-push-policy", "mssearch-asp-policy"  # the ``kind`` of an exported file
+GRASP_KIND = "mssearch-grasp-policy"
 
 
 def sha256(path: str | Path) -> str:

@@ -82,3 +82,29 @@ class QNetwork(nn.Module):
 
     def forward(self, image: torch.Tensor, scalars: torch.Tensor) -> torch.Tensor:
         return self.head(torch.cat([self.encoder(image), scalars], dim=-1))
+
+
+class GraspQualityNetwork(nn.Module):
+    """A GQ-CNN-style grasp-quality network (Dex-Net 2.0): the (2, 32, 32) crop centred on a grasp and turned to its
+    closing axis (heights relative to the pads' centre, the OOI's mask; ``observations.grasp_crop``) through
+    three convolutions, joined with the grasp's opening and pad depth (m); the logit of P(lift)."""
+
+    def __init__(self, hidden: int = 128) -> None:
+        super().__init__()
+        self.convolutions = nn.Sequential(
+            nn.Conv2d(2, 16, 5, padding=2),
+            nn.ReLU(),
+            nn.MaxPool2d(2),
+            nn.Conv2d(16, 32, 3, padding=1),
+            nn.ReLU(),
+            nn.MaxPool2d(2),
+            nn.Conv2d(32, 32, 3, padding=1),
+            nn.ReLU(),
+            nn.MaxPool2d(2),
+            nn.Flatten(),
+        )
+        self.head = nn.Sequential(nn.Linear(32 * 4 * 4 + 2, hidden), nn.ReLU(), nn.Linear(hidden, 1))
+
+    def forward(self, crop: torch.Tensor, grasp: torch.Tensor) -> torch.Tensor:
+        """crop (B, 2, 32, 32), grasp (B, 2) = (opening, pad depth) in m -> logits (B,)."""
+        return self.head(torch.cat([self.convolutions(crop), grasp * 10.0], dim=-1))[:, 0]

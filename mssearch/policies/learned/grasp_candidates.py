@@ -1,0 +1,113 @@
+"""Planar parallel-jaw grasp candidates on the depth image: what the learned grasp policy scores and what the
+grasp data labels (``mssearch/rl/grasp_data.py``), in one place so that both see the same candidates."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mssearch.config import GraspConfig
+from mssearch.perception.scene import SceneObservation
+from mssearch.policies.grasp import AntipodalGraspPlanner
+from mssearch.sim.panda import PAD_GAP_OPEN
+
+MIN_PIXELS = 50  # objects with fewer visible pixels get no candidates
+FLOOR_CLEARANCE = 0.012  # m: the pads' centre stays this far above the bin floor (the planner's bound)
+
+
+@dataclass
+class Candidate:
+    """A planar grasp in the image: centre (u, v), closing-axis image angle (rad), opening (m, pad gap), the
+    pads' centre height (m, world z) and the object's top along the axis (m)."""
+
+    centre_uv: tuple[float, float]
+    angle: float
+    opening: float
+    pad_height: float
+    top: float
+
+
+def sample_candidates(
+    scene: SceneObservation, ooi: int, rng: np.random.Generator, count: int, grasp: GraspConfig
+) -> list[Candidate]:
+    """``count`` candidates on object ``ooi``: centres on its mask (half near its edges, half anywhere on it),
+    uniform axis angles; the opening spans the mask along the axis plus ``grasp.width_margin`` a side (the open
+    pads' full 77.8 mm where it is wider); the pads ``grasp.min_depth`` to ``grasp.max_depth`` below the top."""
+    mask = scene.masks.get(ooi)
+    if mask is None or np.count_nonzero(mask) < MIN_PIXELS:
+        return []
+    rows, cols = np.nonzero(mask)
+    padded = np.pad(mask, 1)
+    interior = padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:]
+    edge = mask & ~interior
+    edge_rows, edge_cols = np.nonzero(edge)
+    candidates = []
+    for index in range(count):
+        if index % 2 == 0 and len(edge_rows):
+            pick = rng.integers(len(edge_rows))
+            centre = np.array([edge_cols[pick], edge_rows[pick]], dtype=float)
+        else:
+            pick = rng.integers(len(rows))
+            centre = np.array([cols[pick], rows[pick]], dtype=float)
+        centre += rng.uniform(-0.5, 0.5, 2)
+        angle = float(rng.uniform(0.0, math.pi))
+        width, top = _extent(scene, mask, centre, angle)
+        opening = min(PAD_GAP_OPEN, width + 2 * grasp.width_margin)
+        depth = float(rng.uniform(grasp.min_depth, grasp.max_depth))
+        pad_height = max(top - depth, scene.floor_height + FLOOR_CLEARANCE)
+        candidates.append(Candidate((float(centre[0]), float(centre[1])), angle, opening, pad_height, top))
+    return candidates
+
+
+def _extent(scene: SceneObservation, mask: np.ndarray, centre: np.ndarray, angle: float) -> tuple[float, float]:
+    """The mask's width (m) along the axis through ``centre`` (the run of mask pixels that holds it, at most the
+    open pads' reach) and the highest point of the heights on that run."""
+    pixel = scene.metres_per_pixel(scene.camera_height - scene.floor_height)
+    reach = int(math.ceil(PAD_GAP_OPEN / pixel)) + 2
+    steps = np.arange(-reach, reach + 1)
+    points = centre[None, :] + steps[:, None] * np.array([math.cos(angle), math.sin(angle)])
+    u = np.clip(np.round(points[:, 0]).astype(int), 0, mask.shape[1] - 1)
+    v = np.clip(np.round(points[:, 1]).astype(int), 0, mask.shape[0] - 1)
+    inside = mask[v, u]
+    low = reach
+    while low > 0 and inside[low - 1]:
+        low -= 1
+    high = reach
+    while high < len(steps) - 1 and inside[high + 1]:
+        high += 1
+    run = slice(low, high + 1)
+    return (high - low + 1) * pixel, float(scene.heights[v[run], u[run]].max())
+
+
+def planned_candidates(
+    scene: SceneObservation, ooi: int, planner: AntipodalGraspPlanner, rng: np.random.Generator, count: int
+) -> list[Candidate]:
+    """The analytic planner's grasp of ``ooi`` (if it finds one) and ``count`` perturbations of it (centre by
+    ``grasp.centre_noise``, angle by ``grasp.angle_noise_deg``, as its robustness draws them): the region where
+    the baseline is confident, so that both qualities are compared where either says yes."""
+    plan = planner.plan(scene, ooi)
+    if plan is None:
+        return []
+    (u1, v1), (u2, v2) = plan.contacts
+    centre, angle = np.array([(u1 + u2) / 2.0, (v1 + v2) / 2.0]), math.atan2(v2 - v1, u2 - u1) % math.pi
+    pad_height, top = plan.centre[2] - plan.depth, plan.centre[2]
+    pixel = scene.metres_per_pixel(scene.camera_height - top)
+    config = planner.config
+    found = [Candidate((float(centre[0]), float(centre[1])), angle, plan.width, pad_height, top)]
+    for _ in range(count):
+        moved = centre + rng.normal(0.0, config.centre_noise / pixel, 2)
+        turned = angle + rng.normal(0.0, math.radians(config.angle_noise_deg))
+        found.append(Candidate((float(moved[0]), float(moved[1])), float(turned), plan.width, pad_height, top))
+    return found
+
+
+def world_grasp(scene: SceneObservation, candidate: Candidate) -> tuple[tuple[float, float, float], float]:
+    """The candidate as :func:`primitives.grasp` takes it: the world point above its centre on the object's top
+    (m) and the closing axis's world angle (rad)."""
+    u, v = candidate.centre_uv
+    depth = scene.camera_height - candidate.top
+    here = scene.world_point(u, v, depth)
+    there = scene.world_point(u + 10.0 * math.cos(candidate.angle), v + 10.0 * math.sin(candidate.angle), depth)
+    return (float(here[0]), float(here[1]), candidate.top), math.atan2(there[1] - here[1], there[0] - here[0])

@@ -1,0 +1,185 @@
+"""``mssearch train grasp``: grasp candidates labelled in physics (``grasp_data.py``), then a grasp-quality network
+fitted to them (plain PyTorch supervised learning: binary cross-entropy on P(lift)).
+
+The run collects shard ``grasp_data.shard`` into ``<run dir>/data/shard_<n>`` (resumable: run again into the same
+``hydra.run.dir``) and trains on it and on every shard below ``grasp_train.data`` (more shards, e.g. from a Hydra
+multirun of ``mssearch train grasp grasp_train.epochs=0 grasp_data.shard=0,1,...``). Candidates of every fifth heap
+seed are held out (``seed % 5 == 0``), so validation heaps are never trained on. Only executed candidates count (a
+grasp the primitive refused for reach or the bin walls has no physics outcome). Augmentation: a crop mirrored
+about the closing axis, or turned by 180° (the hand is symmetric), is the same grasp.
+
+Writes ``grasp_policy.pt`` (weights and metadata, kind ``mssearch-grasp-policy``), ``metrics.csv`` (per epoch:
+losses, held-out ROC AUC of the network and of the analytic planner's quality on the same candidates),
+``calibration.csv`` and ``learning_curve.png``.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import torch
+from omegaconf import OmegaConf
+
+from mssearch.config import Config, GraspTrainConfig
+from mssearch.io import atomic_write_text, output_dir
+from mssearch.policies.learned.checkpoints import GRASP_KIND
+from mssearch.policies.learned.networks import GraspQualityNetwork
+from mssearch.rl.files import save_atomic
+from mssearch.rl.grasp_data import MANIFEST, collect_shard, listed_parts
+
+log = logging.getLogger(__name__)
+EXPORT = "grasp_policy.pt"
+HOLD_OUT = 5  # candidates of heap seeds divisible by this are held out
+
+
+def load_shards(folders: list[Path]) -> dict[str, np.ndarray]:
+    """Every part listed in the manifests found in ``folders`` (shard folders, or any folders below which they lie,
+    e.g. a multirun's sweep dir), as one set of arrays with each candidate's heap seed; only executed candidates.
+    A shard reached twice is read once."""
+    shards = sorted({manifest.parent.resolve() for folder in map(Path, folders) for manifest in folder.rglob(MANIFEST)})
+    columns: dict[str, list[np.ndarray]] = {}
+    for shard in shards:
+        for entry in listed_parts(shard):
+            with np.load(shard / entry["part"]) as part:
+                keep = part["executed"]
+                for key in ("crop", "opening", "depth", "analytic", "lifted", "is_target"):
+                    columns.setdefault(key, []).append(part[key][keep])
+                columns.setdefault("seed", []).append(np.full(int(keep.sum()), entry["seed"]))
+    if not columns:
+        return {}
+    return {key: np.concatenate(values) for key, values in columns.items()}
+
+
+def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
+    """The ROC AUC of ``scores`` for boolean ``labels`` (the Mann-Whitney statistic; ties count one half); NaN
+    without both classes. By hand: two lines of pandas, where scikit-learn would be a dependency for one call."""
+    labels = np.asarray(labels, bool)
+    positives, negatives = int(labels.sum()), int((~labels).sum())
+    if positives == 0 or negatives == 0:
+        return float("nan")
+    ranks = pd.Series(np.asarray(scores, float)).rank().to_numpy()
+    return float((ranks[labels].sum() - positives * (positives + 1) / 2) / (positives * negatives))
+
+
+def calibration(probabilities: np.ndarray, labels: np.ndarray, bins: int = 10) -> pd.DataFrame:
+    """Per bin of predicted probability: candidates, mean prediction, observed lift rate."""
+    frame = pd.DataFrame({"predicted": probabilities, "lifted": np.asarray(labels, float)})
+    frame["bin"] = np.minimum((frame["predicted"] * bins).astype(int), bins - 1)
+    table = frame.groupby("bin").agg(
+        candidates=("lifted", "size"), predicted=("predicted", "mean"), lifted=("lifted", "mean")
+    )
+    return table.reset_index()
+
+
+def augment(crops: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    """Each crop mirrored about the closing axis (its rows' order reversed) and/or turned by 180°, at random."""
+    mirror = torch.rand(len(crops), generator=generator) < 0.5
+    turn = torch.rand(len(crops), generator=generator) < 0.5
+    crops = torch.where(mirror[:, None, None, None], crops.flip(-2), crops)
+    return torch.where(turn[:, None, None, None], crops.flip(-2, -1), crops)
+
+
+def _tensors(data: dict[str, np.ndarray], index: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    crops = torch.from_numpy(data["crop"][index].astype(np.float32))
+    grasp = torch.from_numpy(np.stack([data["opening"][index], data["depth"][index]], axis=1).astype(np.float32))
+    return crops, grasp, torch.from_numpy(data["lifted"][index].astype(np.float32))
+
+
+def fit(data: dict[str, np.ndarray], settings: GraspTrainConfig) -> tuple[GraspQualityNetwork, pd.DataFrame]:
+    """Fit a network to the held-in candidates of ``data``; per epoch the losses and the held-out ROC AUC of the
+    network beside the analytic quality's."""
+    torch.manual_seed(settings.seed)
+    generator = torch.Generator().manual_seed(settings.seed)
+    held_out = data["seed"] % HOLD_OUT == 0
+    train_index, valid_index = np.flatnonzero(~held_out), np.flatnonzero(held_out)
+    crops, grasp, lifted = _tensors(data, train_index)
+    valid = _tensors(data, valid_index)
+    network = GraspQualityNetwork()
+    optimizer = torch.optim.Adam(network.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    loss_function = torch.nn.BCEWithLogitsLoss()
+    analytic_auc = roc_auc(data["analytic"][valid_index], data["lifted"][valid_index])
+    rows = []
+    for epoch in range(1, settings.epochs + 1):
+        network.train()
+        order = torch.randperm(len(lifted), generator=generator)
+        losses = []
+        for start in range(0, len(order), settings.batch_size):
+            batch = order[start : start + settings.batch_size]
+            loss = loss_function(network(augment(crops[batch], generator), grasp[batch]), lifted[batch])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            losses.append(float(loss.detach()))
+        network.eval()
+        with torch.no_grad():
+            logits = network(valid[0], valid[1]) if len(valid_index) else torch.zeros(0)
+        rows.append(
+            {
+                "epoch": epoch,
+                "train_loss": float(np.mean(losses)) if losses else float("nan"),
+                "valid_loss": float(loss_function(logits, valid[2])) if len(valid_index) else float("nan"),
+                "valid_auc": roc_auc(logits.numpy(), valid[2].numpy() > 0.5),
+                "analytic_auc": analytic_auc,
+            }
+        )
+        log.info("epoch %d: %s", epoch, ", ".join(f"{k} {v:.3f}" for k, v in rows[-1].items() if k != "epoch"))
+    return network, pd.DataFrame(rows)
+
+
+def plot_curve(history: pd.DataFrame, path: Path) -> None:
+    figure, axis = plt.subplots(figsize=(6, 3.5))
+    for column in ("train_loss", "valid_loss"):
+        axis.plot(history["epoch"], history[column], label=column.replace("_", " "))
+    rates = axis.twinx()
+    rates.plot(history["epoch"], history["valid_auc"], "o-", color="C2", label="held-out AUC, network")
+    rates.plot(history["epoch"], history["analytic_auc"], "--", color="C3", label="held-out AUC, analytic")
+    rates.set_ylim(0.4, 1.0)
+    axis.set_xlabel("epoch")
+    axis.set_ylabel("BCE loss")
+    handles = axis.get_legend_handles_labels()[0] + rates.get_legend_handles_labels()[0]
+    labels = axis.get_legend_handles_labels()[1] + rates.get_legend_handles_labels()[1]
+    rates.legend(handles, labels, fontsize=7, loc="lower right")
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def train_grasp(cfg: Config) -> Path:
+    """Collect this run's shard, then fit and export the network (see the module docstring)."""
+    folder = output_dir()
+    shard = collect_shard(cfg, folder / "data" / f"shard_{cfg.grasp_data.shard}")
+    data = load_shards([shard, *map(Path, cfg.grasp_train.data)])
+    if not data or cfg.grasp_train.epochs == 0:
+        log.info("collected %s; no network trained (grasp_train.epochs=0 or no data)", shard)
+        return folder
+    network, history = fit(data, cfg.grasp_train)
+    atomic_write_text(folder / "metrics.csv", history.to_csv(index=False))
+    held_out = data["seed"] % HOLD_OUT == 0
+    crops, grasp, lifted = _tensors(data, np.flatnonzero(held_out))
+    with torch.no_grad():
+        probabilities = torch.sigmoid(network(crops, grasp)).numpy() if len(lifted) else np.zeros(0)
+    atomic_write_text(folder / "calibration.csv", calibration(probabilities, lifted.numpy() > 0.5).to_csv(index=False))
+    plot_curve(history, folder / "learning_curve.png")
+    last = history.iloc[-1].to_dict()
+    meta = {
+        "candidates": int(len(data["lifted"])),
+        "positives": int(data["lifted"].sum()),
+        "held_out": int(held_out.sum()),
+        "metrics": {key: float(value) for key, value in last.items()},
+        "config": OmegaConf.to_container(cfg, resolve=True),
+    }
+    save_atomic({"kind": GRASP_KIND, "network": network.state_dict(), "meta": meta}, folder / EXPORT)
+    log.info(
+        "trained on %d candidates (%d lifted); held-out AUC %.3f (analytic %.3f); %s in %s",
+        meta["candidates"],
+        meta["positives"],
+        last["valid_auc"],
+        last["analytic_auc"],
+        EXPORT,
+        folder,
+    )
+    return folder
