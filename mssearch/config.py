@@ -40,6 +40,11 @@ class PushKind(str, Enum):
     learned = "learned"
 
 
+class GraspKind(str, Enum):
+    analytic = "analytic"
+    learned = "learned"
+
+
 @dataclass
 class CameraConfig:
     """A RealSense D435-like depth camera looking straight down at the main bin (paper §VI-A).
@@ -186,6 +191,15 @@ class FspConfig:
 
 
 @dataclass
+class LearnedGraspConfig:
+    """The learned grasp plug-in (``setup.grasp=learned``): ``checkpoint``, a grasp_policy.pt written by
+    ``mssearch train grasp`` (none ships yet: required), ``samples`` candidates scored per object."""
+
+    checkpoint: str | None = None
+    samples: int = 32
+
+
+@dataclass
 class PushPolicyConfig:
     """The learned push policy plug-in: ``checkpoint`` is an exported push_policy.pt (``mssearch train push``);
     none: the shipped one."""
@@ -230,11 +244,13 @@ class AspEnvConfig:
 
 @dataclass
 class SetupConfig:
-    """One of the paper's four setups (Table IV): which action-selection and push policies are plugged in."""
+    """One of the paper's four setups (Table IV): which action-selection and push policies are plugged in, and the
+    grasp policy (``analytic``, the planner every setup of the paper's table uses here, or ``learned``)."""
 
     id: int = 1
     asp: AspKind = AspKind.heuristic
     push: PushKind = PushKind.fsp
+    grasp: GraspKind = GraspKind.analytic
 
 
 @dataclass
@@ -378,6 +394,7 @@ class Config:
     objects: ObjectsConfig = field(default_factory=ObjectsConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     grasp: GraspConfig = field(default_factory=GraspConfig)
+    learned_grasp: LearnedGraspConfig = field(default_factory=LearnedGraspConfig)
     fsp: FspConfig = field(default_factory=FspConfig)
     asp: AspConfig = field(default_factory=AspConfig)
     push: PushPolicyConfig = field(default_factory=PushPolicyConfig)

@@ -57,6 +57,9 @@ def comparable_config(cfg: Config) -> dict[str, Any]:
         component_name(cfg.setup.asp),
         component_name(cfg.setup.push),
     )
+    flat["setup.grasp"] = component_name(cfg.setup.grasp)
+    if flat["setup.grasp"] == "learned":
+        flat["learned_grasp.samples"] = int(cfg.learned_grasp.samples)
     flat["heap"] = int(cfg.heap)
     flat["eval.max_actions"] = int(cfg.eval.max_actions)
     if flat["setup.asp"] == "heuristic":

@@ -8,9 +8,17 @@ from collections.abc import Callable
 from mssearch.config import Config, ConfigError
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.grasp import AntipodalGraspPlanner
-from mssearch.policies.hierarchy import ActionSelection, HeuristicAsp, HierarchicalPolicy, PushPolicy, RepeatGuard
+from mssearch.policies.hierarchy import (
+    ActionSelection,
+    GraspPolicy,
+    HeuristicAsp,
+    HierarchicalPolicy,
+    PushPolicy,
+    RepeatGuard,
+)
 from mssearch.policies.learned import checkpoints
 from mssearch.policies.learned.asp import LearnedAsp, load_asp_policy
+from mssearch.policies.learned.grasp import LearnedGraspPolicy, load_grasp_policy
 from mssearch.policies.learned.push import LearnedPushPolicy, load_push_policy
 
 
@@ -34,6 +42,19 @@ def _learned_asp(cfg: Config) -> ActionSelection:
     return LearnedAsp(path)
 
 
+def _learned_grasp(cfg: Config) -> GraspPolicy:
+    if not cfg.learned_grasp.checkpoint:
+        raise ConfigError(
+            "setup.grasp=learned needs learned_grasp.checkpoint=PATH (a grasp_policy.pt written by "
+            "'mssearch train grasp'; this installation ships none)"
+        )
+    return LearnedGraspPolicy(cfg.learned_grasp.checkpoint, cfg.grasp, cfg.learned_grasp.samples)
+
+
+GRASP_POLICIES: dict[str, Callable[[Config], GraspPolicy]] = {
+    "analytic": lambda cfg: AntipodalGraspPlanner(cfg.grasp),
+    "learned": _learned_grasp,
+}
 PUSH_POLICIES: dict[str, Callable[[Config], PushPolicy]] = {
     "fsp": lambda cfg: FreeSpacePushPolicy(cfg.fsp),
     "learned": _learned_push,
@@ -53,7 +74,7 @@ def make_policy(cfg: Config, asp: ActionSelection | None = None) -> Hierarchical
     """The hierarchy that ``cfg.setup`` names (a ConfigError, one line, for a component whose checkpoint is
     missing); ``asp`` replaces the setup's ASP (the ASP's training env, where the agent being trained chooses)."""
     return HierarchicalPolicy(
-        grasp_policy=AntipodalGraspPlanner(cfg.grasp),
+        grasp_policy=GRASP_POLICIES[component_name(cfg.setup.grasp)](cfg),
         push_policy=PUSH_POLICIES[component_name(cfg.setup.push)](cfg),
         asp=asp if asp is not None else ACTION_SELECTIONS[component_name(cfg.setup.asp)](cfg),
         repeat_guard=RepeatGuard(),
@@ -68,6 +89,8 @@ def checkpoint_paths(cfg: Config) -> dict[str, str]:
         used["push.checkpoint"] = checkpoints.resolve(cfg.push.checkpoint, checkpoints.PUSH_FILE)
     if component_name(cfg.setup.asp) == "learned":
         used["asp.checkpoint"] = checkpoints.resolve(cfg.asp.checkpoint, checkpoints.ASP_FILE)
+    if component_name(cfg.setup.grasp) == "learned":
+        used["learned_grasp.checkpoint"] = cfg.learned_grasp.checkpoint
     return {key: path for key, path in used.items() if path}
 
 
@@ -83,4 +106,8 @@ def check_checkpoints(cfg: Config) -> dict[str, str]:
         if "asp.checkpoint" not in paths:
             _learned_asp(cfg)
         load_asp_policy(paths["asp.checkpoint"])
+    if component_name(cfg.setup.grasp) == "learned":
+        if "learned_grasp.checkpoint" not in paths:
+            _learned_grasp(cfg)
+        load_grasp_policy(paths["learned_grasp.checkpoint"])
     return paths

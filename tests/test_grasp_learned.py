@@ -1,0 +1,125 @@
+"""The grasp-quality network: it fits a small dataset, its AUC is computed right, the plug-in returns the candidate
+the network scores highest, and a bad checkpoint is a one-line error."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from mssearch.cli import compose_config, main
+from mssearch.config import ConfigError, GraspTrainConfig
+from mssearch.perception.scene import observe
+from mssearch.policies.learned.checkpoints import GRASP_KIND
+from mssearch.policies.learned.grasp import LearnedGraspPolicy
+from mssearch.policies.learned.grasp_candidates import sample_candidates
+from mssearch.policies.learned.networks import GraspQualityNetwork
+from mssearch.rl.grasp_train import augment, fit, roc_auc
+from mssearch.sim.factory import make_world
+
+
+def test_roc_auc_counts_ranked_pairs_and_ties() -> None:
+    labels = np.array([False, False, True, True])
+    assert roc_auc(np.array([0.1, 0.2, 0.8, 0.9]), labels) == 1.0
+    assert roc_auc(np.array([0.9, 0.8, 0.2, 0.1]), labels) == 0.0
+    assert roc_auc(np.array([0.5, 0.5, 0.5, 0.5]), labels) == 0.5
+    assert roc_auc(np.array([0.1, 0.6, 0.5, 0.9]), labels) == 0.75  # one of four pairs out of order
+    assert np.isnan(roc_auc(np.array([0.1, 0.2]), np.array([True, True])))
+
+
+def test_augmentation_mirrors_about_the_axis_or_turns_by_half_a_turn() -> None:
+    crops = torch.arange(4 * 2 * 3 * 3, dtype=torch.float32).reshape(4, 2, 3, 3)
+    out = augment(crops, torch.Generator().manual_seed(0))
+    allowed = [crops, crops.flip(-2), crops.flip(-2, -1), crops.flip(-1)]
+    for index in range(4):
+        assert any(torch.equal(out[index], variant[index]) for variant in allowed)
+
+
+def test_the_network_fits_a_small_dataset_and_generalises_to_held_out_heaps() -> None:
+    """Lifted when the OOI fills the crop's centre across the closing axis (a rule the crop shows): held-out AUC
+    near 1 after a few epochs, where the 'analytic' column (noise here) stays near 0.5."""
+    rng = np.random.default_rng(0)
+    count = 600
+    crops = rng.uniform(-1, 1, (count, 2, 32, 32)).astype(np.float16)
+    filled = rng.random(count) < 0.5
+    crops[:, 1] = 0.0
+    crops[filled, 1, 12:20, :] = 1.0  # the object spans the pads' path
+    crops[~filled, 1, 12:20, 12:20] = 1.0  # a small blob
+    data = {
+        "crop": crops,
+        "opening": rng.uniform(0.02, 0.0778, count).astype(np.float32),
+        "depth": rng.uniform(0.006, 0.03, count).astype(np.float32),
+        "analytic": rng.uniform(-1, 1, count).astype(np.float32),
+        "lifted": filled,
+        "seed": np.arange(count) // 4,  # four candidates a heap; heaps divisible by five held out
+    }
+    network, history = fit(data, GraspTrainConfig(epochs=8, batch_size=64, lr=3e-3))
+    assert history["valid_auc"].iloc[-1] > 0.95 and abs(history["analytic_auc"].iloc[-1] - 0.5) < 0.15
+    assert history["train_loss"].iloc[-1] < history["train_loss"].iloc[0]
+    assert isinstance(network, GraspQualityNetwork)
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("grasp") / "grasp_policy.pt"
+    torch.manual_seed(0)
+    torch.save({"kind": GRASP_KIND, "network": GraspQualityNetwork().state_dict(), "meta": {}}, path)
+    return path
+
+
+def test_the_plug_in_returns_the_candidate_the_network_scores_highest(exported: Path) -> None:
+    cfg = compose_config(["heap=10"])
+    world = make_world(cfg)
+    try:
+        world.new_trial(77, 10)
+        scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+        ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
+        policy = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
+        candidates = sample_candidates(scene, ooi, np.random.default_rng(cfg.grasp.seed), 12, cfg.grasp)
+        for best in (3, 9):
+            chosen = np.full(12, -2.0)
+            chosen[best] = 1.5
+            policy.scores = lambda crops, grasps, chosen=chosen: chosen  # type: ignore[method-assign]
+            plan = policy.plan(scene, ooi)
+            assert plan is not None and plan.width == candidates[best].opening
+            assert plan.depth == pytest.approx(candidates[best].top - candidates[best].pad_height)
+            assert plan.quality == pytest.approx(1.0 / (1.0 + np.exp(-1.5)), abs=1e-6)
+        # With the network itself: deterministic, and the chosen candidate is the argmax of its scores.
+        fresh = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
+        assert fresh.plan(scene, ooi) == fresh.plan(scene, ooi)
+    finally:
+        world.close()
+
+
+def test_a_bad_grasp_checkpoint_is_a_one_line_error(tmp_path: Path, exported: Path, capsys) -> None:
+    cfg = compose_config([])
+    (tmp_path / "corrupt.pt").write_bytes(b"not a checkpoint")
+    torch.save({"kind": "mssearch-asp-policy"}, tmp_path / "asp.pt")
+    torch.save({"kind": GRASP_KIND, "network": {"head.0.weight": torch.zeros(1)}}, tmp_path / "odd.pt")
+    for name, fragment in (
+        ("corrupt.pt", "not readable"),
+        ("asp.pt", "is not a grasp_policy.pt"),
+        ("odd.pt", "does not match"),
+    ):
+        with pytest.raises(ConfigError) as error:
+            LearnedGraspPolicy(tmp_path / name, cfg.grasp, samples=8)
+        assert fragment in str(error.value) and "\n" not in str(error.value)
+    assert main(["eval", "--setup", "1", "setup.grasp=learned", f"learned_grasp.checkpoint={tmp_path / 'asp.pt'}"]) == 2
+    assert main(["eval", "--setup", "1", "setup.grasp=learned"]) == 2
+    errors = capsys.readouterr().err.strip().splitlines()
+    assert len(errors) == 2 and "learned_grasp.checkpoint" in errors[1]
+
+
+@pytest.mark.slow
+def test_train_grasp_smoke_writes_every_artefact_and_the_plug_in_runs_an_episode(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert main(["train", "grasp", "+experiment=smoke", f"hydra.run.dir={run}"]) == 0
+    for name in ("grasp_policy.pt", "metrics.csv", "calibration.csv", "learning_curve.png", "train_grasp.log"):
+        assert (run / name).stat().st_size > 0, name
+    assert (run / "data" / "shard_0" / "manifest.jsonl").is_file()
+    overrides = ["eval.episodes=1", "eval.workers=1", "eval.progress=false", f"hydra.run.dir={tmp_path / 'eval'}"]
+    checkpoint = f"learned_grasp.checkpoint={run / 'grasp_policy.pt'}"
+    assert main(["eval", "--setup", "1", "--heap", "5", "setup.grasp=learned", checkpoint, *overrides]) == 0
+    assert (tmp_path / "eval" / "episodes.jsonl").read_text().count("\n") == 1
