@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from mssearch.bench.common import BENCH_SEED, Row
 from mssearch.config import Config
@@ -18,6 +19,9 @@ from mssearch.eval.records import read_records
 from mssearch.perception.scene import observe
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.grasp import AntipodalGraspPlanner
+from mssearch.policies.learned.checkpoints import GRASP_KIND
+from mssearch.policies.learned.grasp import LearnedGraspPolicy
+from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.sim.factory import make_world
 
 
@@ -26,21 +30,35 @@ def bench_policies(cfg: Config) -> list[Row]:
     rows: list[Row] = []
     world = make_world(cfg)
     grasp_planner, push_policy = AntipodalGraspPlanner(cfg.grasp), FreeSpacePushPolicy(cfg.fsp)
-    timings: dict[str, list[float]] = {"grasp": [], "fsp": []}
-    feasible = {"grasp": 0, "fsp": 0}
+    timings: dict[str, list[float]] = {"grasp": [], "learned_grasp": [], "fsp": []}
+    feasible = {"grasp": 0, "learned_grasp": 0, "fsp": 0}
+    # The learned grasp plug-in's cost does not depend on its weights: an untrained network, exported.
+    folder = tempfile.TemporaryDirectory()
+    path = Path(folder.name) / "grasp_policy.pt"
+    torch.save({"kind": GRASP_KIND, "network": GraspQualityNetwork().state_dict()}, path)
+    learned = LearnedGraspPolicy(path, cfg.grasp, cfg.learned_grasp.samples)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
     try:
         for index in range(cfg.bench.repeats):
             world.new_trial(BENCH_SEED + index, 20)
             scene = observe(world, world.render(), cfg.perception.min_target_pixels)
             for ooi in scene.masks:
-                for name, policy in (("grasp", grasp_planner), ("fsp", push_policy)):
+                for name, policy in (("grasp", grasp_planner), ("learned_grasp", learned), ("fsp", push_policy)):
                     start = time.perf_counter()
                     plan = policy.plan(scene, ooi)
                     timings[name].append(1000 * (time.perf_counter() - start))
                     feasible[name] += plan is not None
     finally:
         world.close()
-    for name, label in (("grasp", "grasp planning"), ("fsp", "FSP planning")):
+        folder.cleanup()
+        torch.set_num_threads(threads)
+    labels = (
+        ("grasp", "grasp planning"),
+        ("learned_grasp", f"learned grasp planning ({cfg.learned_grasp.samples} candidates, 1 thread)"),
+        ("fsp", "FSP planning"),
+    )
+    for name, label in labels:
         values = timings[name]
         rows.append(
             Row(

@@ -23,7 +23,7 @@ from mssearch.policies.learned.checkpoints import GRASP_KIND, load_file
 from mssearch.policies.learned.grasp_candidates import sample_candidates, world_grasp
 from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.policies.learned.numerics import ASP_VALUE_GRID, NETWORK_DTYPE, logistic_quality, on_grid
-from mssearch.policies.learned.observations import grasp_crop
+from mssearch.policies.learned.observations import grasp_crops
 
 
 def load_grasp_policy(path: str | Path) -> dict:
@@ -61,7 +61,7 @@ class LearnedGraspPolicy:
         candidates = sample_candidates(scene, ooi, np.random.default_rng(self.grasp.seed), self.samples, self.grasp)
         if mask is None or not candidates:
             return None
-        crops = np.stack([grasp_crop(scene, mask, c.centre_uv, c.angle, c.pad_height) for c in candidates])
+        crops = grasp_crops(scene, mask, [(c.centre_uv, c.angle, c.pad_height) for c in candidates])
         grasps = np.array([[c.opening, c.top - c.pad_height] for c in candidates], np.float32)
         scores = self.scores(crops, grasps)
         best = int(np.argmax(scores))

@@ -179,14 +179,23 @@ def grasp_crop(
     at a fixed metric scale (``GRASP_CROP_METRES`` across, whatever the depth), as heights relative to the pads'
     centre (``pad_height``, m; / ``GRASP_DEPTH_SCALE``, clipped to [-1, 1]); and the OOI's ``mask`` the same way
     (channel 1). A crop of a grasp rotated by 180° about its centre is the crop flipped both ways."""
-    metres = scene.metres_per_pixel(scene.camera_height - pad_height)
-    scale = GRASP_CROP * metres / GRASP_CROP_METRES  # output px per image px
-    rotation = cv2.getRotationMatrix2D((float(centre_uv[0]), float(centre_uv[1])), math.degrees(angle), scale)
-    rotation[:, 2] += (GRASP_CROP - 1) / 2.0 - np.asarray(centre_uv, dtype=float)
+    return grasp_crops(scene, mask, [(centre_uv, angle, pad_height)])[0]
+
+
+def grasp_crops(
+    scene: SceneObservation, mask: np.ndarray, grasps: list[tuple[tuple[float, float], float, float]]
+) -> np.ndarray:
+    """:func:`grasp_crop` of each (centre (u, v), angle, pad height) of one object: (N, 2, 32, 32)."""
+    heights = np.asarray(scene.heights, dtype=np.float32)
+    occupancy = mask.astype(np.float32)
     size = (GRASP_CROP, GRASP_CROP)
-    heights = cv2.warpAffine(
-        scene.heights.astype(np.float32), rotation, size, flags=cv2.INTER_LINEAR, borderValue=float(scene.floor_height)
-    )
-    occupied = cv2.warpAffine(mask.astype(np.float32), rotation, size, flags=cv2.INTER_LINEAR, borderValue=0.0)
-    relative = np.clip((heights - pad_height) / GRASP_DEPTH_SCALE, -1.0, 1.0)
-    return np.stack([relative, occupied]).astype(np.float32)
+    crops = np.empty((len(grasps), 2, GRASP_CROP, GRASP_CROP), np.float32)
+    for index, (centre_uv, angle, pad_height) in enumerate(grasps):
+        metres = scene.metres_per_pixel(scene.camera_height - pad_height)
+        scale = GRASP_CROP * metres / GRASP_CROP_METRES  # output px per image px
+        rotation = cv2.getRotationMatrix2D((float(centre_uv[0]), float(centre_uv[1])), math.degrees(angle), scale)
+        rotation[:, 2] += (GRASP_CROP - 1) / 2.0 - np.asarray(centre_uv, dtype=float)
+        around = cv2.warpAffine(heights, rotation, size, flags=cv2.INTER_LINEAR, borderValue=float(scene.floor_height))
+        crops[index, 0] = np.clip((around - pad_height) / GRASP_DEPTH_SCALE, -1.0, 1.0)
+        crops[index, 1] = cv2.warpAffine(occupancy, rotation, size, flags=cv2.INTER_LINEAR, borderValue=0.0)
+    return crops
