@@ -338,9 +338,13 @@ class DqnConfig:
 class GraspDataConfig:
     """Grasp candidates labelled in physics (``mssearch/rl/grasp_data.py``): ``states`` heaps per shard (sizes
     drawn from ``heaps``, played for 0 to ``max_actions`` actions of setup 1 first), ``candidates`` per visible
-    object; shard ``shard`` of the data seeded by ``seed``."""
+    object; shard ``shard`` of the data seeded by ``seed``. A share ``urdf_share`` of the heaps is built from the URDF
+    folder ``urdf_root`` instead of the built-in set (null: PyBullet's own ``random_urdfs``), so that the network
+    is not tuned to the built-in primitive shapes."""
 
     heaps: list[int] = field(default_factory=lambda: [10, 20])
+    urdf_share: float = 0.0
+    urdf_root: str | None = None
     max_actions: int = 10
     candidates: int = 8
     states: int = 100

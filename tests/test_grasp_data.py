@@ -85,3 +85,12 @@ def test_a_shard_resumes_after_a_kill_without_loss_or_double_counting(tmp_path: 
     assert len(listed_parts(one)) == 2
     collect_shard(compose_config([*SMALL, "grasp_data.states=3"]), one)  # resumes after the cut line
     assert [entry["part"] for entry in listed_parts(one)] == [f"part_{n:06d}.npz" for n in range(3)]
+
+
+@pytest.mark.slow
+def test_a_share_of_the_heaps_comes_from_pybullets_random_urdfs(tmp_path: Path) -> None:
+    cfg = compose_config([*SMALL, "grasp_data.states=2", "grasp_data.urdf_share=1.0"])
+    entries = listed_parts(collect_shard(cfg, tmp_path))
+    assert [entry["objects"] for entry in entries] == ["urdf", "urdf"]
+    names = np.load(tmp_path / entries[0]["part"])["object"]
+    assert len(names) and all(name.isdigit() for name in names)  # random_urdfs' folders are numbered

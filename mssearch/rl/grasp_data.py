@@ -15,7 +15,9 @@ the hand against the bin walls) skip execution.
 Data go into a shard folder, one ``part_<n>.npz`` per state (crops, grasp parameters, labels) written atomically,
 then one line in ``manifest.jsonl``; a shard resumes after its last listed part (a part written but not listed,
 after a kill, is written again, the same), and readers take only listed parts: no loss, no double counting.
-States are seeded by (``grasp_data.seed``, shard, part), so shards are independent jobs (a Hydra multirun over
+A share ``grasp_data.urdf_share`` of the heaps comes from a URDF folder (by default PyBullet's ``random_urdfs``), so
+that the network is not tuned to the built-in set's primitive shapes. States are seeded by (``grasp_data.seed``,
+shard, part), so shards are independent jobs (a Hydra multirun over
 ``grasp_data.shard``) and the same shard gives the same data anywhere.
 """
 
@@ -26,6 +28,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from mssearch.config import Config
 from mssearch.eval.records import drop_partial_line
@@ -37,6 +40,7 @@ from mssearch.policies.learned.observations import GRASP_CROP, grasp_crop
 from mssearch.policies.setups import make_policy
 from mssearch.seeds import draw_train_seed
 from mssearch.sim import primitives
+from mssearch.sim.client import DATA_PATH
 from mssearch.sim.factory import make_world
 from mssearch.sim.world import World
 
@@ -67,9 +71,15 @@ def build_state(world: World, cfg: Config, rng: np.random.Generator) -> tuple[in
     return state, scene, {"seed": seed, "heap": heap, "actions": actions}
 
 
-def collect_part(world: World, cfg: Config, planner: AntipodalGraspPlanner, rng: np.random.Generator) -> dict:
-    """One state's labelled candidates as arrays (see the module docstring)."""
+def collect_part(
+    worlds: dict[str, World], cfg: Config, planner: AntipodalGraspPlanner, rng: np.random.Generator
+) -> dict:
+    """One state's labelled candidates as arrays (see the module docstring), in the world of the built-in set or,
+    for a share ``grasp_data.urdf_share`` of the states, in the world of the URDF folder."""
+    source = "urdf" if cfg.grasp_data.urdf_share > 0 and rng.random() < cfg.grasp_data.urdf_share else "builtin"
+    world = worlds[source]
     state, scene, origin = build_state(world, cfg, rng)
+    origin["objects"] = source
     rows: dict[str, list] = {key: [] for key in ("crop", "opening", "depth", "analytic", "executed", "lifted")}
     rows.update({"object": [], "grasped": [], "is_target": []})
     for ooi in sorted(scene.masks):
@@ -123,13 +133,16 @@ def collect_shard(cfg: Config, folder: Path) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     drop_partial_line(folder / MANIFEST)  # a line cut by a kill: its part is collected again
     done = len(listed_parts(folder))
-    world = make_world(cfg)
+    worlds = {"builtin": make_world(cfg)}
+    if cfg.grasp_data.urdf_share > 0:
+        root = cfg.grasp_data.urdf_root or str(DATA_PATH / "random_urdfs")
+        worlds["urdf"] = make_world(OmegaConf.merge(cfg, {"objects": {"source": "urdf_dir", "root": root}}))
     planner = AntipodalGraspPlanner(cfg.grasp)
     try:
         with open(folder / MANIFEST, "a", encoding="utf-8") as manifest:
             for index in range(done, cfg.grasp_data.states):
                 rng = np.random.default_rng([cfg.grasp_data.seed, cfg.grasp_data.shard, index])
-                part = collect_part(world, cfg, planner, rng)
+                part = collect_part(worlds, cfg, planner, rng)
                 name = f"part_{index:06d}.npz"
                 temporary = folder / f".{name}.tmp.npz"
                 np.savez_compressed(temporary, **part["arrays"])
@@ -139,5 +152,6 @@ def collect_shard(cfg: Config, folder: Path) -> Path:
                 manifest.flush()
                 os.fsync(manifest.fileno())
     finally:
-        world.close()
+        for world in worlds.values():
+            world.close()
     return folder
