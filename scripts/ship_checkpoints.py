@@ -18,7 +18,7 @@ from pathlib import Path
 
 import torch
 
-from mssearch.policies.learned.checkpoints import ASP_FILE, MANIFEST, PUSH_FILE, SHIPPED, sha256
+from mssearch.policies.learned.checkpoints import ASP_FILE, GRASP_FILE, MANIFEST, PUSH_FILE, SHIPPED, sha256
 from mssearch.rl.curves import read_scalar
 
 TITLES = {"push": "SAC push policy, paper §IV", "asp": "DQN action selection policy, paper §V"}
@@ -107,6 +107,49 @@ def ship(kind: str, run: Path, history: list[Path], note: str) -> dict:
     }
 
 
+def ship_grasp(run: Path, data_commands: list[str], note: str) -> dict:
+    """The grasp-quality network of a ``mssearch train grasp`` run: weights, learning curve and a card with the
+    data, the held-out metrics (the network's AUC beside the analytic quality's) and the calibration."""
+    import pandas as pd
+
+    source = run / GRASP_FILE
+    meta = torch.load(source, map_location="cpu", weights_only=False).get("meta", {})
+    target = SHIPPED / GRASP_FILE
+    shutil.copyfile(source, target)
+    shutil.copyfile(run / "learning_curve.png", SHIPPED / "grasp_learning_curve.png")
+    digest = sha256(target)
+    command = " ".join(["mssearch train grasp", *_overrides(run)])
+    metrics = meta.get("metrics", {})
+    calibration = pd.read_csv(run / "calibration.csv")
+    lines = [
+        f"# Model card: `{GRASP_FILE}` (grasp-quality network, the GQ-CNN of Dex-Net 2.0 learned from physics)",
+        "",
+        f"- **SHA-256**: `{digest}` ({target.stat().st_size:,} bytes)",
+        f"- **Trained by**: `{command}`",
+        "- **Data collected by**: " + "; ".join(f"`{item}`" for item in data_commands),
+        f"- **Data**: {meta.get('candidates', '?'):,} executed candidates ({meta.get('positives', '?'):,} lifted), "
+        f"{meta.get('held_out', '?'):,} of them held out (heap seeds divisible by 5, never trained on)",
+        f"- **Held-out ROC AUC**: network {metrics.get('valid_auc', float('nan')):.3f}, analytic planner's quality on the "
+        f"same candidates {metrics.get('analytic_auc', float('nan')):.3f} (after epoch {int(metrics.get('epoch', 0))})",
+        "- **Calibration** (held-out candidates per bin of predicted P(lift)):",
+        "",
+        calibration.to_markdown(index=False, floatfmt=".3f"),
+        "",
+        "![learning curve](grasp_learning_curve.png)",
+        "",
+    ]
+    if note:
+        lines += [note, ""]
+    (SHIPPED / "grasp_policy.md").write_text("\n".join(lines))
+    return {
+        "sha256": digest,
+        "bytes": target.stat().st_size,
+        "card": "grasp_policy.md",
+        "command": command,
+        "evaluation": {key: value for key, value in metrics.items() if key != "epoch"},
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--push", type=Path)
@@ -115,6 +158,9 @@ def main() -> None:
     parser.add_argument("--asp-history", type=Path, nargs="*", default=[])
     parser.add_argument("--note-push", default="")
     parser.add_argument("--note-asp", default="")
+    parser.add_argument("--grasp", type=Path, help="a 'mssearch train grasp' run dir")
+    parser.add_argument("--grasp-data", nargs="*", default=[], help="the commands that collected its data")
+    parser.add_argument("--note-grasp", default="")
     args = parser.parse_args()
     SHIPPED.mkdir(exist_ok=True)
     manifest = json.loads(MANIFEST.read_text()) if MANIFEST.is_file() else {}
@@ -122,6 +168,8 @@ def main() -> None:
         manifest[PUSH_FILE] = ship("push", args.push, args.push_history, args.note_push)
     if args.asp:
         manifest[ASP_FILE] = ship("asp", args.asp, args.asp_history, args.note_asp)
+    if args.grasp:
+        manifest[GRASP_FILE] = ship_grasp(args.grasp, args.grasp_data, args.note_grasp)
     MANIFEST.write_text(json.dumps(manifest, indent=2) + "\n")
     print(json.dumps({name: entry["sha256"] for name, entry in manifest.items()}, indent=2))
 

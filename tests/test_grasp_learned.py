@@ -93,7 +93,11 @@ def test_the_plug_in_returns_the_candidate_the_network_scores_highest(exported: 
         world.close()
 
 
-def test_a_bad_grasp_checkpoint_is_a_one_line_error(tmp_path: Path, exported: Path, capsys) -> None:
+def test_a_bad_grasp_checkpoint_is_a_one_line_error(
+    tmp_path: Path, exported: Path, capsys, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mssearch.policies.learned import checkpoints
+
     cfg = compose_config([])
     (tmp_path / "corrupt.pt").write_bytes(b"not a checkpoint")
     torch.save({"kind": "mssearch-asp-policy"}, tmp_path / "asp.pt")
@@ -107,6 +111,7 @@ def test_a_bad_grasp_checkpoint_is_a_one_line_error(tmp_path: Path, exported: Pa
             LearnedGraspPolicy(tmp_path / name, cfg.grasp, samples=8)
         assert fragment in str(error.value) and "\n" not in str(error.value)
     assert main(["eval", "--setup", "1", "setup.grasp=learned", f"learned_grasp.checkpoint={tmp_path / 'asp.pt'}"]) == 2
+    monkeypatch.setattr(checkpoints, "SHIPPED", tmp_path / "none")  # an installation that ships no grasp network
     assert main(["eval", "--setup", "1", "setup.grasp=learned"]) == 2
     errors = capsys.readouterr().err.strip().splitlines()
     assert len(errors) == 2 and "learned_grasp.checkpoint" in errors[1]

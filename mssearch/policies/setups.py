@@ -43,12 +43,13 @@ def _learned_asp(cfg: Config) -> ActionSelection:
 
 
 def _learned_grasp(cfg: Config) -> GraspPolicy:
-    if not cfg.learned_grasp.checkpoint:
+    path = checkpoints.resolve(cfg.learned_grasp.checkpoint, checkpoints.GRASP_FILE)
+    if path is None:
         raise ConfigError(
             "setup.grasp=learned needs learned_grasp.checkpoint=PATH (a grasp_policy.pt written by "
             "'mssearch train grasp'; this installation ships none)"
         )
-    return LearnedGraspPolicy(cfg.learned_grasp.checkpoint, cfg.grasp, cfg.learned_grasp.samples)
+    return LearnedGraspPolicy(path, cfg.grasp, cfg.learned_grasp.samples)
 
 
 GRASP_POLICIES: dict[str, Callable[[Config], GraspPolicy]] = {
@@ -90,7 +91,7 @@ def checkpoint_paths(cfg: Config) -> dict[str, str]:
     if component_name(cfg.setup.asp) == "learned":
         used["asp.checkpoint"] = checkpoints.resolve(cfg.asp.checkpoint, checkpoints.ASP_FILE)
     if component_name(cfg.setup.grasp) == "learned":
-        used["learned_grasp.checkpoint"] = cfg.learned_grasp.checkpoint
+        used["learned_grasp.checkpoint"] = checkpoints.resolve(cfg.learned_grasp.checkpoint, checkpoints.GRASP_FILE)
     return {key: path for key, path in used.items() if path}
 
 
