@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -140,3 +141,7 @@ def test_an_atomic_write_makes_its_folder(tmp_path: Path) -> None:
     atomic_write_text(tmp_path / "sub" / "deeper" / "bench.json", "[]")
     assert (tmp_path / "sub" / "deeper" / "bench.json").read_text() == "[]"
     assert [path.name for path in (tmp_path / "sub" / "deeper").iterdir()] == ["bench.json"]  # no temporary left
+    mode = (tmp_path / "sub" / "deeper" / "bench.json").stat().st_mode & 0o777
+    umask = os.umask(0)
+    os.umask(umask)
+    assert mode == 0o666 & ~umask  # as open() would make it, not mkstemp's 0600
