@@ -29,6 +29,16 @@ def test_roc_auc_counts_ranked_pairs_and_ties() -> None:
     assert np.isnan(roc_auc(np.array([0.1, 0.2]), np.array([True, True])))
 
 
+def test_the_best_of_each_group_is_the_first_highest_score() -> None:
+    from mssearch.rl.grasp_train import best_of_group_lift
+
+    scores = np.array([0.9, 0.1, 0.3, 0.8, 0.8])
+    labels = np.array([False, True, True, True, False])
+    groups = np.array(["a", "a", "b", "b", "b"])
+    assert best_of_group_lift(scores, labels, groups) == 0.5  # a: 0.9 fails; b: the first 0.8 lifts
+    assert np.isnan(best_of_group_lift(np.zeros(0), np.zeros(0, bool), np.zeros(0, str)))
+
+
 def test_augmentation_mirrors_about_the_axis_or_turns_by_half_a_turn() -> None:
     crops = torch.arange(4 * 2 * 3 * 3, dtype=torch.float32).reshape(4, 2, 3, 3)
     out = augment(crops, torch.Generator().manual_seed(0))
@@ -54,10 +64,16 @@ def test_the_network_fits_a_small_dataset_and_generalises_to_held_out_heaps() ->
         "analytic": rng.uniform(-1, 1, count).astype(np.float32),
         "lifted": filled,
         "seed": np.arange(count) // 4,  # four candidates a heap; heaps divisible by five held out
+        "object": np.array(["mug", "apple"] * (count // 2)),
     }
     network, history = fit(data, GraspTrainConfig(epochs=8, batch_size=64, lr=3e-3))
     assert history["valid_auc"].iloc[-1] > 0.95 and abs(history["analytic_auc"].iloc[-1] - 0.5) < 0.15
     assert history["train_loss"].iloc[-1] < history["train_loss"].iloc[0]
+    # The best-ranked grasp of each held-out object lifts whenever one of its grasps does (an oracle's rate).
+    held = data["seed"] % 5 == 0
+    keys = [f"{seed}/{name}" for seed, name in zip(data["seed"][held], data["object"][held])]
+    oracle = np.mean([any(data["lifted"][held][np.array(keys) == key]) for key in sorted(set(keys))])
+    assert history["valid_best_lift"].iloc[-1] >= oracle - 0.05
     assert isinstance(network, GraspQualityNetwork)
 
 

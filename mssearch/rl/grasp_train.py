@@ -9,7 +9,8 @@ grasp the primitive refused for reach or the bin walls has no physics outcome). 
 about the closing axis, or turned by 180° (the hand is symmetric), is the same grasp.
 
 Writes ``grasp_policy.pt`` (weights and metadata, kind ``mssearch-grasp-policy``), ``metrics.csv`` (per epoch:
-losses, held-out ROC AUC of the network and of the analytic planner's quality on the same candidates),
+losses, held-out ROC AUC of the network and of the analytic planner's quality on the same candidates, and the lift
+rate of the candidate each ranks first per object and state: what a planner taking its best grasp would lift),
 ``calibration.csv`` and ``learning_curve.png``.
 """
 
@@ -46,7 +47,7 @@ def load_shards(folders: list[Path]) -> dict[str, np.ndarray]:
         for entry in listed_parts(shard):
             with np.load(shard / entry["part"]) as part:
                 keep = part["executed"]
-                for key in ("crop", "opening", "depth", "analytic", "lifted", "is_target"):
+                for key in ("crop", "opening", "depth", "analytic", "lifted", "is_target", "object"):
                     columns.setdefault(key, []).append(part[key][keep])
                 columns.setdefault("seed", []).append(np.full(int(keep.sum()), entry["seed"]))
     if not columns:
@@ -63,6 +64,17 @@ def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
         return float("nan")
     ranks = pd.Series(np.asarray(scores, float)).rank().to_numpy()
     return float((ranks[labels].sum() - positives * (positives + 1) / 2) / (positives * negatives))
+
+
+def best_of_group_lift(scores: np.ndarray, labels: np.ndarray, groups: np.ndarray) -> float:
+    """The lift rate of the candidate each group's ``scores`` rank first (the first of equal ones), over the groups
+    (one group: one object in one state): what a planner that takes its best-scored grasp would lift, where the AUC
+    measures ranking over all candidates. NaN without groups."""
+    frame = pd.DataFrame({"score": np.asarray(scores, float), "lifted": np.asarray(labels, bool), "group": groups})
+    if frame.empty:
+        return float("nan")
+    best = frame.loc[frame.groupby("group", sort=False)["score"].idxmax()]
+    return float(best["lifted"].mean())
 
 
 def calibration(probabilities: np.ndarray, labels: np.ndarray, bins: int = 10) -> pd.DataFrame:
@@ -102,6 +114,8 @@ def fit(data: dict[str, np.ndarray], settings: GraspTrainConfig) -> tuple[GraspQ
     optimizer = torch.optim.Adam(network.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     loss_function = torch.nn.BCEWithLogitsLoss()
     analytic_auc = roc_auc(data["analytic"][valid_index], data["lifted"][valid_index])
+    groups = np.char.add(data["seed"].astype(str), np.char.add("/", data["object"].astype(str)))[valid_index]
+    analytic_best = best_of_group_lift(data["analytic"][valid_index], data["lifted"][valid_index], groups)
     rows = []
     for epoch in range(1, settings.epochs + 1):
         network.train()
@@ -124,6 +138,8 @@ def fit(data: dict[str, np.ndarray], settings: GraspTrainConfig) -> tuple[GraspQ
                 "valid_loss": float(loss_function(logits, valid[2])) if len(valid_index) else float("nan"),
                 "valid_auc": roc_auc(logits.numpy(), valid[2].numpy() > 0.5),
                 "analytic_auc": analytic_auc,
+                "valid_best_lift": best_of_group_lift(logits.numpy(), valid[2].numpy() > 0.5, groups),
+                "analytic_best_lift": analytic_best,
             }
         )
         log.info("epoch %d: %s", epoch, ", ".join(f"{k} {v:.3f}" for k, v in rows[-1].items() if k != "epoch"))
