@@ -58,7 +58,9 @@ def test_candidates_span_the_mask_and_the_analytic_checks_reject_some() -> None:
         assert len(candidates) == 40
         assert all(mask[int(round(c.centre_uv[1])), int(round(c.centre_uv[0]))] for c in candidates)
         assert all(0.0 < c.opening <= 0.0778 and c.pad_height < c.top for c in candidates)
-        qualities = [AntipodalGraspPlanner(cfg.grasp).quality_at(scene, ooi, c.centre_uv, c.angle) for c in candidates]
+        qualities = AntipodalGraspPlanner(cfg.grasp).qualities_at(
+            scene, ooi, [(c.centre_uv, c.angle) for c in candidates]
+        )
         assert min(qualities) == -1.0 and all(-1.0 <= q <= 1.0 for q in qualities)
     finally:
         world.close()

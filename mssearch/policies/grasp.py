@@ -99,18 +99,22 @@ class AntipodalGraspPlanner:
                 best, quality = self._most_robust(_Context(scene, rim, config), rng, best, quality)
         return None if best is None else self._to_world(scene, best, quality)
 
-    def quality_at(self, scene: SceneObservation, ooi: int, centre_uv: tuple[float, float], angle: float) -> float:
-        """The planner's robust quality of the grasp of ``ooi`` centred at pixel ``centre_uv`` with its closing
-        axis along image angle ``angle`` (rad): the share of perturbed copies that stay feasible, or -1 when the
-        analytic checks reject the grasp itself (the analytic baseline of a labelled candidate)."""
+    def qualities_at(
+        self, scene: SceneObservation, ooi: int, grasps: list[tuple[tuple[float, float], float]]
+    ) -> list[float]:
+        """The planner's robust quality of each grasp of ``ooi`` given as (centre pixel (u, v), closing-axis image
+        angle in rad): the share of perturbed copies that stay feasible, or -1 when the analytic checks reject the
+        grasp itself (the analytic baseline of labelled candidates). The mask's context is built once."""
         mask = scene.masks.get(ooi)
         if mask is None or not mask.any():
-            return -1.0
+            return [-1.0] * len(grasps)
         context = _Context(scene, mask, self.config)
-        candidate = self._evaluate(context, np.asarray(centre_uv, dtype=float), angle, self.config.friction)
-        if candidate is None:
-            return -1.0
-        return self._robustness(context, candidate, np.random.default_rng(self.config.seed))
+        qualities = []
+        for centre_uv, angle in grasps:
+            candidate = self._evaluate(context, np.asarray(centre_uv, dtype=float), angle, self.config.friction)
+            rng = np.random.default_rng(self.config.seed)  # each grasp's perturbations as if scored alone
+            qualities.append(-1.0 if candidate is None else self._robustness(context, candidate, rng))
+        return qualities
 
     def _most_robust(
         self, context: _Context, rng: np.random.Generator, best: _Candidate | None, best_quality: float

@@ -36,7 +36,7 @@ from mssearch.eval.rollout import play
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.learned.grasp_candidates import Candidate, planned_candidates, sample_candidates, world_grasp
-from mssearch.policies.learned.observations import GRASP_CROP, grasp_crop
+from mssearch.policies.learned.observations import GRASP_CROP, grasp_crops
 from mssearch.policies.setups import make_policy
 from mssearch.seeds import draw_train_seed
 from mssearch.sim import primitives
@@ -86,13 +86,16 @@ def collect_part(
         sampled = sample_candidates(scene, ooi, rng, cfg.grasp_data.candidates, cfg.grasp)
         if not sampled:
             continue
-        for candidate in planned_candidates(scene, ooi, planner, rng, 2) + sampled:
+        candidates = planned_candidates(scene, ooi, planner, rng, 2) + sampled
+        # One object's crops and analytic qualities at once: the height map and the mask's context built once.
+        rows["crop"] += list(
+            grasp_crops(scene, scene.masks[ooi], [(c.centre_uv, c.angle, c.pad_height) for c in candidates])
+        )
+        rows["analytic"] += planner.qualities_at(scene, ooi, [(c.centre_uv, c.angle) for c in candidates])
+        for candidate in candidates:
             outcome = label(world, state, scene, candidate)
-            mask = scene.masks[ooi]
-            rows["crop"].append(grasp_crop(scene, mask, candidate.centre_uv, candidate.angle, candidate.pad_height))
             rows["opening"].append(candidate.opening)
             rows["depth"].append(candidate.top - candidate.pad_height)
-            rows["analytic"].append(planner.quality_at(scene, ooi, candidate.centre_uv, candidate.angle))
             rows["executed"].append(outcome["executed"])
             rows["lifted"].append(outcome["lifted"] and outcome["grasped"] == world.objects[ooi])
             rows["object"].append(world.objects[ooi])
