@@ -340,13 +340,18 @@ class GraspDataConfig:
     drawn from ``heaps``, played for 0 to ``max_actions`` actions of setup 1 first), ``candidates`` per visible
     object; shard ``shard`` of the data seeded by ``seed``. A share ``urdf_share`` of the heaps is built from the URDF
     folder ``urdf_root`` instead of the built-in set (null: PyBullet's own ``random_urdfs``), so that the network
-    is not tuned to the built-in primitive shapes."""
+    is not tuned to the built-in primitive shapes. With ``policy`` (a grasp_policy.pt), that network also scores
+    ``proposals`` sampled candidates per object and its ``best`` are labelled too: the grasps it would choose, where
+    its errors cost the most (play the states with ``setup.grasp=learned`` to get the heaps it leaves behind)."""
 
     heaps: list[int] = field(default_factory=lambda: [10, 20])
     urdf_share: float = 0.0
     urdf_root: str | None = None
     max_actions: int = 10
     candidates: int = 8
+    policy: str | None = None
+    proposals: int = 64
+    best: int = 4
     states: int = 100
     shard: int = 0
     seed: int = 0

@@ -16,7 +16,7 @@ from mssearch.policies.learned.checkpoints import GRASP_KIND
 from mssearch.policies.learned.grasp import LearnedGraspPolicy
 from mssearch.policies.learned.grasp_candidates import sample_candidates
 from mssearch.policies.learned.networks import GraspQualityNetwork
-from mssearch.rl.grasp_train import augment, fit, roc_auc
+from mssearch.rl.grasp_train import _tensors, augment, fit, roc_auc
 from mssearch.sim.factory import make_world
 
 
@@ -75,6 +75,14 @@ def test_the_network_fits_a_small_dataset_and_generalises_to_held_out_heaps() ->
     oracle = np.mean([any(data["lifted"][held][np.array(keys) == key]) for key in sorted(set(keys))])
     assert history["valid_best_lift"].iloc[-1] >= oracle - 0.05
     assert isinstance(network, GraspQualityNetwork)
+    # The returned weights are the selected epoch's, and that epoch is the first with the best held-out rate.
+    assert history["selected"].sum() == 1
+    selected = history[history["selected"]].iloc[0]
+    assert selected["epoch"] == history["epoch"][history["valid_best_lift"].idxmax()]
+    with torch.no_grad():
+        held_crops, held_grasps, _ = _tensors(data, np.flatnonzero(held))
+        auc = roc_auc(network(held_crops, held_grasps).numpy(), data["lifted"][held])
+    assert auc == pytest.approx(selected["valid_auc"])
 
 
 @pytest.fixture(scope="module")
@@ -105,6 +113,27 @@ def test_the_plug_in_returns_the_candidate_the_network_scores_highest(exported: 
         # With the network itself: deterministic, and the chosen candidate is the argmax of its scores.
         fresh = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
         assert fresh.plan(scene, ooi) == fresh.plan(scene, ooi)
+    finally:
+        world.close()
+
+
+def test_the_grasp_data_labels_the_candidates_the_proposing_network_ranks_first(exported: Path) -> None:
+    from mssearch.rl.grasp_data import propose
+
+    cfg = compose_config(["heap=10"])
+    world = make_world(cfg)
+    try:
+        world.new_trial(77, 10)
+        scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+        ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
+        policy = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
+        pool = sample_candidates(scene, ooi, np.random.default_rng(5), 16, cfg.grasp)
+        scores = policy.score(scene, ooi, pool)
+        proposed = propose(scene, ooi, policy, np.random.default_rng(5), 16, 3, cfg.grasp)
+        assert len(proposed) == 3
+        ranks = [next(i for i, c in enumerate(pool) if c == chosen) for chosen in proposed]
+        assert [scores[i] for i in ranks] == sorted(scores, reverse=True)[:3]
+        assert len(set(ranks)) == 3
     finally:
         world.close()
 

@@ -130,3 +130,27 @@ def test_primitive_loops_are_bounded(world: World) -> None:
     position, _ = world.pose(world.target)
     outcome = primitives.push(world, [position[0], position[1], world.bin.floor_top + 0.03], 0.0, math.pi / 2)
     assert outcome.sim_steps < 3000
+
+
+def test_a_lift_until_decided_ends_early_only_when_nothing_can_come_up(world: World, cfg) -> None:
+    """``lift(until_decided=True)``, what the grasp labels run: the same lifted object as the full lift, and a grasp
+    that closes on nothing ends right after the squeeze, in fewer simulation steps than the full lift."""
+    planner = AntipodalGraspPlanner(cfg.grasp)
+    drop_alone(world, KINDS["sponge"], 0)
+    state = world.save_state()
+    plan = planner.plan(observe(world, world.render(), 0), world.target)
+    assert plan is not None
+    outcomes = {}
+    for early in (False, True):
+        world.restore_state(state)
+        outcomes[early] = primitives.lift(world, plan.centre, plan.axis_angle, plan.width, plan.depth, early)
+    assert outcomes[True].lifted and outcomes[False].lifted
+    assert outcomes[True].grasped == outcomes[False].grasped == world.target
+    assert outcomes[True].sim_steps == outcomes[False].sim_steps  # held to the top: nothing cut
+    empty = {}
+    for early in (False, True):
+        world.restore_state(state)
+        away = world.bin.inner.centre + np.array([-0.08, -0.1])  # the sponge lies within 5 cm of the centre
+        empty[early] = primitives.lift(world, [*away, world.bin.floor_top + 0.03], 0.0, 0.07, 0.015, early)
+    assert empty[True].executed and not empty[True].lifted and empty[True].grasped is None
+    assert not empty[False].lifted and empty[True].sim_steps < empty[False].sim_steps

@@ -30,11 +30,12 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
-from mssearch.config import Config
+from mssearch.config import Config, GraspConfig
 from mssearch.eval.records import drop_partial_line
 from mssearch.eval.rollout import play
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
+from mssearch.policies.learned.grasp import LearnedGraspPolicy
 from mssearch.policies.learned.grasp_candidates import Candidate, planned_candidates, sample_candidates, world_grasp
 from mssearch.policies.learned.observations import GRASP_CROP, grasp_crops
 from mssearch.policies.setups import make_policy
@@ -51,7 +52,9 @@ def label(world: World, state: int, scene: SceneObservation, candidate: Candidat
     """Restore ``state`` and execute ``candidate`` with the benchmark's approach, squeeze and lift."""
     world.restore_state(state)
     centre, axis = world_grasp(scene, candidate)
-    outcome = primitives.lift(world, centre, axis, candidate.opening, candidate.top - candidate.pad_height)
+    outcome = primitives.lift(
+        world, centre, axis, candidate.opening, candidate.top - candidate.pad_height, until_decided=True
+    )
     grasped = world.objects.get(outcome.grasped) if outcome.grasped is not None else None
     return {"executed": outcome.executed, "lifted": outcome.lifted, "grasped": grasped, "reason": outcome.reason}
 
@@ -71,22 +74,51 @@ def build_state(world: World, cfg: Config, rng: np.random.Generator) -> tuple[in
     return state, scene, {"seed": seed, "heap": heap, "actions": actions}
 
 
+def propose(
+    scene: SceneObservation,
+    ooi: int,
+    proposer: LearnedGraspPolicy,
+    rng: np.random.Generator,
+    pool: int,
+    best: int,
+    grasp: GraspConfig,
+) -> list[Candidate]:
+    """The ``best`` of ``pool`` candidates sampled on ``ooi`` as ``proposer`` ranks them (highest first, ties in
+    draw order): the grasps that network would choose."""
+    drawn = sample_candidates(scene, ooi, rng, pool, grasp)
+    if not drawn:
+        return []
+    ranked = np.argsort(-proposer.score(scene, ooi, drawn), kind="stable")
+    return [drawn[index] for index in ranked[:best]]
+
+
 def collect_part(
-    worlds: dict[str, World], cfg: Config, planner: AntipodalGraspPlanner, rng: np.random.Generator
+    worlds: dict[str, World],
+    cfg: Config,
+    planner: AntipodalGraspPlanner,
+    rng: np.random.Generator,
+    proposer: LearnedGraspPolicy | None = None,
 ) -> dict:
     """One state's labelled candidates as arrays (see the module docstring), in the world of the built-in set or,
-    for a share ``grasp_data.urdf_share`` of the states, in the world of the URDF folder."""
+    for a share ``grasp_data.urdf_share`` of the states, in the world of the URDF folder. ``source`` says where each
+    candidate came from: ``planned`` (the analytic planner's grasp and its perturbations), ``sampled`` or
+    ``proposed`` (the ``proposer`` network's best ``grasp_data.best`` of ``grasp_data.proposals``)."""
     source = "urdf" if cfg.grasp_data.urdf_share > 0 and rng.random() < cfg.grasp_data.urdf_share else "builtin"
     world = worlds[source]
     state, scene, origin = build_state(world, cfg, rng)
     origin["objects"] = source
     rows: dict[str, list] = {key: [] for key in ("crop", "opening", "depth", "analytic", "executed", "lifted")}
-    rows.update({"object": [], "grasped": [], "is_target": []})
+    rows.update({"object": [], "grasped": [], "is_target": [], "source": []})
     for ooi in sorted(scene.masks):
         sampled = sample_candidates(scene, ooi, rng, cfg.grasp_data.candidates, cfg.grasp)
         if not sampled:
             continue
-        candidates = planned_candidates(scene, ooi, planner, rng, 2) + sampled
+        planned = planned_candidates(scene, ooi, planner, rng, 2)
+        proposed = []
+        if proposer is not None:
+            proposed = propose(scene, ooi, proposer, rng, cfg.grasp_data.proposals, cfg.grasp_data.best, cfg.grasp)
+        candidates = planned + sampled + proposed
+        rows["source"] += ["planned"] * len(planned) + ["sampled"] * len(sampled) + ["proposed"] * len(proposed)
         # One object's crops and analytic qualities at once: the height map and the mask's context built once.
         rows["crop"] += list(
             grasp_crops(scene, scene.masks[ooi], [(c.centre_uv, c.angle, c.pad_height) for c in candidates])
@@ -111,6 +143,7 @@ def collect_part(
         "is_target": np.asarray(rows["is_target"], bool),
         "object": np.asarray(rows["object"], str),
         "grasped": np.asarray(rows["grasped"], str),
+        "source": np.asarray(rows["source"], str),
     }
     return {"arrays": arrays, "origin": origin}
 
@@ -141,11 +174,14 @@ def collect_shard(cfg: Config, folder: Path) -> Path:
         root = cfg.grasp_data.urdf_root or str(DATA_PATH / "random_urdfs")
         worlds["urdf"] = make_world(OmegaConf.merge(cfg, {"objects": {"source": "urdf_dir", "root": root}}))
     planner = AntipodalGraspPlanner(cfg.grasp)
+    proposer = None
+    if cfg.grasp_data.policy is not None:
+        proposer = LearnedGraspPolicy(cfg.grasp_data.policy, cfg.grasp, cfg.learned_grasp.samples)
     try:
         with open(folder / MANIFEST, "a", encoding="utf-8") as manifest:
             for index in range(done, cfg.grasp_data.states):
                 rng = np.random.default_rng([cfg.grasp_data.seed, cfg.grasp_data.shard, index])
-                part = collect_part(worlds, cfg, planner, rng)
+                part = collect_part(worlds, cfg, planner, rng, proposer)
                 name = f"part_{index:06d}.npz"
                 temporary = folder / f".{name}.tmp.npz"
                 np.savez_compressed(temporary, **part["arrays"])

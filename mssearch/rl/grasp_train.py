@@ -11,11 +11,13 @@ about the closing axis, or turned by 180° (the hand is symmetric), is the same 
 Writes ``grasp_policy.pt`` (weights and metadata, kind ``mssearch-grasp-policy``), ``metrics.csv`` (per epoch:
 losses, held-out ROC AUC of the network and of the analytic planner's quality on the same candidates, and the lift
 rate of the candidate each ranks first per object and state: what a planner taking its best grasp would lift),
-``calibration.csv`` and ``learning_curve.png``.
+``calibration.csv`` and ``learning_curve.png``. The exported weights are those of the epoch marked ``selected`` in
+``metrics.csv`` (see :func:`fit`); ``calibration.csv`` is theirs.
 """
 
 from __future__ import annotations
 
+import copy
 import logging
 from pathlib import Path
 
@@ -49,6 +51,9 @@ def load_shards(folders: list[Path]) -> dict[str, np.ndarray]:
                 keep = part["executed"]
                 for key in ("crop", "opening", "depth", "analytic", "lifted", "is_target", "object"):
                     columns.setdefault(key, []).append(part[key][keep])
+                # Parts written before candidates had a source: say so rather than guess.
+                source = part["source"][keep] if "source" in part.files else np.full(int(keep.sum()), "unknown")
+                columns.setdefault("source", []).append(source.astype("<U8"))
                 columns.setdefault("seed", []).append(np.full(int(keep.sum()), entry["seed"]))
     if not columns:
         return {}
@@ -103,7 +108,9 @@ def _tensors(data: dict[str, np.ndarray], index: np.ndarray) -> tuple[torch.Tens
 
 def fit(data: dict[str, np.ndarray], settings: GraspTrainConfig) -> tuple[GraspQualityNetwork, pd.DataFrame]:
     """Fit a network to the held-in candidates of ``data``; per epoch the losses and the held-out ROC AUC of the
-    network beside the analytic quality's."""
+    network beside the analytic quality's. Returns the weights of the epoch whose first-ranked held-out candidates
+    lift most often (``valid_best_lift``, ties: the earlier epoch): that rate, not the AUC, is what the plug-in,
+    which takes its best-scored grasp, turns into lifts."""
     torch.manual_seed(settings.seed)
     generator = torch.Generator().manual_seed(settings.seed)
     held_out = data["seed"] % HOLD_OUT == 0
@@ -117,6 +124,7 @@ def fit(data: dict[str, np.ndarray], settings: GraspTrainConfig) -> tuple[GraspQ
     groups = np.char.add(data["seed"].astype(str), np.char.add("/", data["object"].astype(str)))[valid_index]
     analytic_best = best_of_group_lift(data["analytic"][valid_index], data["lifted"][valid_index], groups)
     rows = []
+    best: tuple[float, int, dict] | None = None
     for epoch in range(1, settings.epochs + 1):
         network.train()
         order = torch.randperm(len(lifted), generator=generator)
@@ -143,7 +151,14 @@ def fit(data: dict[str, np.ndarray], settings: GraspTrainConfig) -> tuple[GraspQ
             }
         )
         log.info("epoch %d: %s", epoch, ", ".join(f"{k} {v:.3f}" for k, v in rows[-1].items() if k != "epoch"))
-    return network, pd.DataFrame(rows)
+        rate = rows[-1]["valid_best_lift"]
+        if best is None or np.isnan(rate) or rate > best[0]:  # without held-out candidates: the last epoch
+            best = (rate, epoch, copy.deepcopy(network.state_dict()))
+    history = pd.DataFrame(rows)
+    if best is not None:
+        network.load_state_dict(best[2])
+        history["selected"] = history["epoch"] == best[1]
+    return network, history
 
 
 def plot_curve(history: pd.DataFrame, path: Path) -> None:
@@ -180,7 +195,7 @@ def train_grasp(cfg: Config) -> Path:
         probabilities = torch.sigmoid(network(crops, grasp)).numpy() if len(lifted) else np.zeros(0)
     atomic_write_text(folder / "calibration.csv", calibration(probabilities, lifted.numpy() > 0.5).to_csv(index=False))
     plot_curve(history, folder / "learning_curve.png")
-    last = history.iloc[-1].to_dict()
+    last = history[history["selected"]].iloc[0].drop("selected").to_dict()
     meta = {
         "candidates": int(len(data["lifted"])),
         "positives": int(data["lifted"].sum()),

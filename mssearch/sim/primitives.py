@@ -334,12 +334,23 @@ def grasp(world: World, centre: Sequence[float], axis_angle: float, width: float
     return outcome
 
 
-def lift(world: World, centre: Sequence[float], axis_angle: float, width: float, depth: float) -> Outcome:
+def lift(
+    world: World,
+    centre: Sequence[float],
+    axis_angle: float,
+    width: float,
+    depth: float,
+    until_decided: bool = False,
+) -> Outcome:
     """The first half of :func:`grasp`, the same motions in the same physics: approach, descend, squeeze, lift by
     ``sim.lift_height``; the hand stays up holding whatever it lifted (``grasped``, ``lifted``). What a grasp
-    label needs: the world is restored afterwards (``World.restore``), so nothing is carried or released."""
+    label needs: the world is restored afterwards (``World.restore_state``), so nothing is carried or released.
+
+    ``until_decided``: end the lift as soon as no object touches a finger (nothing was caught, or it slipped out
+    and fell away), since nothing can be lifted after that; the outcome is the full lift's, at a fraction of its cost when
+    it fails."""
     clock = time.perf_counter()
-    outcome, motion, _ = _squeeze_and_lift(world, centre, axis_angle, width, depth)
+    outcome, motion, _ = _squeeze_and_lift(world, centre, axis_angle, width, depth, until_decided)
     world.physics.set_solver_iterations(world.config.action_solver_iterations)
     if motion is not None:
         outcome.sim_steps = motion.steps
@@ -348,7 +359,7 @@ def lift(world: World, centre: Sequence[float], axis_angle: float, width: float,
 
 
 def _squeeze_and_lift(
-    world: World, centre: Sequence[float], axis_angle: float, width: float, depth: float
+    world: World, centre: Sequence[float], axis_angle: float, width: float, depth: float, until_decided: bool = False
 ) -> tuple[Outcome, Motion | None, float]:
     """Approach, descend, squeeze and lift; returns the outcome so far, the motion (None when refused before any
     contact) and the hand's yaw. Leaves the solver at ``sim.grasp_solver_iterations`` when it moved."""
@@ -372,12 +383,20 @@ def _squeeze_and_lift(
     # light object squeezed at 20 N per finger spins out between the pads.
     world.physics.set_solver_iterations(config.grasp_solver_iterations)
     motion.fingers(0.0)
-    motion.line(lift_point, chosen, config.lift_speed)
+    if not (until_decided and not _fingers_touch(world)):
+        dropped = (lambda: not _fingers_touch(world)) if until_decided else None
+        motion.line(lift_point, chosen, config.lift_speed, stop=dropped)
     held = _held_object(world)
     lifted = bool(held is not None and world.pose(held)[0][2] - heights[held] > 0.5 * config.lift_height)
     outcome = Outcome("grasp", True, "ok" if lifted else "not_lifted", bin_collision=motion.bin_contact)
     outcome.grasped, outcome.lifted = held, lifted
     return outcome, motion, chosen
+
+
+def _fingers_touch(world: World) -> bool:
+    """Whether any object touches either finger: once none does, nothing can be lifted any more."""
+    p = world.physics.p
+    return any(p.getContactPoints(world.panda.body, body, link) for body in world.objects for link in (9, 10))
 
 
 def _held_object(world: World) -> int | None:

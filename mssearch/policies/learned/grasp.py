@@ -20,7 +20,7 @@ from mssearch.config import ConfigError, GraspConfig
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.grasp import PlannedGrasp
 from mssearch.policies.learned.checkpoints import GRASP_KIND, load_file
-from mssearch.policies.learned.grasp_candidates import sample_candidates, world_grasp
+from mssearch.policies.learned.grasp_candidates import Candidate, sample_candidates, world_grasp
 from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.policies.learned.numerics import ASP_VALUE_GRID, NETWORK_DTYPE, logistic_quality, on_grid
 from mssearch.policies.learned.observations import grasp_crops
@@ -56,14 +56,17 @@ class LearnedGraspPolicy:
         logits = self.network(torch.from_numpy(crops).to(NETWORK_DTYPE), torch.from_numpy(grasps).to(NETWORK_DTYPE))
         return on_grid(logits.numpy(), ASP_VALUE_GRID)
 
-    def plan(self, scene: SceneObservation, ooi: int) -> PlannedGrasp | None:
-        mask = scene.masks.get(ooi)
-        candidates = sample_candidates(scene, ooi, np.random.default_rng(self.grasp.seed), self.samples, self.grasp)
-        if mask is None or not candidates:
-            return None
-        crops = grasp_crops(scene, mask, [(c.centre_uv, c.angle, c.pad_height) for c in candidates])
+    def score(self, scene: SceneObservation, ooi: int, candidates: list[Candidate]) -> np.ndarray:
+        """The logits of P(lift) of ``candidates`` on object ``ooi``, in one batch, on their grid."""
+        crops = grasp_crops(scene, scene.masks[ooi], [(c.centre_uv, c.angle, c.pad_height) for c in candidates])
         grasps = np.array([[c.opening, c.top - c.pad_height] for c in candidates], np.float32)
-        scores = self.scores(crops, grasps)
+        return self.scores(crops, grasps)
+
+    def plan(self, scene: SceneObservation, ooi: int) -> PlannedGrasp | None:
+        candidates = sample_candidates(scene, ooi, np.random.default_rng(self.grasp.seed), self.samples, self.grasp)
+        if not candidates:
+            return None
+        scores = self.score(scene, ooi, candidates)
         best = int(np.argmax(scores))
         chosen = candidates[best]
         centre, axis = world_grasp(scene, chosen)
