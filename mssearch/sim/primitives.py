@@ -347,8 +347,9 @@ def lift(
     label needs: the world is restored afterwards (``World.restore_state``), so nothing is carried or released.
 
     ``until_decided``: end the lift as soon as no object touches a finger (nothing was caught, or it slipped out
-    and fell away), since nothing can be lifted after that; the outcome is the full lift's, at a fraction of its cost when
-    it fails."""
+    and fell away), since nothing can be lifted after that: the full lift's outcome, for less when it fails. (A
+    label differs from the full lift's about as often as one trial differs from the same trial run after others:
+    a restored state is not bit-identical to the saved one once contacts were made in between.)"""
     clock = time.perf_counter()
     outcome, motion, _ = _squeeze_and_lift(world, centre, axis_angle, width, depth, until_decided)
     world.physics.set_solver_iterations(world.config.action_solver_iterations)
