@@ -12,6 +12,7 @@ import torch
 from mssearch.cli import compose_config, main
 from mssearch.config import ConfigError, GraspTrainConfig
 from mssearch.perception.scene import observe
+from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.learned.checkpoints import GRASP_KIND
 from mssearch.policies.learned.grasp import LearnedGraspPolicy
 from mssearch.policies.learned.grasp_candidates import sample_candidates
@@ -110,6 +111,18 @@ def test_the_plug_in_returns_the_candidate_the_network_scores_highest(exported: 
             assert plan is not None and plan.width == candidates[best].opening
             assert plan.depth == pytest.approx(candidates[best].top - candidates[best].pad_height)
             assert plan.quality == pytest.approx(1.0 / (1.0 + np.exp(-1.5)), abs=1e-6)
+        # With the analytic planner's grasp and two perturbations of it scored after the samples.
+        with_planned = LearnedGraspPolicy(exported, cfg.grasp, samples=12, planned=3)
+        planner = AntipodalGraspPlanner(cfg.grasp)
+        planned_ooi = next(body for body in sorted(scene.masks) if planner.plan(scene, body) is not None)
+        analytic = planner.plan(scene, planned_ooi)
+        assert analytic is not None
+        chosen = np.full(15, -2.0)
+        chosen[12] = 1.0
+        with_planned.scores = lambda crops, grasps: chosen  # type: ignore[method-assign]
+        plan = with_planned.plan(scene, planned_ooi)
+        assert plan is not None and plan.width == analytic.width
+        assert np.allclose(plan.centre, analytic.centre, atol=2e-3) and plan.depth == pytest.approx(analytic.depth)
         # With the network itself: deterministic, and the chosen candidate is the argmax of its scores.
         fresh = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
         assert fresh.plan(scene, ooi) == fresh.plan(scene, ooi)

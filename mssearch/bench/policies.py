@@ -36,7 +36,7 @@ def bench_policies(cfg: Config) -> list[Row]:
     folder = tempfile.TemporaryDirectory()
     path = Path(folder.name) / "grasp_policy.pt"
     torch.save({"kind": GRASP_KIND, "network": GraspQualityNetwork().state_dict()}, path)
-    learned = LearnedGraspPolicy(path, cfg.grasp, cfg.learned_grasp.samples)
+    learned = LearnedGraspPolicy(path, cfg.grasp, cfg.learned_grasp.samples, cfg.learned_grasp.planned)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:

@@ -60,6 +60,7 @@ def comparable_config(cfg: Config) -> dict[str, Any]:
     flat["setup.grasp"] = component_name(cfg.setup.grasp)
     if flat["setup.grasp"] == "learned":
         flat["learned_grasp.samples"] = int(cfg.learned_grasp.samples)
+        flat["learned_grasp.planned"] = int(cfg.learned_grasp.planned)
     flat["heap"] = int(cfg.heap)
     flat["eval.max_actions"] = int(cfg.eval.max_actions)
     if flat["setup.asp"] == "heuristic":

@@ -49,7 +49,7 @@ def _learned_grasp(cfg: Config) -> GraspPolicy:
             "setup.grasp=learned needs learned_grasp.checkpoint=PATH (a grasp_policy.pt written by "
             "'mssearch train grasp'; this installation ships none)"
         )
-    return LearnedGraspPolicy(path, cfg.grasp, cfg.learned_grasp.samples)
+    return LearnedGraspPolicy(path, cfg.grasp, cfg.learned_grasp.samples, cfg.learned_grasp.planned)
 
 
 GRASP_POLICIES: dict[str, Callable[[Config], GraspPolicy]] = {

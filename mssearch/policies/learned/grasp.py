@@ -4,8 +4,11 @@
 For the OOI, ``samples`` candidates are drawn on its mask (``grasp_candidates.sample_candidates``, the sampler the
 training data used; a fixed seed, so the same scene gives the same candidates), cropped
 (``observations.grasp_crop``) and scored in one batch; the candidate of the highest predicted P(lift) is returned,
-its quality that probability. Like the other learned plug-ins the network runs in float64 and its logits are
-rounded to a grid before the argmax (ties: the first), so the same observation gives the same grasp anywhere.
+its quality that probability. With ``planned`` > 0 the analytic planner's own grasp of the OOI and ``planned`` - 1
+perturbations of it (``grasp_candidates.planned_candidates``, as in the training data) are scored beside them: the
+network then also chooses between the planner's answer and its own samples. Like the other learned plug-ins the
+network runs in float64 and its logits are rounded to a grid before the argmax (ties: the first), so the same
+observation gives the same grasp anywhere.
 """
 
 from __future__ import annotations
@@ -18,9 +21,9 @@ import torch
 
 from mssearch.config import ConfigError, GraspConfig
 from mssearch.perception.scene import SceneObservation
-from mssearch.policies.grasp import PlannedGrasp
+from mssearch.policies.grasp import AntipodalGraspPlanner, PlannedGrasp
 from mssearch.policies.learned.checkpoints import GRASP_KIND, load_file
-from mssearch.policies.learned.grasp_candidates import Candidate, sample_candidates, world_grasp
+from mssearch.policies.learned.grasp_candidates import Candidate, planned_candidates, sample_candidates, world_grasp
 from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.policies.learned.numerics import ASP_VALUE_GRID, NETWORK_DTYPE, logistic_quality, on_grid
 from mssearch.policies.learned.observations import grasp_crops
@@ -36,7 +39,7 @@ def load_grasp_policy(path: str | Path) -> dict:
 class LearnedGraspPolicy:
     """See the module docstring."""
 
-    def __init__(self, path: str | Path, grasp: GraspConfig, samples: int) -> None:
+    def __init__(self, path: str | Path, grasp: GraspConfig, samples: int, planned: int = 0) -> None:
         payload = load_grasp_policy(path)
         self.network = GraspQualityNetwork()
         try:
@@ -48,7 +51,11 @@ class LearnedGraspPolicy:
         self.network.to(NETWORK_DTYPE).eval()
         if samples < 1:
             raise ConfigError(f"learned_grasp.samples={samples} must be at least 1 (candidates scored per object)")
+        if planned < 0:
+            raise ConfigError(f"learned_grasp.planned={planned} must be 0 or more (the analytic planner's candidates)")
         self.grasp, self.samples, self.meta = grasp, int(samples), payload.get("meta", {})
+        self.planned = int(planned)
+        self.planner = AntipodalGraspPlanner(grasp) if planned else None
 
     @torch.no_grad()
     def scores(self, crops: np.ndarray, grasps: np.ndarray) -> np.ndarray:
@@ -63,7 +70,10 @@ class LearnedGraspPolicy:
         return self.scores(crops, grasps)
 
     def plan(self, scene: SceneObservation, ooi: int) -> PlannedGrasp | None:
-        candidates = sample_candidates(scene, ooi, np.random.default_rng(self.grasp.seed), self.samples, self.grasp)
+        rng = np.random.default_rng(self.grasp.seed)
+        candidates = sample_candidates(scene, ooi, rng, self.samples, self.grasp)
+        if candidates and self.planner is not None:
+            candidates += planned_candidates(scene, ooi, self.planner, rng, self.planned - 1)[: self.planned]
         if not candidates:
             return None
         scores = self.score(scene, ooi, candidates)
