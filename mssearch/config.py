@@ -193,12 +193,12 @@ class FspConfig:
 @dataclass
 class LearnedGraspConfig:
     """The learned grasp plug-in (``setup.grasp=learned``): ``checkpoint``, a grasp_policy.pt written by
-    ``mssearch train grasp`` (none ships yet: required), ``samples`` candidates scored per object, and ``planned``
-    of the analytic planner's (its grasp and perturbations of it; 0: none)."""
+    ``mssearch train grasp`` (none: the shipped one), ``samples`` candidates scored per object, and ``planned`` of
+    the analytic planner's (its grasp and perturbations of it; 0: none)."""
 
     checkpoint: str | None = None
     samples: int = 32
-    planned: int = 0
+    planned: int = 3
 
 
 @dataclass

@@ -43,8 +43,9 @@ def _environment(kind: str, config: dict) -> str:
     setup = config.get("setup", {})
     push = str(setup.get("push")).split(".")[-1]
     return (
-        f"- **Environment**: `mssearch/ActionSelection-v0`, heaps of {config.get('asp_env', {}).get('heap', config.get('heap'))}; q_grasp from the grasp "
-        f"planner, q_push from the {push} push policy (setup {setup.get('id')}'s components)"
+        "- **Environment**: `mssearch/ActionSelection-v0`, heaps of "
+        f"{config.get('asp_env', {}).get('heap', config.get('heap'))}; q_grasp from the grasp planner, "
+        f"q_push from the {push} push policy (setup {setup.get('id')}'s components)"
     )
 
 
@@ -120,7 +121,10 @@ def ship_grasp(run: Path, data_commands: list[str], note: str) -> dict:
     digest = sha256(target)
     command = " ".join(["mssearch train grasp", *_overrides(run)])
     metrics = meta.get("metrics", {})
+    nan = float("nan")
     calibration = pd.read_csv(run / "calibration.csv")
+    calibration["bin"] = [f"{b / 10:.1f}-{(b + 1) / 10:.1f}" for b in calibration["bin"]]  # grasp_train's 10 bins
+    calibration = calibration.rename(columns={"bin": "predicted P(lift)", "predicted": "mean predicted"})
     lines = [
         f"# Model card: `{GRASP_FILE}` (grasp-quality network, the GQ-CNN of Dex-Net 2.0 learned from physics)",
         "",
@@ -129,8 +133,11 @@ def ship_grasp(run: Path, data_commands: list[str], note: str) -> dict:
         "- **Data collected by**: " + "; ".join(f"`{item}`" for item in data_commands),
         f"- **Data**: {meta.get('candidates', '?'):,} executed candidates ({meta.get('positives', '?'):,} lifted), "
         f"{meta.get('held_out', '?'):,} of them held out (heap seeds divisible by 5, never trained on)",
-        f"- **Held-out ROC AUC**: network {metrics.get('valid_auc', float('nan')):.3f}, analytic planner's quality on the "
-        f"same candidates {metrics.get('analytic_auc', float('nan')):.3f} (after epoch {int(metrics.get('epoch', 0))})",
+        f"- **Held-out ROC AUC**: network {metrics.get('valid_auc', nan):.3f}, analytic planner's quality on "
+        f"the same candidates {metrics.get('analytic_auc', nan):.3f} (epoch {int(metrics.get('epoch', 0))}, "
+        "selected on the next line's rate)",
+        f"- **Held-out lift rate of the first-ranked candidate per object and state**: network "
+        f"{metrics.get('valid_best_lift', nan):.3f}, analytic quality {metrics.get('analytic_best_lift', nan):.3f}",
         "- **Calibration** (held-out candidates per bin of predicted P(lift)):",
         "",
         calibration.to_markdown(index=False, floatfmt=".3f"),
