@@ -7,7 +7,9 @@ import pytest
 from mssearch.cli import compose_config
 from mssearch.eval.rollout import run_episode
 from mssearch.policies.learned import checkpoints as shipped
+from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.learned.asp import LearnedAsp
+from mssearch.policies.learned.grasp import LearnedGraspPolicy
 from mssearch.policies.learned.push import LearnedPushPolicy
 from mssearch.policies.setups import make_policy
 from mssearch.sim.factory import make_world
@@ -16,7 +18,7 @@ from tests.conftest import assert_stop_is_consistent
 
 def test_every_shipped_checkpoint_matches_its_manifest_and_has_a_card() -> None:
     manifest = shipped.manifest()
-    assert set(manifest) == {shipped.PUSH_FILE, shipped.ASP_FILE}
+    assert set(manifest) == {shipped.PUSH_FILE, shipped.ASP_FILE, shipped.GRASP_FILE}
     for name, entry in manifest.items():
         path = shipped.SHIPPED / name
         assert shipped.sha256(path) == entry["sha256"] and path.stat().st_size == entry["bytes"]
@@ -29,6 +31,11 @@ def test_shipped_policies_load_and_are_the_defaults() -> None:
     policy = make_policy(compose_config(["setup='4'"]))
     assert isinstance(policy.push_policy, LearnedPushPolicy) and isinstance(policy.asp, LearnedAsp)
     assert make_policy(compose_config(["setup='2'"])).push_policy.meta["frames"] > 0
+    # The grasp network ships but is not the default (it ties with the analytic planner on validation); asked for,
+    # the shipped file is the one loaded.
+    assert isinstance(make_policy(compose_config(["setup='2'"])).grasp_policy, AntipodalGraspPlanner)
+    learned = make_policy(compose_config(["setup='2'", "setup.grasp=learned"])).grasp_policy
+    assert isinstance(learned, LearnedGraspPolicy) and learned.meta["candidates"] > 10_000 and learned.planned == 3
 
 
 @pytest.mark.parametrize("setup", ["1", "2", "3", "4"])
