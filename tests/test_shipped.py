@@ -6,8 +6,8 @@ import pytest
 
 from mssearch.cli import compose_config
 from mssearch.eval.rollout import run_episode
-from mssearch.policies.learned import checkpoints as shipped
 from mssearch.policies.grasp import AntipodalGraspPlanner
+from mssearch.policies.learned import checkpoints as shipped
 from mssearch.policies.learned.asp import LearnedAsp
 from mssearch.policies.learned.grasp import LearnedGraspPolicy
 from mssearch.policies.learned.push import LearnedPushPolicy

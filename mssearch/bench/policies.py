@@ -55,7 +55,11 @@ def bench_policies(cfg: Config) -> list[Row]:
         torch.set_num_threads(threads)
     labels = (
         ("grasp", "grasp planning"),
-        ("learned_grasp", f"learned grasp planning ({cfg.learned_grasp.samples} candidates, 1 thread)"),
+        (
+            "learned_grasp",
+            f"learned grasp planning ({cfg.learned_grasp.samples} samples + {cfg.learned_grasp.planned} planned, "
+            "1 thread)",
+        ),
         ("fsp", "FSP planning"),
     )
     for name, label in labels:
