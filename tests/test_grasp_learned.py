@@ -10,8 +10,8 @@ import pytest
 import torch
 
 from mssearch.cli import compose_config, main
-from mssearch.config import ConfigError, GraspTrainConfig
-from mssearch.perception.scene import observe
+from mssearch.config import Config, ConfigError, GraspTrainConfig
+from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.learned.checkpoints import GRASP_KIND
 from mssearch.policies.learned.grasp import LearnedGraspPolicy
@@ -94,61 +94,65 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def test_the_plug_in_returns_the_candidate_the_network_scores_highest(exported: Path) -> None:
+@pytest.fixture(scope="module")
+def heap77() -> tuple[Config, SceneObservation]:
+    """The observed heap of 10 on seed 77 (planning needs the scene, not the world)."""
     cfg = compose_config(["heap=10"])
     world = make_world(cfg)
     try:
         world.new_trial(77, 10)
-        scene = observe(world, world.render(), cfg.perception.min_target_pixels)
-        ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
-        policy = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
-        candidates = sample_candidates(scene, ooi, np.random.default_rng(cfg.grasp.seed), 12, cfg.grasp)
-        for best in (3, 9):
-            chosen = np.full(12, -2.0)
-            chosen[best] = 1.5
-            policy.scores = lambda crops, grasps, chosen=chosen: chosen  # type: ignore[method-assign]
-            plan = policy.plan(scene, ooi)
-            assert plan is not None and plan.width == candidates[best].opening
-            assert plan.depth == pytest.approx(candidates[best].top - candidates[best].pad_height)
-            assert plan.quality == pytest.approx(1.0 / (1.0 + np.exp(-1.5)), abs=1e-6)
-        # With the analytic planner's grasp and two perturbations of it scored after the samples.
-        with_planned = LearnedGraspPolicy(exported, cfg.grasp, samples=12, planned=3)
-        planner = AntipodalGraspPlanner(cfg.grasp)
-        planned_ooi = next(body for body in sorted(scene.masks) if planner.plan(scene, body) is not None)
-        analytic = planner.plan(scene, planned_ooi)
-        assert analytic is not None
-        chosen = np.full(15, -2.0)
-        chosen[12] = 1.0
-        with_planned.scores = lambda crops, grasps: chosen  # type: ignore[method-assign]
-        plan = with_planned.plan(scene, planned_ooi)
-        assert plan is not None and plan.width == analytic.width
-        assert np.allclose(plan.centre, analytic.centre, atol=2e-3) and plan.depth == pytest.approx(analytic.depth)
-        # With the network itself: deterministic, and the chosen candidate is the argmax of its scores.
-        fresh = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
-        assert fresh.plan(scene, ooi) == fresh.plan(scene, ooi)
+        return cfg, observe(world, world.render(), cfg.perception.min_target_pixels)
     finally:
         world.close()
 
 
-def test_the_grasp_data_labels_the_candidates_the_proposing_network_ranks_first(exported: Path) -> None:
+def test_the_plug_in_returns_the_candidate_the_network_scores_highest(
+    exported: Path, heap77: tuple[Config, SceneObservation]
+) -> None:
+    cfg, scene = heap77
+    ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
+    policy = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
+    candidates = sample_candidates(scene, ooi, np.random.default_rng(cfg.grasp.seed), 12, cfg.grasp)
+    for best in (3, 9):
+        chosen = np.full(12, -2.0)
+        chosen[best] = 1.5
+        policy.scores = lambda crops, grasps, chosen=chosen: chosen  # type: ignore[method-assign]
+        plan = policy.plan(scene, ooi)
+        assert plan is not None and plan.width == candidates[best].opening
+        assert plan.depth == pytest.approx(candidates[best].top - candidates[best].pad_height)
+        assert plan.quality == pytest.approx(1.0 / (1.0 + np.exp(-1.5)), abs=1e-6)
+    # With the analytic planner's grasp and two perturbations of it scored after the samples.
+    with_planned = LearnedGraspPolicy(exported, cfg.grasp, samples=12, planned=3)
+    planner = AntipodalGraspPlanner(cfg.grasp)
+    planned_ooi = next(body for body in sorted(scene.masks) if planner.plan(scene, body) is not None)
+    analytic = planner.plan(scene, planned_ooi)
+    assert analytic is not None
+    chosen = np.full(15, -2.0)
+    chosen[12] = 1.0
+    with_planned.scores = lambda crops, grasps: chosen  # type: ignore[method-assign]
+    plan = with_planned.plan(scene, planned_ooi)
+    assert plan is not None and plan.width == analytic.width
+    assert np.allclose(plan.centre, analytic.centre, atol=2e-3) and plan.depth == pytest.approx(analytic.depth)
+    # With the network itself: deterministic, and the chosen candidate is the argmax of its scores.
+    fresh = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
+    assert fresh.plan(scene, ooi) == fresh.plan(scene, ooi)
+
+
+def test_the_grasp_data_labels_the_candidates_the_proposing_network_ranks_first(
+    exported: Path, heap77: tuple[Config, SceneObservation]
+) -> None:
     from mssearch.rl.grasp_data import propose
 
-    cfg = compose_config(["heap=10"])
-    world = make_world(cfg)
-    try:
-        world.new_trial(77, 10)
-        scene = observe(world, world.render(), cfg.perception.min_target_pixels)
-        ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
-        policy = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
-        pool = sample_candidates(scene, ooi, np.random.default_rng(5), 16, cfg.grasp)
-        scores = policy.score(scene, ooi, pool)
-        proposed = propose(scene, ooi, policy, np.random.default_rng(5), 16, 3, cfg.grasp)
-        assert len(proposed) == 3
-        ranks = [next(i for i, c in enumerate(pool) if c == chosen) for chosen in proposed]
-        assert [scores[i] for i in ranks] == sorted(scores, reverse=True)[:3]
-        assert len(set(ranks)) == 3
-    finally:
-        world.close()
+    cfg, scene = heap77
+    ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
+    policy = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
+    pool = sample_candidates(scene, ooi, np.random.default_rng(5), 16, cfg.grasp)
+    scores = policy.score(scene, ooi, pool)
+    proposed = propose(scene, ooi, policy, np.random.default_rng(5), 16, 3, cfg.grasp)
+    assert len(proposed) == 3
+    ranks = [next(i for i, c in enumerate(pool) if c == chosen) for chosen in proposed]
+    assert [scores[i] for i in ranks] == sorted(scores, reverse=True)[:3]
+    assert len(set(ranks)) == 3
 
 
 def test_a_bad_grasp_checkpoint_is_a_one_line_error(
