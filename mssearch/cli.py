@@ -41,13 +41,15 @@ common overrides:
 
 COMMANDS_HELP = {
     "train": (
-        "train a learned policy: 'push' (SAC, paper §IV), 'asp' (DQN, paper §V) or 'grasp' (grasp quality)",
+        "train a learned policy: 'push' (SAC, paper §IV), 'asp' (DQN, paper §V), 'grasp' (grasp quality) or "
+        "'selection' (DQN over every visible object's grasp and push, setup 5)",
         "  train.workers=2 train.resume=PATH   and the algorithm's section: sac.* (push), dqn.* (asp),\n"
-        "  grasp_data.* and grasp_train.* (grasp)\n",
+        "  grasp_data.* and grasp_train.* (grasp), selection_data.* and selection_train.* (selection)\n",
     ),
     "eval": (
         "run rollouts of one setup and heap size and write the paper's tables",
-        "  --setup N / --heap N    the setup (1-4, paper Table IV) and heap size\n  eval.episodes=100 eval.workers=2\n",
+        "  --setup N / --heap N    the setup (1-4, paper Table IV; 5, learned selection) and heap size\n"
+        "  eval.episodes=100 eval.workers=2\n",
     ),
     "report": (
         "merge every episodes.jsonl below PATH... into one report (Fig. 3b/c, Tables I and III, timings)",
@@ -222,12 +224,12 @@ def _parser() -> argparse.ArgumentParser:
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         if name == "train":
-            sub.add_argument("policy", choices=["push", "asp", "grasp"], help="which policy to train")
+            sub.add_argument("policy", choices=["push", "asp", "grasp", "selection"], help="which policy to train")
         if name == "report":
             sub.add_argument("paths", nargs="*", metavar="PATH", help="run or sweep folders to merge")
         if name == "bench":
             sub.add_argument("suite", nargs="?", default=None, help="which benchmark suite (default: sim)")
-        sub.add_argument("--setup", type=str, help="setup 1-4 (the override setup=N)")
+        sub.add_argument("--setup", type=str, help="setup 1-5 (the override setup=N)")
         sub.add_argument("--heap", type=str, help="heap size (the override heap=N)")
         sub.add_argument("-m", "--multirun", action="store_true", help="Hydra multirun: sweep a=1,2 b=x,y")
         sub.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="Hydra overrides")
@@ -242,6 +244,7 @@ def _tasks() -> dict[str, Callable[[Any], Any]]:
     from mssearch.rl.dqn import train_asp
     from mssearch.rl.grasp_train import train_grasp
     from mssearch.rl.sac import train_push
+    from mssearch.rl.selection_train import train_selection
 
     return {
         "render": render,
@@ -250,6 +253,7 @@ def _tasks() -> dict[str, Callable[[Any], Any]]:
         "train_push": train_push,
         "train_asp": train_asp,
         "train_grasp": train_grasp,
+        "train_selection": train_selection,
         "report": report,
     }
 

@@ -33,6 +33,7 @@ class ObjectSource(str, Enum):
 class AspKind(str, Enum):
     heuristic = "heuristic"
     learned = "learned"
+    selection = "selection"  # setup 5: a learned choice of (object, action) over all visible objects
 
 
 class PushKind(str, Enum):
@@ -222,6 +223,14 @@ class AspConfig:
 
 
 @dataclass
+class SelectionConfig:
+    """The learned selection over all visible objects (``setup.asp=selection``, setup 5): ``checkpoint``, a
+    selection_policy.pt written by ``mssearch train selection``; none: the shipped one."""
+
+    checkpoint: str | None = None
+
+
+@dataclass
 class PushEnvConfig:
     """The push sub-POMDP (paper §IV-A, ``mssearch/rl/push_env.py``): heaps of ``heap`` objects, one OOI,
     ``pushes`` pushes per episode; a push the kinematic pre-check refuses earns ``infeasible_penalty``. The camera
@@ -246,8 +255,9 @@ class AspEnvConfig:
 
 @dataclass
 class SetupConfig:
-    """One of the paper's four setups (Table IV): which action-selection and push policies are plugged in, and the
-    grasp policy (``analytic``, the planner every setup of the paper's table uses here, or ``learned``)."""
+    """One of the paper's four setups (Table IV), or setup 5 (learned selection over all objects, beyond the
+    paper): which action-selection and push policies are plugged in, and the grasp policy (``analytic``, the planner
+    every setup of the paper's table uses here, or ``learned``)."""
 
     id: int = 1
     asp: AspKind = AspKind.heuristic
@@ -260,7 +270,9 @@ class EvalConfig:
     """Rollouts (paper §VII): ``episodes`` heaps of the seed split ``split`` (``mssearch/seeds.py``: ``test`` for
     reports, ``validation`` for every choice, ``legacy`` for the evaluation block of earlier versions);
     ``seeds`` replaces them by a list; ``workers`` 0 means one per CPU core; ``threads`` torch threads per worker
-    (records do not depend on it); ``record`` = N writes a video and a contact sheet of the first N episodes."""
+    (records do not depend on it); ``record`` = N writes a video and a contact sheet of the first N episodes;
+    ``observations`` also stores every step's observation of every visible object, the heuristic ASP's choice and
+    the executed one (``observations/``, the data ``mssearch train selection`` learns from; records unchanged)."""
 
     episodes: int = 100
     split: Split = Split.test
@@ -270,6 +282,7 @@ class EvalConfig:
     record: int = 0
     max_actions: int = 25
     progress: bool = True
+    observations: bool = False
 
 
 @dataclass
@@ -374,6 +387,48 @@ class GraspTrainConfig:
 
 
 @dataclass
+class SelectionDataConfig:
+    """Episodes for the learned selection (``mssearch/rl/selection_data.py``): ``episodes`` heaps per shard on train
+    seeds (sizes drawn from ``heaps``), played for up to ``max_actions`` actions by ``behaviour``: ``heuristic``
+    (the heuristic ranking and ASP with the setup's grasp and push policies) or ``setup`` (the setup's own policy,
+    e.g. setup 5 with a selection network: on-policy data), which with probability ``epsilon`` per step acts on a
+    uniformly drawn feasible (object, action) pair instead; shard ``shard`` of the data seeded by ``seed``."""
+
+    behaviour: str = "heuristic"
+    heaps: list[int] = field(default_factory=lambda: [10, 20])
+    episodes: int = 40
+    max_actions: int = 25
+    epsilon: float = 0.2
+    shard: int = 0
+    seed: int = 0
+
+
+@dataclass
+class SelectionTrainConfig:
+    """The selection Q-network's training (``mssearch/rl/selection_train.py``): DQN over the set of (object,
+    action) pairs on the stored episodes (this run's shard and every shard or eval ``observations`` folder below
+    ``data``), with ``n_step`` returns at discount ``gamma``, double-DQN targets from a network updated softly at
+    ``tau``, and DQfD's large-margin loss (weight ``margin_weight``, margin ``margin``) towards the heuristic ASP's
+    choice on the same state; ``updates`` Adam steps of ``batch_size`` states at ``lr``, held-out metrics every
+    ``log_every`` and a checkpoint every ``checkpoint_every`` updates. Rewards: paper Eq. 5 (+20
+    on success, -1 per action), and an episode that ends without the target costs -1 for every action left of
+    ``selection_data.max_actions`` (as in the ASP env)."""
+
+    updates: int = 4000
+    batch_size: int = 64
+    lr: float = 3e-4
+    gamma: float = 0.99
+    n_step: int = 3
+    tau: float = 0.01
+    margin: float = 0.8
+    margin_weight: float = 1.0
+    seed: int = 0
+    log_every: int = 200
+    checkpoint_every: int = 1000
+    data: list[str] = field(default_factory=list)
+
+
+@dataclass
 class BenchConfig:
     """``mssearch bench``: which suite to run, how many repetitions of each primitive and how many episodes;
     suite ``sweep``: episodes per setup x heap job and the Hydra launcher (basic, joblib, submitit_local)."""
@@ -406,6 +461,7 @@ class Config:
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     grasp: GraspConfig = field(default_factory=GraspConfig)
     learned_grasp: LearnedGraspConfig = field(default_factory=LearnedGraspConfig)
+    selection: SelectionConfig = field(default_factory=SelectionConfig)
     fsp: FspConfig = field(default_factory=FspConfig)
     asp: AspConfig = field(default_factory=AspConfig)
     push: PushPolicyConfig = field(default_factory=PushPolicyConfig)
@@ -416,6 +472,8 @@ class Config:
     dqn: DqnConfig = field(default_factory=DqnConfig)
     grasp_data: GraspDataConfig = field(default_factory=GraspDataConfig)
     grasp_train: GraspTrainConfig = field(default_factory=GraspTrainConfig)
+    selection_data: SelectionDataConfig = field(default_factory=SelectionDataConfig)
+    selection_train: SelectionTrainConfig = field(default_factory=SelectionTrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     bench: BenchConfig = field(default_factory=BenchConfig)
     report: ReportConfig = field(default_factory=ReportConfig)
@@ -437,8 +495,8 @@ def validate(cfg: Config, object_count: int | None = None) -> None:
     ``object_count`` is the size of the object set, when known, to check that a heap can be filled (heaps draw
     objects without replacement, paper §VI-B).
     """
-    if cfg.setup.id not in (1, 2, 3, 4):
-        raise ConfigError(f"setup={cfg.setup.id} is not a setup; valid: 1, 2, 3, 4")
+    if cfg.setup.id not in (1, 2, 3, 4, 5):
+        raise ConfigError(f"setup={cfg.setup.id} is not a setup; valid: 1, 2, 3, 4, 5")
     if cfg.heap < 1:
         raise ConfigError(f"heap={cfg.heap} must be a positive number of objects")
     if object_count is not None and cfg.heap > object_count:

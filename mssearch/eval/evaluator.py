@@ -38,7 +38,9 @@ from mssearch.eval.records import RECORDS, RecordWriter, finished_seeds, read_re
 from mssearch.eval.report import write_reports
 from mssearch.eval.rollout import run_episode
 from mssearch.io import output_dir
+from mssearch.policies.hierarchy import HeuristicAsp
 from mssearch.policies.setups import check_checkpoints, make_policy
+from mssearch.rl.selection_data import PREFIX, SelectionRecorder, write_part
 from mssearch.seeds import split_seeds
 from mssearch.sim.factory import make_world
 
@@ -69,12 +71,14 @@ class EpisodeRunner:
         self.world = make_world(cfg)
         self.policy = make_policy(cfg)
         self.recorded = recorded_seeds(cfg)
+        self.heuristic = HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold)
         self.config_id = provenance_id(comparable_config(cfg))
         self.commit = git_commit()
 
     def run(self, seed: int) -> dict:
         cfg = self.cfg
         keep = seed in self.recorded
+        recorder = SelectionRecorder(self.heuristic) if cfg.eval.observations else None
         result = run_episode(
             self.world,
             self.policy,
@@ -84,7 +88,10 @@ class EpisodeRunner:
             cfg.eval.max_actions,
             cfg.perception.min_target_pixels,
             keep_steps=keep,
+            recorder=recorder,
         )
+        if recorder is not None:
+            write_part(self.folder / "observations" / f"{PREFIX}seed{seed}.npz", recorder, result.record)
         result.record["config_id"] = self.config_id
         result.record["git_commit"] = self.commit
         if keep:

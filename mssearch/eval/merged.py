@@ -61,6 +61,9 @@ PAPER_TABLE1 = {
 PAPER_SUCCESS_17 = {(1, 10): "~60%", (3, 10): "~80%", (4, 10): "~80%", (1, 20): "< 32%", (4, 20): "79%"}
 # Table III: executed grasps / pushes of the original (heuristic) ASP and of the learned ASP; humans (MS paper).
 PAPER_TABLE3 = {"heuristic": ("86.3%", "13.7%"), "learned": ("67.9%", "32.1%")}
+# Setups whose selection is learned (3 and 4: the paper's DQN ASP; 5: the selection over all objects), and those
+# with the learned push policy (conf/setup/N.yaml).
+LEARNED_SELECTION, LEARNED_PUSH = (3, 4, 5), (2, 4, 5)
 PAPER_HUMANS = "humans (physical, MS paper): parallel-jaw 15.9%, suction 58.2%, push 25.9%"
 
 
@@ -164,7 +167,9 @@ def table1(table: pd.DataFrame) -> pd.DataFrame:
 def table3(records: list[dict]) -> pd.DataFrame:
     """Table III: executed grasps and pushes per (config, setup), both heaps pooled, and per heap."""
     actions = actions_frame(records)
-    asp_of = {record["setup"]: "learned" if int(record["setup"]) in (3, 4) else "heuristic" for record in records}
+    asp_of = {
+        record["setup"]: "learned" if int(record["setup"]) in LEARNED_SELECTION else "heuristic" for record in records
+    }
     rows = []
     for (config, setup), group in actions.groupby(["config", "setup"], sort=True):
         heaps = sorted(group["heap"].unique())
@@ -200,7 +205,7 @@ def planning_times(records: list[dict]) -> pd.DataFrame:
             {
                 "config": config,
                 "setup": setup,
-                "push policy": "learned (SAC)" if int(setup) in (2, 4) else "FSP",
+                "push policy": "learned (SAC)" if int(setup) in LEARNED_PUSH else "FSP",
                 "push planning ms, median": group["push_planning_ms"].median(),
                 "push planning ms, p95": group["push_planning_ms"].quantile(0.95),
                 "grasp planning ms, median": group["grasp_planning_ms"].median(),

@@ -11,16 +11,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from mssearch.perception.scene import SceneObservation, observe
-from mssearch.policies.hierarchy import Decision, HierarchicalPolicy
+from mssearch.policies.hierarchy import Decision, HierarchicalPolicy, PairSelectionPolicy
 from mssearch.seeds import split_of
 from mssearch.sim import primitives
 from mssearch.sim.camera import Frame
 from mssearch.sim.world import World
+
+Policy = HierarchicalPolicy | PairSelectionPolicy
 
 
 @dataclass
@@ -41,19 +43,20 @@ class EpisodeResult:
 
 def run_episode(
     world: World,
-    policy: HierarchicalPolicy,
+    policy: Policy,
     seed: int,
     heap: int,
     setup: int,
     max_actions: int,
     min_target_pixels: int,
     keep_steps: bool = False,
+    recorder: Recorder | None = None,
 ) -> EpisodeResult:
     """Build the heap of ``seed`` and run the hierarchy on it until a stop criterion; returns the record."""
     clock = time.perf_counter()
     steps_before = world.sim_steps
     trial = world.new_trial(seed, heap)
-    result = play(world, policy, max_actions, min_target_pixels, keep_steps)
+    result = play(world, policy, max_actions, min_target_pixels, keep_steps, recorder)
     result.record.update(
         {
             "setup": setup,
@@ -70,10 +73,29 @@ def run_episode(
     return result
 
 
+class Recorder(Protocol):
+    """What :func:`play` tells an observer of the episode (``rl/selection_data.py`` stores the selection's
+    observations of every scene this way)."""
+
+    def observed(self, world: World, scene: SceneObservation, policy: Policy) -> None: ...
+
+    def acted(self, world: World, decision: Decision) -> None: ...
+
+    def refused(self, world: World, decision: Decision) -> None: ...
+
+    def ended(self, world: World, stop: str) -> None: ...
+
+
 def play(
-    world: World, policy: HierarchicalPolicy, max_actions: int, min_target_pixels: int, keep_steps: bool = False
+    world: World,
+    policy: Policy,
+    max_actions: int,
+    min_target_pixels: int,
+    keep_steps: bool = False,
+    recorder: Recorder | None = None,
 ) -> EpisodeResult:
-    """Run the hierarchy on the world as it is now until a stop criterion (the loop of the module docstring)."""
+    """Run the hierarchy on the world as it is now until a stop criterion (the loop of the module docstring):
+    each step, the policy's decisions for the observed scene are tried in order until one is executed."""
     actions: list[dict] = []
     decisions = refused = 0
     kept: list[Step] = []
@@ -88,9 +110,10 @@ def play(
         scene = observe(world, frame, min_target_pixels)
         if last is not None:
             policy.executed(last[0], last[1], scene)
+        if recorder is not None:
+            recorder.observed(world, scene, policy)
         acted = False
-        for ooi in policy.ranking(scene):
-            decision = policy.decide(scene, ooi)
+        for decision in policy.decisions(scene):
             decisions += 1
             if decision.action == "skip":
                 if keep_steps:
@@ -101,13 +124,19 @@ def play(
                 kept.append(Step(frame, scene, decision, outcome.executed))
             if not outcome.executed:
                 refused += 1
+                if recorder is not None:
+                    recorder.refused(world, decision)
                 continue
             actions.append(_action_record(world, decision, outcome))
+            if recorder is not None:
+                recorder.acted(world, decision)
             last = (decision, scene)
             acted = True
             break
         if not acted:
             stop = _stop_reason(world, len(actions), max_actions) or "no_action"
+    if recorder is not None:
+        recorder.ended(world, stop)
     record = {
         "success": stop == "success",
         "stop": stop,

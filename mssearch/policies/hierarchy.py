@@ -4,13 +4,21 @@ policies report (q in [0, 1], or -1 when a policy finds no action).
 
 ASPs and push policies are plug-ins behind two small protocols; a setup (``conf/setup/N.yaml``) names which
 ones are composed (``mssearch/policies/setups.py``), so setups differ by components, not by branches in the code.
+
+Both policies of this module turn a scene into :meth:`decisions`, in the order the rollout tries them (the first
+executed one is the step's action): :class:`HierarchicalPolicy` (the paper's) asks its ASP about one object at a
+time in the ranking's order, so a skip passes to the next object; :class:`PairSelectionPolicy` (setup 5, beyond the
+paper: its conclusion names learning the ranking as future work) plans both primitives for every visible object and
+tries the feasible (object, action) pairs best first, as a :class:`PairScorer` (``policies/learned/selection.py``)
+values them: there is no skip, and an episode ends for want of action only when no object has a feasible grasp or
+push.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -31,6 +39,12 @@ class PushPolicy(Protocol):
 
 class GraspPolicy(Protocol):
     def plan(self, scene: SceneObservation, ooi: int) -> PlannedGrasp | None: ...
+
+
+class PairScorer(Protocol):
+    def values(self, scene: SceneObservation, plans: list[Decision]) -> np.ndarray:
+        """(len(plans), 2): the value of grasping (column 0) and of pushing (column 1) each planned object."""
+        ...
 
 
 class ActionSelection(Protocol):
@@ -98,13 +112,13 @@ class RepeatGuard:
             self._futile[decision.ooi] = new
 
     def allows_push(self, scene: SceneObservation, ooi: int) -> bool:
-        """False while pushing ``ooi`` is blocked (see the class docstring); counts the blocks."""
+        """False while pushing ``ooi`` is blocked (see the class docstring). The policy counts the blocks of the
+        plans it decides on (``blocked``), so that planning an object only to observe it counts none."""
         futile = self._futile.get(ooi)
         if futile is None:
             return True
         mask = scene.masks.get(ooi)
         if mask is not None and mask_iou(futile, mask) >= self.iou:
-            self.blocked += 1
             return False
         del self._futile[ooi]
         return True
@@ -123,51 +137,109 @@ class Decision:
     grasp_ms: float
     push_ms: float
     asp_ms: float
+    blocked: bool = False  # the repeat guard blocked this object's push
 
 
-@dataclass
-class HierarchicalPolicy:
-    """A ranking, a grasp policy, a push policy and an ASP, composed."""
+@dataclass(kw_only=True)
+class Planner:
+    """What both policies share: a grasp policy and a push policy, and the repeat guard. :meth:`plan` plans both
+    primitives for one object once per observed scene (a second call for the same scene and object returns the same
+    plan: a recorder that observes every object does not plan twice, nor change what the policy decides)."""
 
     grasp_policy: GraspPolicy
     push_policy: PushPolicy
-    asp: ActionSelection
-    ranking: Callable[[SceneObservation], list[int]] = rank_objects
     repeat_guard: RepeatGuard | None = None
+    _scene: SceneObservation | None = field(default=None, init=False, repr=False)
+    _plans: dict[int, Decision] = field(default_factory=dict, init=False, repr=False)
 
     def begin_episode(self) -> None:
         """Forget what earlier episodes did (the repeat guard's blocks)."""
         if self.repeat_guard is not None:
             self.repeat_guard.reset()
+        self._scene, self._plans = None, {}
 
     def executed(self, decision: Decision, before: SceneObservation, after: SceneObservation) -> None:
-        """Tell the hierarchy what an executed decision did: the scenes observed before and after it."""
+        """Tell the policy what an executed decision did: the scenes observed before and after it."""
         if self.repeat_guard is not None:
             self.repeat_guard.update(decision, before, after)
 
+    def plan(self, scene: SceneObservation, ooi: int) -> Decision:
+        """Both primitives planned for ``ooi`` (but not a push the repeat guard blocks), as a skip with their
+        qualities (-1 for none) and planning times; cached for this scene."""
+        if scene is not self._scene:
+            self._scene, self._plans = scene, {}
+        if ooi not in self._plans:
+            start = time.perf_counter()
+            grasp = self.grasp_policy.plan(scene, ooi)
+            planned = time.perf_counter()
+            blocked = self.repeat_guard is not None and not self.repeat_guard.allows_push(scene, ooi)
+            push = None if blocked else self.push_policy.plan(scene, ooi)
+            pushed = time.perf_counter()
+            self._plans[ooi] = Decision(
+                ooi,
+                "skip",
+                grasp.quality if grasp is not None else INFEASIBLE,
+                push.quality if push is not None else INFEASIBLE,
+                grasp,
+                push,
+                1000 * (planned - start),
+                1000 * (pushed - planned),
+                0.0,
+                blocked,
+            )
+        return self._plans[ooi]
+
+    def _count_blocked(self, decision: Decision) -> None:
+        if decision.blocked and self.repeat_guard is not None:
+            self.repeat_guard.blocked += 1
+
+
+@dataclass(kw_only=True)
+class HierarchicalPolicy(Planner):
+    """A ranking, a grasp policy, a push policy and an ASP, composed (the paper's hierarchy, setups 1-4)."""
+
+    asp: ActionSelection
+    ranking: Callable[[SceneObservation], list[int]] = rank_objects
+
     def decide(self, scene: SceneObservation, ooi: int) -> Decision:
-        """Plan both primitives for ``ooi`` (but not a push the repeat guard blocks) and let the ASP choose; an
-        infeasible choice becomes skip."""
+        """Plan both primitives for ``ooi`` and let the ASP choose; an infeasible choice becomes skip."""
+        plan = self.plan(scene, ooi)
+        self._count_blocked(plan)
         start = time.perf_counter()
-        grasp = self.grasp_policy.plan(scene, ooi)
-        planned = time.perf_counter()
-        guarded = self.repeat_guard is not None and not self.repeat_guard.allows_push(scene, ooi)
-        push = None if guarded else self.push_policy.plan(scene, ooi)
-        pushed = time.perf_counter()
-        q_grasp = grasp.quality if grasp is not None else INFEASIBLE
-        q_push = push.quality if push is not None else INFEASIBLE
-        action = self.asp.select(scene, ooi, q_grasp, q_push)
-        if (action == "grasp" and grasp is None) or (action == "push" and push is None):
+        action = self.asp.select(scene, ooi, plan.q_grasp, plan.q_push)
+        if (action == "grasp" and plan.grasp is None) or (action == "push" and plan.push is None):
             action = "skip"
-        done = time.perf_counter()
-        return Decision(
-            ooi,
-            action,
-            q_grasp,
-            q_push,
-            grasp,
-            push,
-            1000 * (planned - start),
-            1000 * (pushed - planned),
-            1000 * (done - pushed),
-        )
+        return replace(plan, action=action, asp_ms=1000 * (time.perf_counter() - start))
+
+    def decisions(self, scene: SceneObservation) -> Iterator[Decision]:
+        """The ASP's decision for each ranked object in turn, skips included (the rollout moves past them)."""
+        for ooi in self.ranking(scene):
+            yield self.decide(scene, ooi)
+
+
+@dataclass(kw_only=True)
+class PairSelectionPolicy(Planner):
+    """Setup 5 (see the module docstring): every visible object planned, the feasible (object, action) pairs tried
+    in the order of ``scorer``'s values, highest first (ties: the ranking's order, grasp before push). Each
+    decision's ``asp_ms`` is the time the scorer took for the whole scene."""
+
+    scorer: PairScorer
+    ranking: Callable[[SceneObservation], list[int]] = rank_objects
+
+    def decisions(self, scene: SceneObservation) -> Iterator[Decision]:
+        plans = [self.plan(scene, ooi) for ooi in self.ranking(scene)]
+        for plan in plans:
+            self._count_blocked(plan)
+        if not plans:
+            return
+        start = time.perf_counter()
+        values = np.asarray(self.scorer.values(scene, plans), dtype=float).reshape(len(plans), 2)
+        scored_ms = 1000 * (time.perf_counter() - start)
+        pairs = [
+            (-values[index, column], index, column)
+            for index, plan in enumerate(plans)
+            for column, primitive in enumerate((plan.grasp, plan.push))
+            if primitive is not None
+        ]
+        for _, index, column in sorted(pairs):
+            yield replace(plans[index], action=ACTIONS[1 + column], asp_ms=scored_ms)

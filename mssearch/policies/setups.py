@@ -13,6 +13,7 @@ from mssearch.policies.hierarchy import (
     GraspPolicy,
     HeuristicAsp,
     HierarchicalPolicy,
+    PairSelectionPolicy,
     PushPolicy,
     RepeatGuard,
 )
@@ -20,6 +21,7 @@ from mssearch.policies.learned import checkpoints
 from mssearch.policies.learned.asp import LearnedAsp, load_asp_policy
 from mssearch.policies.learned.grasp import LearnedGraspPolicy, load_grasp_policy
 from mssearch.policies.learned.push import LearnedPushPolicy, load_push_policy
+from mssearch.policies.learned.selection import LearnedSelection, load_selection_policy
 
 
 def _learned_push(cfg: Config) -> PushPolicy:
@@ -52,6 +54,16 @@ def _learned_grasp(cfg: Config) -> GraspPolicy:
     return LearnedGraspPolicy(path, cfg.grasp, cfg.learned_grasp.samples, cfg.learned_grasp.planned)
 
 
+def _selection_path(cfg: Config) -> str:
+    path = checkpoints.resolve(cfg.selection.checkpoint, checkpoints.SELECTION_FILE)
+    if path is None:
+        raise ConfigError(
+            f"setup={cfg.setup.id} uses the learned selection: give selection.checkpoint=PATH "
+            "(a selection_policy.pt written by 'mssearch train selection'; this installation ships none)"
+        )
+    return path
+
+
 GRASP_POLICIES: dict[str, Callable[[Config], GraspPolicy]] = {
     "analytic": lambda cfg: AntipodalGraspPlanner(cfg.grasp),
     "learned": _learned_grasp,
@@ -71,15 +83,26 @@ def component_name(value: object) -> str:
     return str(getattr(value, "value", value))
 
 
-def make_policy(cfg: Config, asp: ActionSelection | None = None) -> HierarchicalPolicy:
-    """The hierarchy that ``cfg.setup`` names (a ConfigError, one line, for a component whose checkpoint is
-    missing); ``asp`` replaces the setup's ASP (the ASP's training env, where the agent being trained chooses)."""
+def make_policy(cfg: Config, asp: ActionSelection | None = None) -> HierarchicalPolicy | PairSelectionPolicy:
+    """The policy that ``cfg.setup`` names (a ConfigError, one line, for a component whose checkpoint is missing):
+    the hierarchy with its ASP, or for ``setup.asp=selection`` the learned selection over all objects; ``asp``
+    replaces the setup's ASP (the ASP's training env, where the agent being trained chooses)."""
+    grasp = GRASP_POLICIES[component_name(cfg.setup.grasp)](cfg)
+    push = PUSH_POLICIES[component_name(cfg.setup.push)](cfg)
+    if asp is None and component_name(cfg.setup.asp) == "selection":
+        scorer = LearnedSelection(_selection_path(cfg))
+        return PairSelectionPolicy(grasp_policy=grasp, push_policy=push, scorer=scorer, repeat_guard=RepeatGuard())
     return HierarchicalPolicy(
-        grasp_policy=GRASP_POLICIES[component_name(cfg.setup.grasp)](cfg),
-        push_policy=PUSH_POLICIES[component_name(cfg.setup.push)](cfg),
+        grasp_policy=grasp,
+        push_policy=push,
         asp=asp if asp is not None else ACTION_SELECTIONS[component_name(cfg.setup.asp)](cfg),
         repeat_guard=RepeatGuard(),
     )
+
+
+def heuristic_policy(cfg: Config) -> HierarchicalPolicy:
+    """The setup's grasp and push policies under the heuristic ranking and ASP (the selection's demonstrator)."""
+    return make_policy(cfg, asp=HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold))
 
 
 def checkpoint_paths(cfg: Config) -> dict[str, str]:
@@ -92,6 +115,8 @@ def checkpoint_paths(cfg: Config) -> dict[str, str]:
         used["asp.checkpoint"] = checkpoints.resolve(cfg.asp.checkpoint, checkpoints.ASP_FILE)
     if component_name(cfg.setup.grasp) == "learned":
         used["learned_grasp.checkpoint"] = checkpoints.resolve(cfg.learned_grasp.checkpoint, checkpoints.GRASP_FILE)
+    if component_name(cfg.setup.asp) == "selection":
+        used["selection.checkpoint"] = checkpoints.resolve(cfg.selection.checkpoint, checkpoints.SELECTION_FILE)
     return {key: path for key, path in used.items() if path}
 
 
@@ -111,4 +136,8 @@ def check_checkpoints(cfg: Config) -> dict[str, str]:
         if "learned_grasp.checkpoint" not in paths:
             _learned_grasp(cfg)
         load_grasp_policy(paths["learned_grasp.checkpoint"])
+    if component_name(cfg.setup.asp) == "selection":
+        if "selection.checkpoint" not in paths:
+            _selection_path(cfg)
+        load_selection_policy(paths["selection.checkpoint"])
     return paths

@@ -19,8 +19,10 @@ from mssearch.config import ConfigError
 SHIPPED = Path(__file__).resolve().parents[2] / "checkpoints"
 MANIFEST = SHIPPED / "MANIFEST.json"
 PUSH_FILE, ASP_FILE, GRASP_FILE = "push_policy.pt", "asp_policy.pt", "grasp_policy.pt"
+SELECTION_FILE = "selection_policy.pt"
 PUSH_KIND, ASP_KIND = "mssearch-push-policy", "mssearch-asp-policy"  # the ``kind`` of an exported file
 GRASP_KIND = "mssearch-grasp-policy"
+SELECTION_KIND = "mssearch-selection-policy"
 
 
 def sha256(path: str | Path) -> str:
