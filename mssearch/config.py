@@ -487,6 +487,7 @@ def register_configs() -> None:
 
 BENCH_SUITES = ("sim", "policies", "push", "asp", "grasp", "sweep")
 SWEEP_LAUNCHERS = ("basic", "joblib", "submitit_local")
+SELECTION_BEHAVIOURS = ("heuristic", "setup")
 
 
 def validate(cfg: Config, object_count: int | None = None) -> None:
@@ -518,6 +519,8 @@ def validate(cfg: Config, object_count: int | None = None) -> None:
         "train.workers": cfg.train.workers,
         "sac.batch_size": cfg.sac.batch_size,
         "dqn.batch_size": cfg.dqn.batch_size,
+        "selection_data.episodes": cfg.selection_data.episodes,
+        "selection_train.updates": cfg.selection_train.updates,
         "seed": cfg.seed,
     }
     for name, value in counts.items():
@@ -531,6 +534,15 @@ def validate(cfg: Config, object_count: int | None = None) -> None:
         )
     if cfg.bench.suite not in BENCH_SUITES:
         raise ConfigError(f"bench.suite={cfg.bench.suite} is not a suite; valid: {', '.join(BENCH_SUITES)}")
+    if cfg.selection_data.behaviour not in SELECTION_BEHAVIOURS:
+        raise ConfigError(
+            f"selection_data.behaviour={cfg.selection_data.behaviour} is not a behaviour; "
+            f"valid: {', '.join(SELECTION_BEHAVIOURS)}"
+        )
+    if not 0.0 <= cfg.selection_data.epsilon <= 1.0:
+        raise ConfigError(f"selection_data.epsilon={cfg.selection_data.epsilon} is not a probability; valid: 0..1")
+    if cfg.selection_train.n_step < 1:
+        raise ConfigError(f"selection_train.n_step={cfg.selection_train.n_step} must be at least 1")
     if cfg.objects.source == ObjectSource.urdf_dir and not cfg.objects.root:
         raise ConfigError("objects=urdf_dir needs objects.root=PATH, a folder of subfolders holding *.urdf")
     camera = cfg.sim.camera

@@ -17,7 +17,7 @@ from mssearch.cli import USAGE_ERROR, main
     "argv, fragment",
     [
         (["render", "sim.guii=true"], "guii"),
-        (["render", "--setup", "5"], "setup=5"),
+        (["render", "--setup", "6"], "setup=6"),
         (["render", "--setup", "0"], "setup=0"),
         (["render", "heap=40"], "heap=40"),
         (["render", "--heap", "-3"], "heap=-3"),

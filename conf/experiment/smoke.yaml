@@ -36,3 +36,12 @@ grasp_data:
   max_actions: 2
 grasp_train:
   epochs: 2
+selection_data:
+  heaps: [5]
+  episodes: 2
+  max_actions: 3
+selection_train:
+  updates: 20
+  batch_size: 8
+  log_every: 10
+  checkpoint_every: 10

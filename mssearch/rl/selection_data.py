@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mssearch.config import Config, ConfigError
+from mssearch.config import Config
 from mssearch.eval.rollout import Policy, run_episode
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.hierarchy import Decision, HeuristicAsp
@@ -38,7 +38,6 @@ from mssearch.sim.factory import make_world
 from mssearch.sim.world import World
 
 PREFIX = "selection_"
-BEHAVIOURS = ("heuristic", "setup")
 
 
 def pair_index(position: int, action: str) -> int:
@@ -177,16 +176,9 @@ def behaviour_policy(cfg: Config) -> Policy:
     """What plays the episodes (``selection_data.behaviour``): ``heuristic``, the heuristic ranking and ASP with
     the setup's grasp and push policies (the demonstrator); ``setup``, the setup's own policy (with
     ``setup.asp=selection``, the selection network of ``selection.checkpoint``: a round of on-policy data)."""
-    if data_behaviour(cfg) == "heuristic":
+    if cfg.selection_data.behaviour == "heuristic":
         return heuristic_policy(cfg)
     return make_policy(cfg)
-
-
-def data_behaviour(cfg: Config) -> str:
-    behaviour = str(cfg.selection_data.behaviour)
-    if behaviour not in BEHAVIOURS:
-        raise ConfigError(f"selection_data.behaviour={behaviour} is not a behaviour; valid: {', '.join(BEHAVIOURS)}")
-    return behaviour
 
 
 def collect_shard(cfg: Config, folder: Path) -> Path:

@@ -201,7 +201,7 @@ class PairDQNLoss(LossModule):
                 target = pair_values(self.value_network, batch["next", "image"], batch["next", "scalars"])
             bootstrap = torch.where(next_feasible.any(1), target.gather(1, best)[:, 0], torch.zeros(()))
             expected = batch["return"] + batch["discount"] * bootstrap
-        td = torch.nn.functional.smooth_l1_loss(predicted, expected)
+        td = torch.nn.functional.mse_loss(predicted, expected)
         demonstrated = batch["heuristic"] >= 0
         margin = torch.zeros(())
         if demonstrated.any():
