@@ -485,7 +485,7 @@ def register_configs() -> None:
     store.store(name="base_config", node=Config)
 
 
-BENCH_SUITES = ("sim", "policies", "push", "asp", "grasp", "sweep")
+BENCH_SUITES = ("sim", "policies", "push", "asp", "grasp", "selection", "sweep")
 SWEEP_LAUNCHERS = ("basic", "joblib", "submitit_local")
 SELECTION_BEHAVIOURS = ("heuristic", "setup")
 

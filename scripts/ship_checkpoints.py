@@ -18,7 +18,15 @@ from pathlib import Path
 
 import torch
 
-from mssearch.policies.learned.checkpoints import ASP_FILE, GRASP_FILE, MANIFEST, PUSH_FILE, SHIPPED, sha256
+from mssearch.policies.learned.checkpoints import (
+    ASP_FILE,
+    GRASP_FILE,
+    MANIFEST,
+    PUSH_FILE,
+    SELECTION_FILE,
+    SHIPPED,
+    sha256,
+)
 from mssearch.rl.curves import read_scalar
 
 TITLES = {"push": "SAC push policy, paper §IV", "asp": "DQN action selection policy, paper §V"}
@@ -157,6 +165,50 @@ def ship_grasp(run: Path, data_commands: list[str], note: str) -> dict:
     }
 
 
+def ship_selection(run: Path, data_commands: list[str], note: str) -> dict:
+    """The pair Q-network of a ``mssearch train selection`` run (setup 5): weights, learning curve and a card with
+    the data, the recipe and the held-out metrics; the validation benchmark goes into ``note``."""
+    source = run / SELECTION_FILE
+    meta = torch.load(source, map_location="cpu", weights_only=False).get("meta", {})
+    target = SHIPPED / SELECTION_FILE
+    shutil.copyfile(source, target)
+    shutil.copyfile(run / "learning_curve.png", SHIPPED / "selection_learning_curve.png")
+    digest = sha256(target)
+    command = " ".join(["mssearch train selection", *_overrides(run)])
+    metrics = meta.get("metrics", {})
+    train = meta.get("config", {}).get("selection_train", {})
+    nan = float("nan")
+    lines = [
+        f"# Model card: `{SELECTION_FILE}` (setup 5: learned selection of object and action over all visible objects)",
+        "",
+        f"- **SHA-256**: `{digest}` ({target.stat().st_size:,} bytes)",
+        f"- **Trained by**: `{command}`",
+        "- **Data collected by**: " + "; ".join(f"`{item}`" for item in data_commands),
+        f"- **Data**: {meta.get('episodes', '?'):,} episodes, {meta.get('transitions', '?'):,} transitions "
+        f"({meta.get('held_out', '?'):,} held out: heap seeds divisible by 5), {meta.get('demonstrated', '?'):,} "
+        "with a heuristic demonstration",
+        f"- **Recipe**: DQfD-style offline pair DQN, {int(metrics.get('updates', 0)):,} updates of batch "
+        f"{train.get('batch_size')}, lr {train.get('lr')}, gamma {train.get('gamma')}, {train.get('n_step')}-step "
+        f"returns, tau {train.get('tau')}, margin {train.get('margin')} at weight {train.get('margin_weight')}",
+        f"- **Held out at the end**: TD loss {metrics.get('valid_loss_td', nan):.2f} (train "
+        f"{metrics.get('train_loss_td', nan):.2f}); greedy pair = the heuristic's in "
+        f"{metrics.get('valid_agreement', nan):.1%} of the states (train {metrics.get('train_agreement', nan):.1%})",
+        "",
+        "![learning curve](selection_learning_curve.png)",
+        "",
+    ]
+    if note:
+        lines += [note, ""]
+    (SHIPPED / "selection_policy.md").write_text("\n".join(lines))
+    return {
+        "sha256": digest,
+        "bytes": target.stat().st_size,
+        "card": "selection_policy.md",
+        "command": command,
+        "evaluation": {key: value for key, value in metrics.items() if key != "updates"},
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--push", type=Path)
@@ -168,6 +220,9 @@ def main() -> None:
     parser.add_argument("--grasp", type=Path, help="a 'mssearch train grasp' run dir")
     parser.add_argument("--grasp-data", nargs="*", default=[], help="the commands that collected its data")
     parser.add_argument("--note-grasp", default="")
+    parser.add_argument("--selection", type=Path, help="a 'mssearch train selection' run dir")
+    parser.add_argument("--selection-data", nargs="*", default=[], help="the commands that collected its data")
+    parser.add_argument("--note-selection", default="")
     args = parser.parse_args()
     SHIPPED.mkdir(exist_ok=True)
     manifest = json.loads(MANIFEST.read_text()) if MANIFEST.is_file() else {}
@@ -177,6 +232,8 @@ def main() -> None:
         manifest[ASP_FILE] = ship("asp", args.asp, args.asp_history, args.note_asp)
     if args.grasp:
         manifest[GRASP_FILE] = ship_grasp(args.grasp, args.grasp_data, args.note_grasp)
+    if args.selection:
+        manifest[SELECTION_FILE] = ship_selection(args.selection, args.selection_data, args.note_selection)
     MANIFEST.write_text(json.dumps(manifest, indent=2) + "\n")
     print(json.dumps({name: entry["sha256"] for name, entry in manifest.items()}, indent=2))
 

@@ -19,7 +19,7 @@ from mssearch.bench.common import Row
 from mssearch.bench.policies import bench_policies
 from mssearch.bench.sim import bench_sim
 from mssearch.bench.sweep import bench_sweep
-from mssearch.bench.training import bench_asp, bench_grasp, bench_push
+from mssearch.bench.training import bench_asp, bench_grasp, bench_push, bench_selection
 from mssearch.config import Config
 from mssearch.io import atomic_write_text, output_dir
 
@@ -31,6 +31,7 @@ SUITES: dict[str, Callable[[Config], list[Row]]] = {
     "push": bench_push,
     "asp": bench_asp,
     "grasp": bench_grasp,
+    "selection": bench_selection,
     "sweep": bench_sweep,
 }
 

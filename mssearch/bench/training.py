@@ -1,5 +1,5 @@
-"""Suites ``push``, ``asp`` and ``grasp``: the training envs' steps/s and grasp labels per second, an update's ms,
-the learned plug-ins' planning ms, and the paper's push budget projected from them."""
+"""Suites ``push``, ``asp``, ``grasp`` and ``selection``: the training envs' steps/s, grasp labels and selection
+episodes per second, an update's ms, the learned plug-ins' planning ms, and the paper's push budget projected."""
 
 from __future__ import annotations
 
@@ -19,13 +19,19 @@ from torchrl.objectives import SoftUpdate
 from mssearch.bench.common import BENCH_SEED, Row, median_seconds
 from mssearch.config import Config
 from mssearch.perception.scene import observe
+from mssearch.policies.learned import checkpoints
 from mssearch.policies.learned.asp import LearnedAsp
-from mssearch.policies.learned.checkpoints import ASP_KIND
+from mssearch.policies.learned.checkpoints import ASP_KIND, SELECTION_KIND
 from mssearch.policies.learned.observations import SCALARS
 from mssearch.policies.learned.push import LearnedPushPolicy
+from mssearch.policies.learned.selection import selection_network
+from mssearch.policies.setups import heuristic_policy, make_policy
 from mssearch.rl import dqn, sac
 from mssearch.rl.asp_env import make_asp_env
 from mssearch.rl.grasp_data import collect_shard, listed_parts
+from mssearch.rl.selection_data import collect_shard as collect_selection
+from mssearch.rl.selection_train import Dataset, PairDQNLoss, load_episodes
+from mssearch.rl.selection_train import make_network as make_pair_network
 from mssearch.rl.symmetry import D4Augmentation, MirrorAugmentation
 from mssearch.rl.trainer import make_replay_buffer
 from mssearch.sim.factory import make_world
@@ -227,4 +233,83 @@ def bench_grasp(cfg: Config) -> list[Row]:
         Row("labelled grasps: executed", float(executed.mean()), "share", "the rest refused by reach or bin walls"),
         Row("labelled grasps: lifted the object", float(lifted.mean()), "share", f"{int(lifted.sum())} positives"),
         Row("labelled grasps: accepted by the analytic planner", float(accepted.mean()), "share", "quality >= 0"),
+    ]
+
+
+def bench_selection(cfg: Config) -> list[Row]:
+    """The ``selection`` suite (setup 5): a decision's ms on heaps of ``heap`` (every visible object's grasp and push
+    planned, all pairs scored in one batch) beside the heuristic's on the same scenes; episodes stored per second by
+    one worker (``mssearch/rl/selection_data.py``); pair-DQN updates per second at ``selection_train.batch_size``."""
+    setup = OmegaConf.merge(cfg, {"setup": {"asp": "selection", "push": "learned", "grasp": "learned"}})
+    with tempfile.TemporaryDirectory() as folder:
+        if checkpoints.resolve(cfg.selection.checkpoint, checkpoints.SELECTION_FILE) is None:
+            torch.save({"kind": SELECTION_KIND, "network": selection_network().state_dict()}, f"{folder}/net.pt")
+            setup = OmegaConf.merge(setup, {"selection": {"checkpoint": f"{folder}/net.pt"}})
+        world = make_world(setup)
+        try:
+            learned, heuristic = make_policy(setup), heuristic_policy(setup)
+            times: dict[str, list[float]] = {"pairs": [], "scoring": [], "heuristic": []}
+            objects = []
+            for index in range(max(1, cfg.bench.repeats // 2)):
+                world.new_trial(BENCH_SEED + index, cfg.heap)
+                scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+                objects.append(len(scene.masks))
+                for name, policy in (("pairs", learned), ("heuristic", heuristic)):
+                    policy.begin_episode()
+                    start = time.perf_counter()
+                    first = next(iter(policy.decisions(scene)), None)
+                    times[name].append(1000 * (time.perf_counter() - start))
+                    if name == "pairs" and first is not None:
+                        times["scoring"].append(first.asp_ms)
+        finally:
+            world.close()
+        data_run = OmegaConf.merge(
+            setup,
+            {"selection_data": {"episodes": max(1, cfg.bench.repeats // 5), "seed": BENCH_SEED, "heaps": [cfg.heap]}},
+        )
+        start = time.perf_counter()
+        collect_selection(data_run, Path(folder) / "data")
+        seconds = time.perf_counter() - start
+        episodes = load_episodes([Path(folder) / "data"])
+    rows = int(sum(np.count_nonzero(e["chosen"] >= 0) for e in episodes))
+    data = Dataset(episodes, cfg.selection_train, cfg.selection_data.max_actions)
+    loss = PairDQNLoss(make_pair_network(), cfg.selection_train.margin, cfg.selection_train.margin_weight)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=cfg.selection_train.lr)
+    updater = SoftUpdate(loss, tau=cfg.selection_train.tau)
+    batch = cfg.selection_train.batch_size
+    picks = torch.randint(len(data.train), (batch,))
+
+    def update() -> None:
+        value = loss(data.states(data.train[picks].clone()))["loss"]
+        optimizer.zero_grad()
+        value.backward()
+        optimizer.step()
+        updater.step()
+
+    update_seconds = median_seconds(update, cfg.bench.repeats)
+    scene_detail = f"heap {cfg.heap}, {np.mean(objects):.1f} visible objects, learned grasp and push"
+    return [
+        Row(
+            "setup 5 decision ms per step",
+            float(np.median(times["pairs"])),
+            "ms",
+            f"every object planned; {scene_detail}",
+        ),
+        Row("setup 5 pair scoring ms per step", float(np.median(times["scoring"])), "ms", "all objects in one batch"),
+        Row(
+            "heuristic decision ms per step", float(np.median(times["heuristic"])), "ms", f"same scenes; {scene_detail}"
+        ),
+        Row(
+            "selection data: executed actions stored per second, 1 worker",
+            rows / seconds,
+            "steps/s",
+            f"{len(episodes)} episodes of heap {cfg.heap}, heuristic with epsilon {cfg.selection_data.epsilon}",
+        ),
+        Row("selection data: episodes per hour, 1 worker", 3600 * len(episodes) / seconds, "episodes/h"),
+        Row(
+            "selection pair-DQN updates per second",
+            1.0 / update_seconds,
+            "updates/s",
+            f"batch {batch} states of up to {data.image.shape[1]} objects, {torch.get_num_threads()} torch threads",
+        ),
     ]

@@ -123,6 +123,7 @@ class Dataset:
         self.image = torch.zeros((count, objects, 2, 40, 40), dtype=torch.float16)
         self.scalars = torch.zeros((count, objects, 5))
         self.feasible = torch.zeros((count, objects, 2), dtype=torch.bool)
+        self.present = torch.zeros((count, objects), dtype=torch.bool)
         rows: list[dict] = []
         offset = 0
         for episode in episodes:
@@ -130,6 +131,7 @@ class Dataset:
             self.image[offset : offset + size, :width] = torch.from_numpy(episode["image"])
             self.scalars[offset : offset + size, :width] = torch.from_numpy(episode["scalars"])
             self.feasible[offset : offset + size, :width] = torch.from_numpy(episode["feasible"])
+            self.present[offset : offset + size, :width] = torch.from_numpy(episode["present"])
             held_out = int(episode["record"]["seed"]) % HOLD_OUT == 0
             for item in transitions(episode, train.gamma, train.n_step, budget):
                 item["row"] += offset
@@ -165,13 +167,26 @@ class Dataset:
             batch.set((*prefix, "image"), self.image[rows].float())
             batch.set((*prefix, "scalars"), self.scalars[rows])
             batch.set((*prefix, "feasible"), self.feasible[rows])
+            batch.set((*prefix, "present"), self.present[rows])
         return batch
 
 
-def pair_values(network: TensorDictModule, image: torch.Tensor, scalars: torch.Tensor) -> torch.Tensor:
-    """(B, K*2) values of every (object, action) pair: object k's grasp at 2k, its push at 2k + 1."""
-    out = network(TensorDict({"image": image, "scalars": scalars}, batch_size=image.shape[:1]))
-    return out["pair_value"].reshape(image.shape[0], -1)
+def pair_values(
+    network: TensorDictModule, image: torch.Tensor, scalars: torch.Tensor, present: torch.Tensor
+) -> torch.Tensor:
+    """(B, K*2) values of every (object, action) pair: object k's grasp at 2k, its push at 2k + 1. Only the
+    ``present`` objects go through the network (a padded slot reads 0; no pair of it is feasible)."""
+    out = network(TensorDict({"image": image[present], "scalars": scalars[present]}, batch_size=[int(present.sum())]))
+    values = torch.zeros((*present.shape, 2), dtype=out["pair_value"].dtype)
+    values[present] = out["pair_value"]
+    return values.reshape(image.shape[0], -1)
+
+
+def _next_state(batch: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The bootstrap states' images, scalars and present objects; a terminal transition's (discount 0) count as
+    empty, so that no network runs on them."""
+    live = (batch["discount"] > 0)[:, None]
+    return batch["next", "image"], batch["next", "scalars"], batch["next", "present"] & live
 
 
 class PairDQNLoss(LossModule):
@@ -190,15 +205,15 @@ class PairDQNLoss(LossModule):
     def forward(self, batch: TensorDictBase) -> TensorDict:
         feasible = batch["feasible"].reshape(len(batch), -1)
         with self.value_network_params.to_module(self.value_network):
-            values = pair_values(self.value_network, batch["image"], batch["scalars"])
+            values = pair_values(self.value_network, batch["image"], batch["scalars"], batch["present"])
         predicted = values.gather(1, batch["chosen"][:, None])[:, 0]
         with torch.no_grad():
             next_feasible = batch["next", "feasible"].reshape(len(batch), -1)
             with self.value_network_params.data.to_module(self.value_network):
-                online = pair_values(self.value_network, batch["next", "image"], batch["next", "scalars"])
+                online = pair_values(self.value_network, *_next_state(batch))
             best = online.masked_fill(~next_feasible, -torch.inf).argmax(1, keepdim=True)
             with self.target_value_network_params.to_module(self.value_network):
-                target = pair_values(self.value_network, batch["next", "image"], batch["next", "scalars"])
+                target = pair_values(self.value_network, *_next_state(batch))
             bootstrap = torch.where(next_feasible.any(1), target.gather(1, best)[:, 0], torch.zeros(()))
             expected = batch["return"] + batch["discount"] * bootstrap
         td = torch.nn.functional.mse_loss(predicted, expected)
