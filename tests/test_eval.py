@@ -102,11 +102,11 @@ def test_the_repeat_guard_blocks_a_futile_push_until_the_object_moved() -> None:
     assert guard.allows_push(SimpleNamespace(masks={7: moved}), 7)
     assert guard.allows_push(scene, 7)  # the block is gone: it belonged to the scene before the move
     guard.update(decision, scene, SimpleNamespace(masks={7: moved}))
-    assert guard.allows_push(SimpleNamespace(masks={7: moved}), 7) and guard.blocked == 1
+    assert guard.allows_push(SimpleNamespace(masks={7: moved}), 7)
     grasp = Decision(7, "grasp", 0.5, -1.0, None, None, 0.0, 0.0, 0.0)
     guard.update(grasp, scene, scene)  # a failed grasp nudges its object; a retry may lift it: nothing is blocked
-    assert guard.allows_push(scene, 7) and guard.blocked == 1
-    guard.reset()
+    assert guard.allows_push(scene, 7)
+    # asking counts nothing: the policy counts the blocks of the plans it decides on (n_blocked, tested above)
     assert guard.blocked == 0
 
 

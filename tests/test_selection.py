@@ -12,13 +12,14 @@ import torch
 
 from mssearch.cli import compose_config, main
 from mssearch.config import ConfigError
+from mssearch.eval.observations import SelectionRecorder, find_parts, pair_index
 from mssearch.eval.rollout import play, timing_free
 from mssearch.policies.hierarchy import HeuristicAsp, PairSelectionPolicy
 from mssearch.policies.learned.checkpoints import SELECTION_KIND
 from mssearch.policies.learned.selection import LearnedSelection, selection_network
 from mssearch.policies.setups import heuristic_policy
 from mssearch.rl import selection_train
-from mssearch.rl.selection_data import ExploringPolicy, SelectionRecorder, collect_shard, find_parts, pair_index
+from mssearch.rl.selection_data import ExploringPolicy, collect_shard
 from mssearch.sim.factory import make_world
 
 

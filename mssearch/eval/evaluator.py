@@ -24,6 +24,7 @@ from omegaconf import OmegaConf
 from tqdm import tqdm
 
 from mssearch.config import Config, ConfigError
+from mssearch.eval.observations import PREFIX, SelectionRecorder, write_part
 from mssearch.eval.provenance import (
     comparable_config,
     differing_keys,
@@ -40,7 +41,6 @@ from mssearch.eval.rollout import run_episode
 from mssearch.io import output_dir
 from mssearch.policies.hierarchy import HeuristicAsp
 from mssearch.policies.setups import check_checkpoints, make_policy
-from mssearch.rl.selection_data import PREFIX, SelectionRecorder, write_part
 from mssearch.seeds import split_seeds
 from mssearch.sim.factory import make_world
 

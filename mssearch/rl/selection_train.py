@@ -42,11 +42,12 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import LossModule, SoftUpdate
 
 from mssearch.config import Config, ConfigError, SelectionTrainConfig
+from mssearch.eval.observations import find_parts
 from mssearch.io import atomic_write_text, output_dir
 from mssearch.policies.learned.checkpoints import SELECTION_KIND
 from mssearch.policies.learned.selection import selection_network
 from mssearch.rl.files import load_checkpoint, save_atomic
-from mssearch.rl.selection_data import collect_shard, find_parts
+from mssearch.rl.selection_data import collect_shard
 
 log = logging.getLogger(__name__)
 EXPORT, CHECKPOINT = "selection_policy.pt", "checkpoint.pt"
@@ -176,9 +177,10 @@ def pair_values(
 ) -> torch.Tensor:
     """(B, K*2) values of every (object, action) pair: object k's grasp at 2k, its push at 2k + 1. Only the
     ``present`` objects go through the network (a padded slot reads 0; no pair of it is feasible)."""
-    out = network(TensorDict({"image": image[present], "scalars": scalars[present]}, batch_size=[int(present.sum())]))
-    values = torch.zeros((*present.shape, 2), dtype=out["pair_value"].dtype)
-    values[present] = out["pair_value"]
+    values = torch.zeros((*present.shape, 2))
+    if present.any():
+        inputs = TensorDict({"image": image[present], "scalars": scalars[present]}, batch_size=[int(present.sum())])
+        values[present] = network(inputs)["pair_value"]
     return values.reshape(image.shape[0], -1)
 
 
