@@ -409,14 +409,16 @@ class SelectionTrainConfig:
     action) pairs on the stored episodes (this run's shard and every shard or eval ``observations`` folder below
     ``data``), with ``n_step`` returns at discount ``gamma``, double-DQN targets from a network updated softly at
     ``tau``, and DQfD's large-margin loss (weight ``margin_weight``, margin ``margin``) towards the heuristic ASP's
-    choice on the same state; ``updates`` Adam steps of ``batch_size`` states at ``lr``, held-out metrics every
-    ``log_every`` and a checkpoint every ``checkpoint_every`` updates. Rewards: paper Eq. 5 (+20
+    choice on the same state; ``updates`` Adam steps of ``batch_size`` states at ``lr`` with ``weight_decay``,
+    held-out metrics every ``log_every`` and a checkpoint every ``checkpoint_every`` updates; the exported weights
+    are those of the lowest held-out loss. Rewards: paper Eq. 5 (+20
     on success, -1 per action), and an episode that ends without the target costs -1 for every action left of
     ``selection_data.max_actions`` (as in the ASP env)."""
 
     updates: int = 4000
     batch_size: int = 64
     lr: float = 3e-4
+    weight_decay: float = 1e-4
     gamma: float = 0.99
     n_step: int = 3
     tau: float = 0.01

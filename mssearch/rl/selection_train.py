@@ -22,7 +22,8 @@ without the target costs -1 for every action left of ``selection_data.max_action
 held out: ``metrics.csv`` reports the held-out TD loss and how often the greedy pair is the heuristic's there.
 Writes ``selection_policy.pt`` (kind ``mssearch-selection-policy``), ``checkpoint.pt`` every
 ``selection_train.checkpoint_every`` updates (run again into the same dir, or ``train.resume=PATH``, to resume),
-``metrics.csv`` and ``learning_curve.png``.
+``metrics.csv`` and ``learning_curve.png``. The exported weights are those of the logged update with the lowest
+held-out loss (``selected`` in ``metrics.csv``).
 """
 
 from __future__ import annotations
@@ -246,21 +247,24 @@ def make_network() -> TensorDictModule:
 def fit(
     data: Dataset, train: SelectionTrainConfig, folder: Path, resume: str | None = None
 ) -> tuple[torch.nn.Module, pd.DataFrame]:
-    """Fit the pair Q-network (module docstring); checkpoints into ``folder``, resumed from ``resume``."""
+    """Fit the pair Q-network (module docstring); checkpoints into ``folder``, resumed from ``resume``. Returns the
+    weights at the logged update with the lowest held-out loss (TD + margin; ``selected`` in the history): with a
+    few thousand transitions of up to 20 objects each, the TD fit overfits the crops within a few epochs, and the
+    held-out loss says when."""
     torch.manual_seed(train.seed)
     network = make_network()
     loss = PairDQNLoss(network, train.margin, train.margin_weight)
-    optimizer = torch.optim.Adam(loss.parameters(), lr=train.lr)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=train.lr, weight_decay=train.weight_decay)
     updater = SoftUpdate(loss, tau=train.tau)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(len(data.train)), batch_size=train.batch_size)
     buffer.extend(data.train)
     history: list[dict] = []
-    start = 0
+    start, best = 0, None
     if resume:
         checkpoint = load_checkpoint(resume)
         loss.load_state_dict(checkpoint["loss"])
         optimizer.load_state_dict(checkpoint["optimizer"])
-        history, start = checkpoint["history"], checkpoint["updates"]
+        history, start, best = checkpoint["history"], checkpoint["updates"], checkpoint["best"]
         torch.set_rng_state(checkpoint["rng"])
     running: list[dict] = []
     for update in range(start, train.updates):
@@ -277,6 +281,8 @@ def fit(
             row.update({f"valid_{key}": value for key, value in held_out_metrics(loss, data).items()})
             history.append(row)
             running = []
+            if best is None or row.get("valid_loss", 0.0) < best["loss"]:
+                best = {"loss": row.get("valid_loss", 0.0), "updates": done, "weights": _online_weights(loss)}
             log.info("update %d: %s", done, {k: round(v, 3) for k, v in row.items() if k != "updates"})
         if done % train.checkpoint_every == 0 or done == train.updates:
             save_atomic(
@@ -286,15 +292,23 @@ def fit(
                     "optimizer": optimizer.state_dict(),
                     "updates": done,
                     "history": history,
+                    "best": best,
                     "rng": torch.get_rng_state(),
                 },
                 folder / CHECKPOINT,
             )
-    with loss.value_network_params.to_module(loss.value_network):
-        trained = {key: value.detach().clone() for key, value in loss.value_network.module.state_dict().items()}
     exported = selection_network()
-    exported.load_state_dict(trained)
-    return exported, pd.DataFrame(history)
+    exported.load_state_dict(best["weights"] if best is not None else _online_weights(loss))
+    frame = pd.DataFrame(history)
+    if len(frame):
+        frame["selected"] = frame["updates"] == best["updates"]
+    return exported, frame
+
+
+def _online_weights(loss: PairDQNLoss) -> dict[str, torch.Tensor]:
+    """The online Q-network's weights, as the plug-in's network names them."""
+    with loss.value_network_params.to_module(loss.value_network):
+        return {key: value.detach().clone() for key, value in loss.value_network.module.state_dict().items()}
 
 
 @torch.no_grad()
@@ -350,7 +364,7 @@ def train_selection(cfg: Config) -> Path:
         "transitions": len(data.table),
         "held_out": int(data.table["held_out"].sum()),
         "demonstrated": int((data.table["heuristic"] >= 0).sum()),
-        "metrics": {key: float(value) for key, value in history.iloc[-1].items()},
+        "metrics": {key: float(value) for key, value in history[history["selected"]].iloc[0].items()},
         "config": OmegaConf.to_container(cfg, resolve=True),
     }
     save_atomic({"kind": SELECTION_KIND, "network": network.state_dict(), "meta": meta}, folder / EXPORT)
