@@ -187,10 +187,11 @@ def ship_selection(run: Path, data_commands: list[str], note: str) -> dict:
         f"- **Data**: {meta.get('episodes', '?'):,} episodes, {meta.get('transitions', '?'):,} transitions "
         f"({meta.get('held_out', '?'):,} held out: heap seeds divisible by 5), {meta.get('demonstrated', '?'):,} "
         "with a heuristic demonstration",
-        f"- **Recipe**: DQfD-style offline pair DQN, {int(metrics.get('updates', 0)):,} updates of batch "
-        f"{train.get('batch_size')}, lr {train.get('lr')}, gamma {train.get('gamma')}, {train.get('n_step')}-step "
-        f"returns, tau {train.get('tau')}, margin {train.get('margin')} at weight {train.get('margin_weight')}",
-        f"- **Held out at the end**: TD loss {metrics.get('valid_loss_td', nan):.2f} (train "
+        f"- **Recipe**: DQfD-style offline pair DQN, batch {train.get('batch_size')}, lr {train.get('lr')}, weight "
+        f"decay {train.get('weight_decay')}, gamma {train.get('gamma')}, {train.get('n_step')}-step returns, tau "
+        f"{train.get('tau')}, margin {train.get('margin')} at weight {train.get('margin_weight')}; the weights of "
+        f"update {int(metrics.get('updates', 0)):,} of {train.get('updates'):,}, the lowest held-out loss",
+        f"- **Held out at that update**: TD loss {metrics.get('valid_loss_td', nan):.2f} (train "
         f"{metrics.get('train_loss_td', nan):.2f}); greedy pair = the heuristic's in "
         f"{metrics.get('valid_agreement', nan):.1%} of the states (train {metrics.get('train_agreement', nan):.1%})",
         "",

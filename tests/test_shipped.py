@@ -7,10 +7,12 @@ import pytest
 from mssearch.cli import compose_config
 from mssearch.eval.rollout import run_episode
 from mssearch.policies.grasp import AntipodalGraspPlanner
+from mssearch.policies.hierarchy import PairSelectionPolicy
 from mssearch.policies.learned import checkpoints as shipped
 from mssearch.policies.learned.asp import LearnedAsp
 from mssearch.policies.learned.grasp import LearnedGraspPolicy
 from mssearch.policies.learned.push import LearnedPushPolicy
+from mssearch.policies.learned.selection import LearnedSelection
 from mssearch.policies.setups import make_policy
 from mssearch.sim.factory import make_world
 from tests.conftest import assert_stop_is_consistent
@@ -18,7 +20,7 @@ from tests.conftest import assert_stop_is_consistent
 
 def test_every_shipped_checkpoint_matches_its_manifest_and_has_a_card() -> None:
     manifest = shipped.manifest()
-    assert set(manifest) == {shipped.PUSH_FILE, shipped.ASP_FILE, shipped.GRASP_FILE}
+    assert set(manifest) == {shipped.PUSH_FILE, shipped.ASP_FILE, shipped.GRASP_FILE, shipped.SELECTION_FILE}
     for name, entry in manifest.items():
         path = shipped.SHIPPED / name
         assert shipped.sha256(path) == entry["sha256"] and path.stat().st_size == entry["bytes"]
@@ -36,9 +38,13 @@ def test_shipped_policies_load_and_are_the_defaults() -> None:
     assert isinstance(make_policy(compose_config(["setup='2'"])).grasp_policy, AntipodalGraspPlanner)
     learned = make_policy(compose_config(["setup='2'", "setup.grasp=learned"])).grasp_policy
     assert isinstance(learned, LearnedGraspPolicy) and learned.meta["candidates"] > 10_000 and learned.planned == 3
+    # Setup 5: the learned selection over all objects, with the learned grasp and push.
+    five = make_policy(compose_config(["setup='5'"]))
+    assert isinstance(five, PairSelectionPolicy) and isinstance(five.scorer, LearnedSelection)
+    assert isinstance(five.grasp_policy, LearnedGraspPolicy) and isinstance(five.push_policy, LearnedPushPolicy)
 
 
-@pytest.mark.parametrize("setup", ["1", "2", "3", "4"])
+@pytest.mark.parametrize("setup", ["1", "2", "3", "4", "5"])
 def test_one_episode_of_each_setup_with_the_shipped_policies(setup: str) -> None:
     cfg = compose_config([f"setup='{setup}'", "heap=5", "command=eval"])
     world = make_world(cfg)
