@@ -37,3 +37,14 @@ def atomic_write_text(path: Path, text: str) -> None:
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
+
+
+def atomic_savez(path: Path, **arrays: object) -> None:
+    """``numpy.savez_compressed`` into a temporary file beside ``path``, then an atomic rename (a reader never sees
+    half a file)."""
+    import numpy as np
+
+    path = Path(path)
+    temporary = path.parent / f".{path.name}.tmp.npz"
+    np.savez_compressed(temporary, **arrays)
+    os.replace(temporary, path)

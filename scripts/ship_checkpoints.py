@@ -116,18 +116,38 @@ def ship(kind: str, run: Path, history: list[Path], note: str) -> dict:
     }
 
 
+def _copy_export(run: Path, name: str, kind: str) -> tuple[dict, Path, str, str]:
+    """Copy a run's export ``name`` and its learning curve into the package: the export's metadata, the shipped
+    file, its SHA-256 and the command that trained it."""
+    source = run / name
+    meta = torch.load(source, map_location="cpu", weights_only=False).get("meta", {})
+    target = SHIPPED / name
+    shutil.copyfile(source, target)
+    shutil.copyfile(run / "learning_curve.png", SHIPPED / f"{kind}_learning_curve.png")
+    return meta, target, sha256(target), " ".join([f"mssearch train {kind}", *_overrides(run)])
+
+
+def _write_card(kind: str, lines: list[str], note: str, target: Path, command: str, evaluation: dict) -> dict:
+    """The card ``<kind>_policy.md`` (``lines``, the learning curve, ``note``) and the file's manifest entry."""
+    lines = [*lines, "", f"![learning curve]({kind}_learning_curve.png)", ""]
+    if note:
+        lines += [note, ""]
+    (SHIPPED / f"{kind}_policy.md").write_text("\n".join(lines))
+    return {
+        "sha256": sha256(target),
+        "bytes": target.stat().st_size,
+        "card": f"{kind}_policy.md",
+        "command": command,
+        "evaluation": evaluation,
+    }
+
+
 def ship_grasp(run: Path, data_commands: list[str], note: str) -> dict:
     """The grasp-quality network of a ``mssearch train grasp`` run: weights, learning curve and a card with the
     data, the held-out metrics (the network's AUC beside the analytic quality's) and the calibration."""
     import pandas as pd
 
-    source = run / GRASP_FILE
-    meta = torch.load(source, map_location="cpu", weights_only=False).get("meta", {})
-    target = SHIPPED / GRASP_FILE
-    shutil.copyfile(source, target)
-    shutil.copyfile(run / "learning_curve.png", SHIPPED / "grasp_learning_curve.png")
-    digest = sha256(target)
-    command = " ".join(["mssearch train grasp", *_overrides(run)])
+    meta, target, digest, command = _copy_export(run, GRASP_FILE, "grasp")
     metrics = meta.get("metrics", {})
     nan = float("nan")
     calibration = pd.read_csv(run / "calibration.csv")
@@ -149,32 +169,15 @@ def ship_grasp(run: Path, data_commands: list[str], note: str) -> dict:
         "- **Calibration** (held-out candidates per bin of predicted P(lift)):",
         "",
         calibration.to_markdown(index=False, floatfmt=".3f"),
-        "",
-        "![learning curve](grasp_learning_curve.png)",
-        "",
     ]
-    if note:
-        lines += [note, ""]
-    (SHIPPED / "grasp_policy.md").write_text("\n".join(lines))
-    return {
-        "sha256": digest,
-        "bytes": target.stat().st_size,
-        "card": "grasp_policy.md",
-        "command": command,
-        "evaluation": {key: value for key, value in metrics.items() if key != "epoch"},
-    }
+    evaluation = {key: value for key, value in metrics.items() if key != "epoch"}
+    return _write_card("grasp", lines, note, target, command, evaluation)
 
 
 def ship_selection(run: Path, data_commands: list[str], note: str) -> dict:
     """The pair Q-network of a ``mssearch train selection`` run (setup 5): weights, learning curve and a card with
     the data, the recipe and the held-out metrics; the validation benchmark goes into ``note``."""
-    source = run / SELECTION_FILE
-    meta = torch.load(source, map_location="cpu", weights_only=False).get("meta", {})
-    target = SHIPPED / SELECTION_FILE
-    shutil.copyfile(source, target)
-    shutil.copyfile(run / "learning_curve.png", SHIPPED / "selection_learning_curve.png")
-    digest = sha256(target)
-    command = " ".join(["mssearch train selection", *_overrides(run)])
+    meta, target, digest, command = _copy_export(run, SELECTION_FILE, "selection")
     metrics = meta.get("metrics", {})
     train = meta.get("config", {}).get("selection_train", {})
     nan = float("nan")
@@ -194,20 +197,9 @@ def ship_selection(run: Path, data_commands: list[str], note: str) -> dict:
         f"- **Held out at that update**: TD loss {metrics.get('valid_loss_td', nan):.2f} (train "
         f"{metrics.get('train_loss_td', nan):.2f}); greedy pair = the heuristic's in "
         f"{metrics.get('valid_agreement', nan):.1%} of the states (train {metrics.get('train_agreement', nan):.1%})",
-        "",
-        "![learning curve](selection_learning_curve.png)",
-        "",
     ]
-    if note:
-        lines += [note, ""]
-    (SHIPPED / "selection_policy.md").write_text("\n".join(lines))
-    return {
-        "sha256": digest,
-        "bytes": target.stat().st_size,
-        "card": "selection_policy.md",
-        "command": command,
-        "evaluation": {key: value for key, value in metrics.items() if key != "updates"},
-    }
+    evaluation = {key: value for key, value in metrics.items() if key != "updates"}
+    return _write_card("selection", lines, note, target, command, evaluation)
 
 
 def main() -> None:

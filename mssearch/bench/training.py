@@ -30,8 +30,7 @@ from mssearch.rl import dqn, sac
 from mssearch.rl.asp_env import make_asp_env
 from mssearch.rl.grasp_data import collect_shard, listed_parts
 from mssearch.rl.selection_data import collect_shard as collect_selection
-from mssearch.rl.selection_train import Dataset, PairDQNLoss, load_episodes
-from mssearch.rl.selection_train import make_network as make_pair_network
+from mssearch.rl.selection_train import Dataset, Learner, load_episodes
 from mssearch.rl.symmetry import D4Augmentation, MirrorAugmentation
 from mssearch.rl.trainer import make_replay_buffer
 from mssearch.sim.factory import make_world
@@ -273,20 +272,10 @@ def bench_selection(cfg: Config) -> list[Row]:
         episodes = load_episodes([Path(folder) / "data"])
     rows = int(sum(np.count_nonzero(e["chosen"] >= 0) for e in episodes))
     data = Dataset(episodes, cfg.selection_train, cfg.selection_data.max_actions)
-    loss = PairDQNLoss(make_pair_network(), cfg.selection_train.margin, cfg.selection_train.margin_weight)
-    optimizer = torch.optim.Adam(loss.parameters(), lr=cfg.selection_train.lr)
-    updater = SoftUpdate(loss, tau=cfg.selection_train.tau)
+    learner = Learner(cfg.selection_train)
     batch = cfg.selection_train.batch_size
     picks = torch.randint(len(data.train), (batch,))
-
-    def update() -> None:
-        value = loss(data.states(data.train[picks].clone()))["loss"]
-        optimizer.zero_grad()
-        value.backward()
-        optimizer.step()
-        updater.step()
-
-    update_seconds = median_seconds(update, cfg.bench.repeats)
+    update_seconds = median_seconds(lambda: learner.update(data.states(data.train[picks].clone())), cfg.bench.repeats)
     scene_detail = f"heap {cfg.heap}, {np.mean(objects):.1f} visible objects, learned grasp and push"
     return [
         Row(

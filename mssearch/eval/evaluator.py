@@ -39,8 +39,7 @@ from mssearch.eval.records import RECORDS, RecordWriter, finished_seeds, read_re
 from mssearch.eval.report import write_reports
 from mssearch.eval.rollout import run_episode
 from mssearch.io import output_dir
-from mssearch.policies.hierarchy import HeuristicAsp
-from mssearch.policies.setups import check_checkpoints, make_policy
+from mssearch.policies.setups import check_checkpoints, heuristic_asp, make_policy
 from mssearch.seeds import split_seeds
 from mssearch.sim.factory import make_world
 
@@ -71,7 +70,7 @@ class EpisodeRunner:
         self.world = make_world(cfg)
         self.policy = make_policy(cfg)
         self.recorded = recorded_seeds(cfg)
-        self.heuristic = HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold)
+        self.heuristic = heuristic_asp(cfg)
         self.config_id = provenance_id(comparable_config(cfg))
         self.commit = git_commit()
 

@@ -17,12 +17,12 @@ padded to the episode's most objects and the episode's record (its summary) as J
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
 from mssearch.eval.rollout import Policy
+from mssearch.io import atomic_savez
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.hierarchy import Decision, HeuristicAsp
 from mssearch.policies.learned.selection import PAIR_ACTIONS, observe_plans
@@ -57,7 +57,7 @@ class SelectionRecorder:
             "refused": set(),
             "image": images.astype(np.float16),
             "scalars": scalars,
-            "feasible": np.array([[p.grasp is not None, p.push is not None] for p in plans], bool).reshape(-1, 2),
+            "feasible": np.array([[p.offers(a) for a in PAIR_ACTIONS] for p in plans], bool).reshape(-1, 2),
             "chosen": -1,
             "success": False,
         }
@@ -88,9 +88,8 @@ class SelectionRecorder:
     def _heuristic_pair(self, scene: SceneObservation, plans: list[Decision], refused: set[int]) -> int:
         for position, plan in enumerate(plans):
             action = self.heuristic.select(scene, plan.ooi, plan.q_grasp, plan.q_push)
-            if (action == "grasp" and plan.grasp is not None) or (action == "push" and plan.push is not None):
-                if pair_index(position, action) not in refused:
-                    return pair_index(position, action)
+            if action != "skip" and plan.offers(action) and pair_index(position, action) not in refused:
+                return pair_index(position, action)
         return -1
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -118,11 +117,9 @@ class SelectionRecorder:
 def write_part(path: Path, recorder: SelectionRecorder, record: dict) -> None:
     """One episode's rows and record (its summary: no per-action list), atomically (a temporary file renamed)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.parent / f".{path.name}.tmp.npz"
     summary = {key: value for key, value in record.items() if key not in ("actions", "faults")}
     summary["stop"] = recorder.stop or record.get("stop")
-    np.savez_compressed(temporary, **recorder.arrays(), record=np.array(json.dumps(summary)))
-    os.replace(temporary, path)
+    atomic_savez(path, **recorder.arrays(), record=np.array(json.dumps(summary)))
 
 
 def find_parts(folders: list[Path | str]) -> list[Path]:

@@ -29,6 +29,7 @@ from mssearch.policies.grasp import PlannedGrasp
 
 INFEASIBLE = -1.0
 ACTIONS = ("skip", "grasp", "push")
+PRIMITIVES = ACTIONS[1:]  # what a (object, action) pair of the learned selection may do
 # A push that left its OOI's visible mask overlapping the one before by at least this IoU did not move it.
 REPEAT_IOU = 0.95
 
@@ -139,16 +140,22 @@ class Decision:
     asp_ms: float
     blocked: bool = False  # the repeat guard blocked this object's push
 
+    def offers(self, action: str) -> bool:
+        """Whether ``action`` can be executed: skip always, a grasp or a push when one was planned."""
+        return action == "skip" or (self.grasp if action == "grasp" else self.push) is not None
+
 
 @dataclass(kw_only=True)
 class Planner:
-    """What both policies share: a grasp policy and a push policy, and the repeat guard. :meth:`plan` plans both
-    primitives for one object once per observed scene (a second call for the same scene and object returns the same
-    plan: a recorder that observes every object does not plan twice, nor change what the policy decides)."""
+    """What both policies share: a grasp policy and a push policy, the repeat guard and the object ranking.
+    :meth:`plan` plans both primitives for one object once per observed scene (a second call for the same scene and
+    object returns the same plan: a recorder that observes every object does not plan twice, nor change what the
+    policy decides)."""
 
     grasp_policy: GraspPolicy
     push_policy: PushPolicy
     repeat_guard: RepeatGuard | None = None
+    ranking: Callable[[SceneObservation], list[int]] = rank_objects
     _scene: SceneObservation | None = field(default=None, init=False, repr=False)
     _plans: dict[int, Decision] = field(default_factory=dict, init=False, repr=False)
 
@@ -199,7 +206,6 @@ class HierarchicalPolicy(Planner):
     """A ranking, a grasp policy, a push policy and an ASP, composed (the paper's hierarchy, setups 1-4)."""
 
     asp: ActionSelection
-    ranking: Callable[[SceneObservation], list[int]] = rank_objects
 
     def decide(self, scene: SceneObservation, ooi: int) -> Decision:
         """Plan both primitives for ``ooi`` and let the ASP choose; an infeasible choice becomes skip."""
@@ -207,7 +213,7 @@ class HierarchicalPolicy(Planner):
         self._count_blocked(plan)
         start = time.perf_counter()
         action = self.asp.select(scene, ooi, plan.q_grasp, plan.q_push)
-        if (action == "grasp" and plan.grasp is None) or (action == "push" and plan.push is None):
+        if not plan.offers(action):
             action = "skip"
         return replace(plan, action=action, asp_ms=1000 * (time.perf_counter() - start))
 
@@ -224,7 +230,6 @@ class PairSelectionPolicy(Planner):
     decision's ``asp_ms`` is the time the scorer took for the whole scene."""
 
     scorer: PairScorer
-    ranking: Callable[[SceneObservation], list[int]] = rank_objects
 
     def decisions(self, scene: SceneObservation) -> Iterator[Decision]:
         plans = [self.plan(scene, ooi) for ooi in self.ranking(scene)]
@@ -238,8 +243,8 @@ class PairSelectionPolicy(Planner):
         pairs = [
             (-values[index, column], index, column)
             for index, plan in enumerate(plans)
-            for column, primitive in enumerate((plan.grasp, plan.push))
-            if primitive is not None
+            for column, action in enumerate(PRIMITIVES)
+            if plan.offers(action)
         ]
         for _, index, column in sorted(pairs):
-            yield replace(plans[index], action=ACTIONS[1 + column], asp_ms=scored_ms)
+            yield replace(plans[index], action=PRIMITIVES[column], asp_ms=scored_ms)

@@ -24,44 +24,51 @@ from mssearch.policies.learned.push import LearnedPushPolicy, load_push_policy
 from mssearch.policies.learned.selection import LearnedSelection, load_selection_policy
 
 
-def _learned_push(cfg: Config) -> PushPolicy:
-    path = checkpoints.resolve(cfg.push.checkpoint, checkpoints.PUSH_FILE)
+def _required(given: str | None, name: str, missing: str) -> str:
+    """``given``, else the shipped checkpoint ``name``; neither: the one-line ConfigError ``missing``."""
+    path = checkpoints.resolve(given, name)
     if path is None:
-        raise ConfigError(
-            f"setup={cfg.setup.id} uses the learned push policy: give push.checkpoint=PATH "
-            "(a push_policy.pt written by 'mssearch train push'; this installation ships none)"
-        )
+        raise ConfigError(missing)
+    return path
+
+
+def _learned_push(cfg: Config) -> PushPolicy:
+    path = _required(
+        cfg.push.checkpoint,
+        checkpoints.PUSH_FILE,
+        f"setup={cfg.setup.id} uses the learned push policy: give push.checkpoint=PATH "
+        "(a push_policy.pt written by 'mssearch train push'; this installation ships none)",
+    )
     return LearnedPushPolicy(path, cfg.fsp.distance, cfg.sim.transit_height)
 
 
 def _learned_asp(cfg: Config) -> ActionSelection:
-    path = checkpoints.resolve(cfg.asp.checkpoint, checkpoints.ASP_FILE)
-    if path is None:
-        raise ConfigError(
-            f"setup={cfg.setup.id} uses the learned action selection policy: give asp.checkpoint=PATH "
-            "(an asp_policy.pt written by 'mssearch train asp'; this installation ships none)"
-        )
+    path = _required(
+        cfg.asp.checkpoint,
+        checkpoints.ASP_FILE,
+        f"setup={cfg.setup.id} uses the learned action selection policy: give asp.checkpoint=PATH "
+        "(an asp_policy.pt written by 'mssearch train asp'; this installation ships none)",
+    )
     return LearnedAsp(path)
 
 
 def _learned_grasp(cfg: Config) -> GraspPolicy:
-    path = checkpoints.resolve(cfg.learned_grasp.checkpoint, checkpoints.GRASP_FILE)
-    if path is None:
-        raise ConfigError(
-            "setup.grasp=learned needs learned_grasp.checkpoint=PATH (a grasp_policy.pt written by "
-            "'mssearch train grasp'; this installation ships none)"
-        )
+    path = _required(
+        cfg.learned_grasp.checkpoint,
+        checkpoints.GRASP_FILE,
+        "setup.grasp=learned needs learned_grasp.checkpoint=PATH (a grasp_policy.pt written by "
+        "'mssearch train grasp'; this installation ships none)",
+    )
     return LearnedGraspPolicy(path, cfg.grasp, cfg.learned_grasp.samples, cfg.learned_grasp.planned)
 
 
 def _selection_path(cfg: Config) -> str:
-    path = checkpoints.resolve(cfg.selection.checkpoint, checkpoints.SELECTION_FILE)
-    if path is None:
-        raise ConfigError(
-            f"setup={cfg.setup.id} uses the learned selection: give selection.checkpoint=PATH "
-            "(a selection_policy.pt written by 'mssearch train selection'; this installation ships none)"
-        )
-    return path
+    return _required(
+        cfg.selection.checkpoint,
+        checkpoints.SELECTION_FILE,
+        f"setup={cfg.setup.id} uses the learned selection: give selection.checkpoint=PATH "
+        "(a selection_policy.pt written by 'mssearch train selection'; this installation ships none)",
+    )
 
 
 GRASP_POLICIES: dict[str, Callable[[Config], GraspPolicy]] = {
@@ -73,7 +80,7 @@ PUSH_POLICIES: dict[str, Callable[[Config], PushPolicy]] = {
     "learned": _learned_push,
 }
 ACTION_SELECTIONS: dict[str, Callable[[Config], ActionSelection]] = {
-    "heuristic": lambda cfg: HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold),
+    "heuristic": lambda cfg: heuristic_asp(cfg),
     "learned": _learned_asp,
 }
 
@@ -100,9 +107,14 @@ def make_policy(cfg: Config, asp: ActionSelection | None = None) -> Hierarchical
     )
 
 
+def heuristic_asp(cfg: Config) -> HeuristicAsp:
+    """Mechanical Search's ASP at the config's thresholds."""
+    return HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold)
+
+
 def heuristic_policy(cfg: Config) -> HierarchicalPolicy:
     """The setup's grasp and push policies under the heuristic ranking and ASP (the selection's demonstrator)."""
-    return make_policy(cfg, asp=HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold))
+    return make_policy(cfg, asp=heuristic_asp(cfg))
 
 
 def checkpoint_paths(cfg: Config) -> dict[str, str]:

@@ -33,9 +33,9 @@ from gymnasium import spaces
 from mssearch.config import AspEnvConfig, Config
 from mssearch.eval.rollout import execute_decision
 from mssearch.perception.scene import SceneObservation, observe
-from mssearch.policies.hierarchy import ACTIONS, Decision, HeuristicAsp, HierarchicalPolicy
+from mssearch.policies.hierarchy import ACTIONS, Decision, HierarchicalPolicy
 from mssearch.policies.learned.observations import SCALARS, asp_observation
-from mssearch.policies.setups import make_policy
+from mssearch.policies.setups import heuristic_policy
 from mssearch.rl.files import env_config
 from mssearch.seeds import draw_train_seed
 from mssearch.sim.factory import make_world
@@ -94,11 +94,7 @@ class ActionSelectionEnv(gymnasium.Env):
             info = {"choice": choice, "feasible": False, "executed": False, "stop": "no_action"}
             return self._observation(), STEP_REWARD + self._give_up_cost(), True, False, info
         decision = self._decision
-        feasible = (
-            choice == "skip"
-            or (choice == "grasp" and decision.grasp is not None)
-            or (choice == "push" and decision.push is not None)
-        )
+        feasible = decision.offers(choice)
         reward = STEP_REWARD if feasible else INFEASIBLE_REWARD
         self.steps += 1
         executed = False
@@ -172,5 +168,5 @@ def make_asp_env(
     (``"asp_env.heap": 10``): its own world, and the hierarchy of ``setup`` with the heuristic ASP standing in for
     the agent (a learned one would need a trained file)."""
     cfg = env_config(config, overrides)
-    policy = make_policy(cfg, asp=HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold))
+    policy = heuristic_policy(cfg)
     return ActionSelectionEnv(cfg.asp_env, make_world(cfg), policy, cfg.perception.min_target_pixels, render_mode)

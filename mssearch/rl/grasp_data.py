@@ -33,6 +33,7 @@ from omegaconf import OmegaConf
 from mssearch.config import Config, GraspConfig
 from mssearch.eval.records import drop_partial_line
 from mssearch.eval.rollout import play
+from mssearch.io import atomic_savez
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.learned.grasp import LearnedGraspPolicy
@@ -183,9 +184,7 @@ def collect_shard(cfg: Config, folder: Path) -> Path:
                 rng = np.random.default_rng([cfg.grasp_data.seed, cfg.grasp_data.shard, index])
                 part = collect_part(worlds, cfg, planner, rng, proposer)
                 name = f"part_{index:06d}.npz"
-                temporary = folder / f".{name}.tmp.npz"
-                np.savez_compressed(temporary, **part["arrays"])
-                os.replace(temporary, folder / name)
+                atomic_savez(folder / name, **part["arrays"])
                 entry = {"part": name, "candidates": len(part["arrays"]["lifted"]), **part["origin"]}
                 manifest.write(json.dumps(entry) + "\n")
                 manifest.flush()

@@ -15,8 +15,8 @@ from mssearch.config import Config
 from mssearch.eval.observations import PREFIX, SelectionRecorder, write_part
 from mssearch.eval.rollout import Policy, run_episode
 from mssearch.perception.scene import SceneObservation
-from mssearch.policies.hierarchy import Decision, HeuristicAsp
-from mssearch.policies.setups import heuristic_policy, make_policy
+from mssearch.policies.hierarchy import PRIMITIVES, Decision
+from mssearch.policies.setups import heuristic_asp, heuristic_policy, make_policy
 from mssearch.seeds import draw_train_seed
 from mssearch.sim.factory import make_world
 
@@ -47,12 +47,7 @@ class ExploringPolicy:
     def decisions(self, scene: SceneObservation) -> Iterator[Decision]:
         if self.epsilon > 0 and self.rng.random() < self.epsilon:
             plans = [self.policy.plan(scene, ooi) for ooi in self.policy.ranking(scene)]
-            pairs = [
-                (plan, action)
-                for plan in plans
-                for action, primitive in (("grasp", plan.grasp), ("push", plan.push))
-                if primitive is not None
-            ]
+            pairs = [(plan, action) for plan in plans for action in PRIMITIVES if plan.offers(action)]
             if pairs:
                 plan, action = pairs[int(self.rng.integers(len(pairs)))]
                 yield replace(plan, action=action)
@@ -80,7 +75,7 @@ def collect_shard(cfg: Config, folder: Path) -> Path:
         return folder
     world = make_world(cfg)
     policy = behaviour_policy(cfg)
-    heuristic = HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold)
+    heuristic = heuristic_asp(cfg)
     try:
         for index in todo:
             rng = np.random.default_rng([data.seed, data.shard, index])

@@ -244,6 +244,24 @@ def make_network() -> TensorDictModule:
     return TensorDictModule(selection_network(), in_keys=["image", "scalars"], out_keys=["pair_value"])
 
 
+class Learner:
+    """A fresh pair Q-network with its loss, Adam and the target network's soft update: one :meth:`update` per
+    batch (what :func:`fit` runs and ``mssearch bench selection`` times)."""
+
+    def __init__(self, train: SelectionTrainConfig) -> None:
+        self.loss = PairDQNLoss(make_network(), train.margin, train.margin_weight)
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=train.lr, weight_decay=train.weight_decay)
+        self.updater = SoftUpdate(self.loss, tau=train.tau)
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        out = self.loss(batch)
+        self.optimizer.zero_grad()
+        out["loss"].backward()
+        self.optimizer.step()
+        self.updater.step()
+        return {key: float(value.detach()) for key, value in out.items()}
+
+
 def fit(
     data: Dataset, train: SelectionTrainConfig, folder: Path, resume: str | None = None
 ) -> tuple[torch.nn.Module, pd.DataFrame]:
@@ -252,10 +270,8 @@ def fit(
     few thousand transitions of up to 20 objects each, the TD fit overfits the crops within a few epochs, and the
     held-out loss says when."""
     torch.manual_seed(train.seed)
-    network = make_network()
-    loss = PairDQNLoss(network, train.margin, train.margin_weight)
-    optimizer = torch.optim.Adam(loss.parameters(), lr=train.lr, weight_decay=train.weight_decay)
-    updater = SoftUpdate(loss, tau=train.tau)
+    learner = Learner(train)
+    loss, optimizer = learner.loss, learner.optimizer
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(len(data.train)), batch_size=train.batch_size)
     buffer.extend(data.train)
     history: list[dict] = []
@@ -268,13 +284,7 @@ def fit(
         torch.set_rng_state(checkpoint["rng"])
     running: list[dict] = []
     for update in range(start, train.updates):
-        batch = data.states(buffer.sample())
-        out = loss(batch)
-        optimizer.zero_grad()
-        out["loss"].backward()
-        optimizer.step()
-        updater.step()
-        running.append({key: float(value.detach()) for key, value in out.items()})
+        running.append(learner.update(data.states(buffer.sample())))
         done = update + 1
         if done % train.log_every == 0 or done == train.updates:
             row = {"updates": done, **{f"train_{k}": float(np.mean([r[k] for r in running])) for k in running[0]}}

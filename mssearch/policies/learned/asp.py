@@ -13,10 +13,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mssearch.config import ConfigError
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.hierarchy import ACTIONS
-from mssearch.policies.learned.checkpoints import ASP_KIND, load_file
+from mssearch.policies.learned.checkpoints import ASP_KIND, load_file, load_network
 from mssearch.policies.learned.networks import QNetwork
 from mssearch.policies.learned.numerics import ASP_VALUE_GRID, NETWORK_DTYPE, on_grid
 from mssearch.policies.learned.observations import asp_observation
@@ -33,13 +32,7 @@ class LearnedAsp:
     def __init__(self, path: str | Path) -> None:
         payload = load_asp_policy(path)
         self.network = QNetwork()
-        try:
-            self.network.load_state_dict(payload["network"])
-        except (KeyError, RuntimeError) as error:
-            raise ConfigError(
-                f"asp.checkpoint={path} does not match the Q-network ({str(error).splitlines()[0]})"
-            ) from None
-        self.network.to(NETWORK_DTYPE).eval()
+        load_network(self.network, payload.get("network"), "asp.checkpoint", path, "the Q-network")
 
     @torch.no_grad()
     def values(self, scene: SceneObservation, ooi: int, q_grasp: float, q_push: float) -> np.ndarray:

@@ -15,6 +15,7 @@ from pathlib import Path
 import torch
 
 from mssearch.config import ConfigError
+from mssearch.policies.learned.numerics import NETWORK_DTYPE
 
 SHIPPED = Path(__file__).resolve().parents[2] / "checkpoints"
 MANIFEST = SHIPPED / "MANIFEST.json"
@@ -65,3 +66,13 @@ def load_file(path: str | Path, setting: str, kind: str | None = None, what: str
     if kind is not None and (not isinstance(payload, dict) or payload.get("kind") != kind):
         raise ConfigError(f"{setting}={path} is not {what}")
     return payload
+
+
+def load_network(network: torch.nn.Module, state: dict | None, setting: str, path: str | Path, what: str) -> None:
+    """Load ``state`` into ``network`` and make it the plug-ins' float64 inference network (``numerics.py``); weights
+    of another shape, or none, are a one-line ConfigError: ``SETTING=PATH does not match WHAT``."""
+    try:
+        network.load_state_dict(state)  # type: ignore[arg-type]
+    except (KeyError, RuntimeError, TypeError, AttributeError) as error:
+        raise ConfigError(f"{setting}={path} does not match {what} ({str(error).splitlines()[0]})") from None
+    network.to(NETWORK_DTYPE).eval()

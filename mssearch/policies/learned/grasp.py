@@ -22,7 +22,7 @@ import torch
 from mssearch.config import ConfigError, GraspConfig
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.grasp import AntipodalGraspPlanner, PlannedGrasp
-from mssearch.policies.learned.checkpoints import GRASP_KIND, load_file
+from mssearch.policies.learned.checkpoints import GRASP_KIND, load_file, load_network
 from mssearch.policies.learned.grasp_candidates import Candidate, planned_candidates, sample_candidates, world_grasp
 from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.policies.learned.numerics import ASP_VALUE_GRID, NETWORK_DTYPE, logistic_quality, on_grid
@@ -42,13 +42,7 @@ class LearnedGraspPolicy:
     def __init__(self, path: str | Path, grasp: GraspConfig, samples: int, planned: int = 0) -> None:
         payload = load_grasp_policy(path)
         self.network = GraspQualityNetwork()
-        try:
-            self.network.load_state_dict(payload["network"])
-        except (KeyError, RuntimeError) as error:
-            raise ConfigError(
-                f"learned_grasp.checkpoint={path} does not match the grasp network ({str(error).splitlines()[0]})"
-            ) from None
-        self.network.to(NETWORK_DTYPE).eval()
+        load_network(self.network, payload.get("network"), "learned_grasp.checkpoint", path, "the grasp network")
         if samples < 1:
             raise ConfigError(f"learned_grasp.samples={samples} must be at least 1 (candidates scored per object)")
         if planned < 0:

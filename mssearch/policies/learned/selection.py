@@ -15,15 +15,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mssearch.config import ConfigError
 from mssearch.perception.scene import SceneObservation
-from mssearch.policies.hierarchy import Decision
-from mssearch.policies.learned.checkpoints import SELECTION_KIND, load_file
+from mssearch.policies.hierarchy import PRIMITIVES, Decision
+from mssearch.policies.learned.checkpoints import SELECTION_KIND, load_file, load_network
 from mssearch.policies.learned.networks import QNetwork
 from mssearch.policies.learned.numerics import ASP_VALUE_GRID, NETWORK_DTYPE, on_grid
 from mssearch.policies.learned.observations import asp_observation
 
-PAIR_ACTIONS = ("grasp", "push")  # the network's outputs, in order
+PAIR_ACTIONS = PRIMITIVES  # the network's outputs, in order: grasp, push
 
 
 def load_selection_policy(path: str | Path) -> dict:
@@ -52,13 +51,7 @@ class LearnedSelection:
     def __init__(self, path: str | Path) -> None:
         payload = load_selection_policy(path)
         self.network = selection_network()
-        try:
-            self.network.load_state_dict(payload["network"])
-        except (KeyError, RuntimeError) as error:
-            raise ConfigError(
-                f"selection.checkpoint={path} does not match the selection Q-network ({str(error).splitlines()[0]})"
-            ) from None
-        self.network.to(NETWORK_DTYPE).eval()
+        load_network(self.network, payload.get("network"), "selection.checkpoint", path, "the selection Q-network")
 
     @torch.no_grad()
     def values_of(self, images: np.ndarray, scalars: np.ndarray) -> np.ndarray:
