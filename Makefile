@@ -32,6 +32,7 @@ bench: $(STAMP)
 	$(BIN)/mssearch bench policies
 	$(BIN)/mssearch bench push
 	$(BIN)/mssearch bench asp
+	$(BIN)/mssearch bench selection heap=20
 	$(BIN)/mssearch bench sweep
 
 lint: $(STAMP)
