@@ -15,7 +15,7 @@ from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.learned.checkpoints import GRASP_KIND
 from mssearch.policies.learned.grasp import LearnedGraspPolicy
-from mssearch.policies.learned.grasp_candidates import sample_candidates
+from mssearch.policies.learned.grasp_candidates import planned_candidates, sample_candidates
 from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.rl.grasp_train import _tensors, augment, fit, roc_auc
 from mssearch.sim.factory import make_world
@@ -106,6 +106,80 @@ def heap77() -> tuple[Config, SceneObservation]:
         world.close()
 
 
+def fake_network(
+    policy: LearnedGraspPolicy, scene: SceneObservation, ooi: int, candidates: list, logits: np.ndarray
+) -> None:
+    """Make both of the plug-in's scorers (the float32 screen and the float64 network) give each candidate of
+    ``ooi``, known by its network inputs, the logit at its index."""
+    crops, grasps = policy.inputs(scene, ooi, candidates)
+    table = {crop.tobytes() + grasp.tobytes(): logits[i] for i, (crop, grasp) in enumerate(zip(crops, grasps))}
+
+    def scores(crops: np.ndarray, grasps: np.ndarray) -> np.ndarray:
+        return np.array([table[crop.tobytes() + grasp.tobytes()] for crop, grasp in zip(crops, grasps)])
+
+    policy.scores = policy.rough_scores = scores  # type: ignore[method-assign]
+
+
+def test_the_float32_screen_picks_what_scoring_every_candidate_in_float64_picks(exported: Path) -> None:
+    """The plug-in's pick (and its logit) with the screen in front equals the argmax over float64 logits of all
+    candidates, the first of ties included, on random inputs and slightly perturbed weights."""
+    cfg = compose_config([])
+    policy = LearnedGraspPolicy(exported, cfg.grasp, samples=8)
+    rng = np.random.default_rng(3)
+    for trial in range(20):
+        torch.manual_seed(trial)
+        with torch.no_grad():
+            for parameter in policy.network.parameters():
+                parameter.mul_(1.0 + 0.5 * torch.randn_like(parameter))
+        policy.screen.load_state_dict({k: v.float() for k, v in policy.network.state_dict().items()})
+        crops = rng.uniform(-1, 1, (35, 2, 32, 32)).astype(np.float32)
+        grasps = rng.uniform(0.0, 0.08, (35, 2)).astype(np.float32)
+        if trial % 2:  # a tie: the best candidate again, later
+            full = policy.scores(crops, grasps)
+            top = int(np.argmax(full))
+            crops[30], grasps[30] = crops[top], grasps[top]
+        full = policy.scores(crops, grasps)
+        assert policy.best(crops, grasps) == (int(np.argmax(full)), float(full.max()))
+
+
+def test_the_fast_max_pool_is_max_pool() -> None:
+    from mssearch.policies.learned.networks import MaxPool2x2
+
+    for dtype in (torch.float32, torch.float64):
+        x = torch.randn(5, 3, 32, 32, dtype=dtype)
+        x[0, 0, :2, :2] = -torch.inf
+        assert torch.equal(MaxPool2x2()(x), torch.nn.MaxPool2d(2)(x))
+
+
+def test_sampled_candidates_span_the_mask_run_through_their_centre(heap77: tuple[Config, SceneObservation]) -> None:
+    """Each candidate's opening is the run of mask pixels through its centre along its axis (walked here pixel by
+    pixel), plus the margins, and its top the highest height on that run."""
+    from mssearch.policies.learned.grasp_candidates import PAD_GAP_OPEN
+
+    cfg, scene = heap77
+    pixel = scene.metres_per_pixel(scene.camera_height - scene.floor_height)
+    for ooi in sorted(scene.masks)[:4]:
+        mask = scene.masks[ooi]
+        for candidate in sample_candidates(scene, ooi, np.random.default_rng(1), 16, cfg.grasp):
+            centre = np.array(candidate.centre_uv)
+            direction = np.array([np.cos(candidate.angle), np.sin(candidate.angle)])
+
+            def pixel_at(step: int, centre=centre, direction=direction, mask=mask) -> tuple[int, int]:
+                u, v = np.round(centre + step * direction).astype(int)
+                return int(np.clip(v, 0, mask.shape[0] - 1)), int(np.clip(u, 0, mask.shape[1] - 1))
+
+            reach = int(np.ceil(PAD_GAP_OPEN / pixel)) + 2
+            low = 0
+            while low > -reach and mask[pixel_at(low - 1)]:
+                low -= 1
+            high = 0
+            while high < reach and mask[pixel_at(high + 1)]:
+                high += 1
+            width = (high - low + 1) * pixel
+            assert candidate.opening == pytest.approx(min(PAD_GAP_OPEN, width + 2 * cfg.grasp.width_margin))
+            assert candidate.top == max(float(scene.heights[pixel_at(step)]) for step in range(low, high + 1))
+
+
 def test_the_plug_in_returns_the_candidate_the_network_scores_highest(
     exported: Path, heap77: tuple[Config, SceneObservation]
 ) -> None:
@@ -116,7 +190,7 @@ def test_the_plug_in_returns_the_candidate_the_network_scores_highest(
     for best in (3, 9):
         chosen = np.full(12, -2.0)
         chosen[best] = 1.5
-        policy.scores = lambda crops, grasps, chosen=chosen: chosen  # type: ignore[method-assign]
+        fake_network(policy, scene, ooi, candidates, chosen)
         plan = policy.plan(scene, ooi)
         assert plan is not None and plan.width == candidates[best].opening
         assert plan.depth == pytest.approx(candidates[best].top - candidates[best].pad_height)
@@ -129,7 +203,10 @@ def test_the_plug_in_returns_the_candidate_the_network_scores_highest(
     assert analytic is not None
     chosen = np.full(15, -2.0)
     chosen[12] = 1.0
-    with_planned.scores = lambda crops, grasps: chosen  # type: ignore[method-assign]
+    rng = np.random.default_rng(cfg.grasp.seed)
+    scored = sample_candidates(scene, planned_ooi, rng, 12, cfg.grasp)
+    scored += planned_candidates(scene, planned_ooi, planner, rng, 2)[:3]
+    fake_network(with_planned, scene, planned_ooi, scored, chosen)
     plan = with_planned.plan(scene, planned_ooi)
     assert plan is not None and plan.width == analytic.width
     assert np.allclose(plan.centre, analytic.centre, atol=2e-3) and plan.depth == pytest.approx(analytic.depth)

@@ -367,7 +367,7 @@ class _Context:
 
     def inward_normal(self, point: np.ndarray) -> np.ndarray | None:
         """Unit gradient of the smoothed mask at ``point`` (u, v): the inward surface normal seen from above."""
-        col, row = int(round(point[0])), int(round(point[1]))
+        col, row = round(float(point[0])), round(float(point[1]))
         if not (0 <= row < self.shape[0] and 0 <= col < self.shape[1]):
             return None
         gu, gv = float(self.gradient_u[row, col]), float(self.gradient_v[row, col])

@@ -9,15 +9,22 @@ perturbations of it (``grasp_candidates.planned_candidates``, as in the training
 network then also chooses between the planner's answer and its own samples. Like the other learned plug-ins the
 network runs in float64 and its logits are rounded to a grid before the argmax (ties: the first), so the same
 observation gives the same grasp anywhere.
+
+Speed without another answer: a float32 copy of the network scores every candidate first (about four times
+cheaper on a CPU), and only those within ``SCREEN_MARGIN`` of its best are scored again in float64. float32 and
+float64 logits differ by ~1e-5, far inside the margin, so every candidate that can tie the float64 best is among
+them and the pick (ties: the first) and its quality are those of scoring all of them in float64 (a test).
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from pathlib import Path
 
 import numpy as np
 import torch
+from omegaconf import OmegaConf
 
 from mssearch.config import ConfigError, GraspConfig
 from mssearch.perception.scene import SceneObservation
@@ -27,6 +34,10 @@ from mssearch.policies.learned.grasp_candidates import Candidate, planned_candid
 from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.policies.learned.numerics import ASP_VALUE_GRID, NETWORK_DTYPE, logistic_quality, on_grid
 from mssearch.policies.learned.observations import grasp_crops
+
+# Logit units: the float32 screen keeps the candidates this close to its best. It must exceed one grid step plus
+# twice the float32 error (~1e-5); 0.5 is eight grid steps.
+SCREEN_MARGIN = 0.5
 
 
 def load_grasp_policy(path: str | Path) -> dict:
@@ -47,9 +58,12 @@ class LearnedGraspPolicy:
             raise ConfigError(f"learned_grasp.samples={samples} must be at least 1 (candidates scored per object)")
         if planned < 0:
             raise ConfigError(f"learned_grasp.planned={planned} must be 0 or more (the analytic planner's candidates)")
+        # A plain dataclass, not an OmegaConf node: the sampler reads it per candidate (~5 us an attribute).
+        grasp = grasp if isinstance(grasp, GraspConfig) else OmegaConf.to_object(grasp)
         self.grasp, self.samples, self.meta = grasp, int(samples), payload.get("meta", {})
         self.planned = int(planned)
         self.planner = AntipodalGraspPlanner(grasp) if planned else None
+        self.screen = copy.deepcopy(self.network).float()
 
     @torch.no_grad()
     def scores(self, crops: np.ndarray, grasps: np.ndarray) -> np.ndarray:
@@ -57,11 +71,30 @@ class LearnedGraspPolicy:
         logits = self.network(torch.from_numpy(crops).to(NETWORK_DTYPE), torch.from_numpy(grasps).to(NETWORK_DTYPE))
         return on_grid(logits.numpy(), ASP_VALUE_GRID)
 
+    @torch.no_grad()
+    def rough_scores(self, crops: np.ndarray, grasps: np.ndarray) -> np.ndarray:
+        """The float32 screen's logits (not on a grid: they only choose what is scored again in float64)."""
+        return self.screen(torch.from_numpy(crops).float(), torch.from_numpy(grasps).float()).numpy()
+
+    @torch.no_grad()
+    def best(self, crops: np.ndarray, grasps: np.ndarray) -> tuple[int, float]:
+        """The index of the highest-scored candidate and its logit, as ``argmax(scores(crops, grasps))`` gives them
+        (the first of ties), with the float32 screen in front (module docstring)."""
+        rough = self.rough_scores(crops, grasps)
+        contenders = np.flatnonzero(rough >= rough.max() - SCREEN_MARGIN)
+        exact = self.scores(crops[contenders], grasps[contenders])
+        pick = int(np.argmax(exact))
+        return int(contenders[pick]), float(exact[pick])
+
     def score(self, scene: SceneObservation, ooi: int, candidates: list[Candidate]) -> np.ndarray:
         """The logits of P(lift) of ``candidates`` on object ``ooi``, in one batch, on their grid."""
+        return self.scores(*self.inputs(scene, ooi, candidates))
+
+    @staticmethod
+    def inputs(scene: SceneObservation, ooi: int, candidates: list[Candidate]) -> tuple[np.ndarray, np.ndarray]:
+        """The network's inputs for ``candidates`` on object ``ooi``: crops (N, 2, 32, 32), (opening, depth) (N, 2)."""
         crops = grasp_crops(scene, scene.masks[ooi], [(c.centre_uv, c.angle, c.pad_height) for c in candidates])
-        grasps = np.array([[c.opening, c.top - c.pad_height] for c in candidates], np.float32)
-        return self.scores(crops, grasps)
+        return crops, np.array([[c.opening, c.top - c.pad_height] for c in candidates], np.float32)
 
     def plan(self, scene: SceneObservation, ooi: int) -> PlannedGrasp | None:
         rng = np.random.default_rng(self.grasp.seed)
@@ -70,8 +103,7 @@ class LearnedGraspPolicy:
             candidates += planned_candidates(scene, ooi, self.planner, rng, self.planned - 1)[: self.planned]
         if not candidates:
             return None
-        scores = self.score(scene, ooi, candidates)
-        best = int(np.argmax(scores))
+        best, logit = self.best(*self.inputs(scene, ooi, candidates))
         chosen = candidates[best]
         centre, axis = world_grasp(scene, chosen)
         half = chosen.opening / 2.0 / scene.metres_per_pixel(scene.camera_height - chosen.top)
@@ -82,6 +114,6 @@ class LearnedGraspPolicy:
             axis_angle=axis,
             width=chosen.opening,
             depth=chosen.top - chosen.pad_height,
-            quality=logistic_quality(scores[best]),
+            quality=logistic_quality(logit),
             contacts=((float(u - offset[0]), float(v - offset[1])), (float(u + offset[0]), float(v + offset[1]))),
         )

@@ -39,12 +39,16 @@ def sample_candidates(
     if mask is None or np.count_nonzero(mask) < MIN_PIXELS:
         return []
     rows, cols = np.nonzero(mask)
-    padded = np.pad(mask, 1)
+    # The edge (mask pixels with a 4-neighbour off it), found in the mask's bounding box: the same pixels in the
+    # same (row-major) order as on the whole image, at a fraction of the cost.
+    top, left = int(rows.min()), int(cols.min())
+    box = mask[top : int(rows.max()) + 1, left : int(cols.max()) + 1]
+    padded = np.pad(box, 1)
     interior = padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:]
-    edge = mask & ~interior
-    edge_rows, edge_cols = np.nonzero(edge)
-    candidates = []
-    for index in range(count):
+    edge_rows, edge_cols = np.nonzero(box & ~interior)
+    edge_rows, edge_cols = edge_rows + top, edge_cols + left
+    draws = []
+    for index in range(count):  # the draws in the order the training data drew them, one candidate at a time
         if index % 2 == 0 and len(edge_rows):
             pick = rng.integers(len(edge_rows))
             centre = np.array([edge_cols[pick], edge_rows[pick]], dtype=float)
@@ -53,32 +57,37 @@ def sample_candidates(
             centre = np.array([cols[pick], rows[pick]], dtype=float)
         centre += rng.uniform(-0.5, 0.5, 2)
         angle = float(rng.uniform(0.0, math.pi))
-        width, top = _extent(scene, mask, centre, angle)
-        opening = min(PAD_GAP_OPEN, width + 2 * grasp.width_margin)
-        depth = float(rng.uniform(grasp.min_depth, grasp.max_depth))
-        pad_height = max(top - depth, scene.floor_height + FLOOR_CLEARANCE)
-        candidates.append(Candidate((float(centre[0]), float(centre[1])), angle, opening, pad_height, top))
+        draws.append((centre, angle, float(rng.uniform(grasp.min_depth, grasp.max_depth))))
+    widths, tops = _extents(scene, mask, np.array([d[0] for d in draws]), [d[1] for d in draws])
+    candidates = []
+    for (centre, angle, depth), width, top in zip(draws, widths, tops):
+        opening = min(PAD_GAP_OPEN, float(width) + 2 * grasp.width_margin)
+        pad_height = max(float(top) - depth, scene.floor_height + FLOOR_CLEARANCE)
+        candidates.append(Candidate((float(centre[0]), float(centre[1])), angle, opening, pad_height, float(top)))
     return candidates
 
 
-def _extent(scene: SceneObservation, mask: np.ndarray, centre: np.ndarray, angle: float) -> tuple[float, float]:
-    """The mask's width (m) along the axis through ``centre`` (the run of mask pixels that holds it, at most the
-    open pads' reach) and the highest point of the heights on that run."""
+def _extents(
+    scene: SceneObservation, mask: np.ndarray, centres: np.ndarray, angles: list[float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """For each centre (u, v) and axis angle: the mask's width (m) along the axis through it (the run of mask
+    pixels either side of the centre pixel, at most the open pads' reach) and the highest point of the heights on
+    that run (the centre pixel included). All candidates in one array pass."""
     pixel = scene.metres_per_pixel(scene.camera_height - scene.floor_height)
     reach = int(math.ceil(PAD_GAP_OPEN / pixel)) + 2
     steps = np.arange(-reach, reach + 1)
-    points = centre[None, :] + steps[:, None] * np.array([math.cos(angle), math.sin(angle)])
-    u = np.clip(np.round(points[:, 0]).astype(int), 0, mask.shape[1] - 1)
-    v = np.clip(np.round(points[:, 1]).astype(int), 0, mask.shape[0] - 1)
+    directions = np.array([[math.cos(angle), math.sin(angle)] for angle in angles])
+    points = centres[:, None, :] + steps[None, :, None] * directions[:, None, :]
+    u = np.clip(np.round(points[..., 0]).astype(int), 0, mask.shape[1] - 1)
+    v = np.clip(np.round(points[..., 1]).astype(int), 0, mask.shape[0] - 1)
     inside = mask[v, u]
-    low = reach
-    while low > 0 and inside[low - 1]:
-        low -= 1
-    high = reach
-    while high < len(steps) - 1 and inside[high + 1]:
-        high += 1
-    run = slice(low, high + 1)
-    return (high - low + 1) * pixel, float(scene.heights[v[run], u[run]].max())
+    stop = np.zeros((len(inside), 1), dtype=bool)  # a sentinel: every run ends
+    below = np.argmin(np.concatenate([inside[:, reach - 1 :: -1], stop], axis=1), axis=1)  # run length under reach
+    above = np.argmin(np.concatenate([inside[:, reach + 1 :], stop], axis=1), axis=1)  # and over it
+    low, high = reach - below, reach + above
+    on_run = (steps[None, :] + reach >= low[:, None]) & (steps[None, :] + reach <= high[:, None])
+    tops = np.where(on_run, scene.heights[v, u], -np.inf).max(axis=1)
+    return (high - low + 1) * pixel, tops
 
 
 def planned_candidates(

@@ -84,6 +84,17 @@ class QNetwork(nn.Module):
         return self.head(torch.cat([self.encoder(image), scalars], dim=-1))
 
 
+class MaxPool2x2(nn.Module):
+    """``nn.MaxPool2d(2)`` on even sizes, as the elementwise max of the four strided quarter grids: the same values
+    (a max is exact, in any order) at a fifth to a seventh of the time. Written by hand because MaxPool2d's CPU kernel
+    costs as much as the convolution before it at these sizes (35 crops of 16x32x32, one thread, torch 2.13: 3.7 ms
+    against 0.55 ms in float64)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        top = torch.maximum(x[..., 0::2, 0::2], x[..., 0::2, 1::2])
+        return torch.maximum(top, torch.maximum(x[..., 1::2, 0::2], x[..., 1::2, 1::2]))
+
+
 class GraspQualityNetwork(nn.Module):
     """A GQ-CNN-style grasp-quality network (Dex-Net 2.0): the (2, 32, 32) crop centred on a grasp and turned to its
     closing axis (heights relative to the pads' centre, the OOI's mask; ``observations.grasp_crop``) through
@@ -94,13 +105,13 @@ class GraspQualityNetwork(nn.Module):
         self.convolutions = nn.Sequential(
             nn.Conv2d(2, 16, 5, padding=2),
             nn.ReLU(),
-            nn.MaxPool2d(2),
+            MaxPool2x2(),
             nn.Conv2d(16, 32, 3, padding=1),
             nn.ReLU(),
-            nn.MaxPool2d(2),
+            MaxPool2x2(),
             nn.Conv2d(32, 32, 3, padding=1),
             nn.ReLU(),
-            nn.MaxPool2d(2),
+            MaxPool2x2(),
             nn.Flatten(),
         )
         self.head = nn.Sequential(nn.Linear(32 * 4 * 4 + 2, hidden), nn.ReLU(), nn.Linear(hidden, 1))
