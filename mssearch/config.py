@@ -213,11 +213,13 @@ class PushPolicyConfig:
 @dataclass
 class AspConfig:
     """Action selection. Heuristic (Mechanical Search): grasp if q_grasp >= ``grasp_threshold``, else push if
-    q_push >= ``push_threshold``, else skip; a grasp's quality is the share of perturbed copies that stay feasible
-    (0 takes every feasible grasp), the FSP's 0.5 means no predicted free-space gain. Learned (setups 3 and 4):
-    ``checkpoint``, an exported asp_policy.pt (``mssearch train asp``); none: the shipped one."""
+    q_push >= ``push_threshold``, else skip; ``grasp_threshold`` null is the grasp policy's own: 0.0 for the
+    analytic planner, whose quality is the share of perturbed copies that stay feasible (every feasible grasp), 0.5
+    for the learned one, whose quality is P(lift) (chosen on validation); the FSP's 0.5 means no predicted
+    free-space gain. Learned (setups 3 and 4): ``checkpoint``, an exported asp_policy.pt (``mssearch train asp``);
+    none: the shipped one."""
 
-    grasp_threshold: float = 0.0
+    grasp_threshold: float | None = None
     push_threshold: float = 0.3
     checkpoint: str | None = None
 
@@ -331,7 +333,12 @@ class DqnConfig:
     """DQN for the action selection policy (paper §V-B, §VI-C; ``mssearch train asp``). The budget is ``episodes``
     episodes of ``asp_env``; epsilon from ``eps_init`` to ``eps_end`` over ``eps_steps`` steps after
     ``init_random_steps`` uniform ones. ``symmetry``: every replay sample mirrored about a random centre line of the
-    bin, its (x_rel, y_rel) with it (not in the paper; off by default)."""
+    bin, its (x_rel, y_rel) with it (not in the paper; off by default).
+
+    ``demonstrations``: folders of stored episodes (``eval.observations=true`` runs, ``mssearch train selection``
+    data) to pretrain on first, DQfD-style (``mssearch/rl/asp_demonstrations.py``): ``pretrain_updates`` updates
+    of ``n_step`` TD and the large-margin loss (``margin``, weighted ``margin_weight``) towards the heuristic ASP;
+    ``episodes`` 0 then trains offline only."""
 
     episodes: int = 300
     updates_per_step: int = 20
@@ -347,6 +354,12 @@ class DqnConfig:
     symmetry: bool = False
     checkpoint_every: int = 100
     eval_every: int = 1000
+    demonstrations: list[str] = field(default_factory=list)
+    pretrain_updates: int = 3000
+    pretrain_log_every: int = 200
+    n_step: int = 3
+    margin: float = 0.8
+    margin_weight: float = 1.0
 
 
 @dataclass

@@ -270,13 +270,16 @@ def test_heuristic_asp_at_its_thresholds(q_grasp: float, q_push: float, expected
 
 
 def test_the_default_heuristic_takes_every_feasible_grasp_and_never_an_infeasible_one() -> None:
-    from mssearch.config import AspConfig
+    from mssearch.cli import compose_config
+    from mssearch.policies.setups import heuristic_asp
 
-    defaults = AspConfig()
-    asp = HeuristicAsp(defaults.grasp_threshold, defaults.push_threshold)
+    asp = heuristic_asp(compose_config(["setup.grasp=analytic"]))
     assert asp.select(None, 0, 0.0, 0.9) == "grasp"  # a feasible grasp of quality 0 still lifts more often than not
     assert asp.select(None, 0, -1.0, 0.9) == "push"  # -1: no feasible grasp
     assert asp.select(None, 0, -1.0, -1.0) == "skip"
+    # the learned grasp's quality is P(lift): its own threshold is 0.5 unless asp.grasp_threshold says otherwise
+    assert heuristic_asp(compose_config(["setup.grasp=learned"])).select(None, 0, 0.45, 0.9) == "push"
+    assert heuristic_asp(compose_config(["setup.grasp=learned", "asp.grasp_threshold=0.4"])).grasp_threshold == 0.4
 
 
 class _Fixed:

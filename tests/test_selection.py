@@ -14,10 +14,10 @@ from mssearch.cli import compose_config, main
 from mssearch.config import ConfigError
 from mssearch.eval.observations import SelectionRecorder, find_parts, pair_index
 from mssearch.eval.rollout import play, timing_free
-from mssearch.policies.hierarchy import HeuristicAsp, PairSelectionPolicy
+from mssearch.policies.hierarchy import PairSelectionPolicy
 from mssearch.policies.learned.checkpoints import SELECTION_KIND
 from mssearch.policies.learned.selection import LearnedSelection, selection_network
-from mssearch.policies.setups import heuristic_policy
+from mssearch.policies.setups import heuristic_asp, heuristic_policy
 from mssearch.rl import selection_train
 from mssearch.rl.selection_data import ExploringPolicy, collect_shard
 from mssearch.sim.factory import make_world
@@ -72,7 +72,7 @@ def test_the_recorder_stores_every_object_and_the_heuristic_choice_without_chang
         world.new_trial(4321, 8)
         plain = play(world, heuristic_policy(cfg), max_actions=3, min_target_pixels=50).record
         world.new_trial(4321, 8)
-        recorder = SelectionRecorder(HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold))
+        recorder = SelectionRecorder(heuristic_asp(cfg))
         recorded = play(world, heuristic_policy(cfg), max_actions=3, min_target_pixels=50, recorder=recorder).record
     finally:
         world.close()

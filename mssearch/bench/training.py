@@ -18,6 +18,7 @@ from torchrl.objectives import SoftUpdate
 
 from mssearch.bench.common import BENCH_SEED, Row, median_seconds
 from mssearch.config import Config
+from mssearch.eval.observations import load_episodes
 from mssearch.perception.scene import observe
 from mssearch.policies.learned import checkpoints
 from mssearch.policies.learned.asp import LearnedAsp
@@ -30,7 +31,7 @@ from mssearch.rl import dqn, sac
 from mssearch.rl.asp_env import make_asp_env
 from mssearch.rl.grasp_data import collect_shard, listed_parts
 from mssearch.rl.selection_data import collect_shard as collect_selection
-from mssearch.rl.selection_train import Dataset, Learner, load_episodes
+from mssearch.rl.selection_train import Dataset, Learner
 from mssearch.rl.symmetry import D4Augmentation, MirrorAugmentation
 from mssearch.rl.trainer import make_replay_buffer
 from mssearch.sim.factory import make_world

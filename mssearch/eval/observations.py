@@ -125,3 +125,15 @@ def write_part(path: Path, recorder: SelectionRecorder, record: dict) -> None:
 def find_parts(folders: list[Path | str]) -> list[Path]:
     """Every episode file below ``folders`` (shards, eval runs with ``eval.observations``, sweeps), each once."""
     return sorted({part.resolve() for folder in map(Path, folders) for part in folder.rglob(f"{PREFIX}*.npz")})
+
+
+def load_episodes(folders: list[Path | str]) -> list[dict]:
+    """Every stored episode below ``folders``: its arrays and its record."""
+    episodes = []
+    for part in find_parts(folders):
+        with np.load(part) as data:
+            episode = {key: data[key] for key in data.files if key != "record"}
+            episode["record"] = json.loads(str(data["record"]))
+        if len(episode["chosen"]):
+            episodes.append(episode)
+    return episodes

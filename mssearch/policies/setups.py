@@ -107,9 +107,19 @@ def make_policy(cfg: Config, asp: ActionSelection | None = None) -> Hierarchical
     )
 
 
+# The heuristic ASP's grasp threshold where ``asp.grasp_threshold`` is null, per grasp policy (AspConfig says why).
+GRASP_THRESHOLDS = {"analytic": 0.0, "learned": 0.5}
+
+
+def grasp_threshold(cfg: Config) -> float:
+    """``asp.grasp_threshold``, or the setup's grasp policy's own where it is null."""
+    given = cfg.asp.grasp_threshold
+    return float(given) if given is not None else GRASP_THRESHOLDS[component_name(cfg.setup.grasp)]
+
+
 def heuristic_asp(cfg: Config) -> HeuristicAsp:
     """Mechanical Search's ASP at the config's thresholds."""
-    return HeuristicAsp(cfg.asp.grasp_threshold, cfg.asp.push_threshold)
+    return HeuristicAsp(grasp_threshold(cfg), cfg.asp.push_threshold)
 
 
 def heuristic_policy(cfg: Config) -> HierarchicalPolicy:

@@ -9,6 +9,7 @@ mirrored about a random centre line of the bin (``MirrorAugmentation``, not in t
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -21,11 +22,14 @@ from torchrl.envs import EnvBase, GymWrapper
 from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, SoftUpdate
 
-from mssearch.config import AspConfig, Config, DqnConfig
+from mssearch.config import Config, DqnConfig
+from mssearch.io import atomic_write_text
 from mssearch.policies.hierarchy import ACTIONS, HeuristicAsp
 from mssearch.policies.learned.checkpoints import ASP_KIND
 from mssearch.policies.learned.networks import QNetwork
 from mssearch.policies.learned.observations import SCALAR_IS_TARGET, SCALAR_Q_GRASP
+from mssearch.policies.setups import heuristic_asp
+from mssearch.rl.asp_demonstrations import Demonstrations, pretrain
 from mssearch.rl.asp_env import make_asp_env
 from mssearch.rl.curves import plot_learning_curve
 from mssearch.rl.files import load_checkpoint, load_replay, loss_state, prune_replays, save_atomic, save_replay
@@ -44,6 +48,7 @@ from mssearch.rl.trainer import (
 )
 from mssearch.seeds import Split, split_seeds
 
+log = logging.getLogger(__name__)
 EXPORT = "asp_policy.pt"
 
 
@@ -125,7 +130,7 @@ class Dqn:
         heaps = self.run.train.eval_episodes
         scores = evaluate_asp(self.eval_env, greedy_choice(self.modules["network"]), heaps)
         if not self.reference:
-            heuristic = evaluate_asp(self.eval_env, heuristic_choice(self.cfg.asp), heaps)
+            heuristic = evaluate_asp(self.eval_env, heuristic_choice(heuristic_asp(self.cfg)), heaps)
             self.reference.update({f"heuristic_{key}": value for key, value in heuristic.items()})
         return {**{f"policy_{key}": value for key, value in scores.items()}, **self.reference}
 
@@ -134,12 +139,27 @@ class Dqn:
 
 
 def train_asp(cfg: Config) -> Path:
-    """Run (or resume) DQN training; checkpoints, metrics and the exported Q-network go into the run dir."""
+    """Run (or resume) DQN training; checkpoints, metrics and the exported Q-network go into the run dir. With
+    ``dqn.demonstrations``, a fresh run first pretrains on them (``pretrain_metrics.csv``; a run resumed from a
+    checkpoint has done so already); with ``dqn.episodes`` 0 that is all, and its weights are the export."""
     run = start_run(cfg)
     dqn = Dqn(cfg, run)
     state: dict[str, Any] = {"frames": 0, "updates": 0, "episodes": 0}
     if run.train.resume:
         dqn.resume(run.train.resume, state)
+    if cfg.dqn.demonstrations and not run.train.resume:
+        data = Demonstrations(cfg.dqn.demonstrations, cfg.dqn, heuristic_asp(cfg), cfg.asp_env.max_steps)
+        log.info("pretraining on %d demonstration transitions of %d episodes", len(data.train), data.episodes)
+        history = pretrain(dqn, data, cfg.dqn)
+        atomic_write_text(run.folder / "pretrain_metrics.csv", history.to_csv(index=False))
+        state["pretrained"] = {"episodes": data.episodes, "transitions": len(data.train)}
+        if cfg.dqn.episodes == 0:
+            try:
+                _export(run.folder, dqn.modules, state, run.config)
+            finally:
+                dqn.close()
+            log.info("trained offline only (dqn.episodes=0): %s in %s", EXPORT, run.folder)
+            return run.folder
     dqn.reference = resumed_baselines(state, baseline_conditions(cfg))
     total = cfg.dqn.episodes * cfg.asp_env.max_steps  # at most; episodes end early on the rollout's stops
     collector = make_collector(run, make_env, dqn.modules["policy"], state["frames"], total, cfg.dqn.init_random_steps)
@@ -207,16 +227,12 @@ def greedy_choice(network: torch.nn.Module) -> Callable[[Any, dict], int]:
     return choose
 
 
-def heuristic_index(grasp_threshold: float, push_threshold: float) -> Callable[[Any], int]:
-    """``choose(scalars) -> action index``: the heuristic ASP's choice for an observation's scalars (q_grasp and
-    q_push at 2 and 3)."""
-    asp = HeuristicAsp(grasp_threshold, push_threshold)
-    return lambda scalars: ACTIONS.index(asp.select(None, 0, float(scalars[2]), float(scalars[3])))
-
-
-def heuristic_choice(asp: AspConfig) -> Callable[[Any, dict], int]:
-    choose = heuristic_index(asp.grasp_threshold, asp.push_threshold)
-    return lambda env, observation: choose(observation["scalars"])
+def heuristic_choice(asp: HeuristicAsp) -> Callable[[Any, dict], int]:
+    """``choose(env, observation) -> action index``: the heuristic ASP's choice from an observation's scalars
+    (q_grasp and q_push at 2 and 3)."""
+    return lambda env, observation: ACTIONS.index(
+        asp.select(None, 0, float(observation["scalars"][2]), float(observation["scalars"][3]))
+    )
 
 
 def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, buffer: Any, state: dict, config: dict) -> None:
@@ -238,16 +254,15 @@ def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, buffer: 
     )
     prune_replays(folder, replay)
     # The inference weights too, at every checkpoint: an interrupted run still has a policy to evaluate.
+    _export(folder, modules, state, config)
+
+
+def _export(folder: Path, modules: dict, state: dict, config: dict) -> None:
+    """The inference weights (``asp_policy.pt``) with the counters that made them."""
+    meta = {key: state[key] for key in ("frames", "updates", "episodes")}
+    if "pretrained" in state:
+        meta["pretrained"] = state["pretrained"]
     save_atomic(
-        {
-            "kind": ASP_KIND,
-            "network": modules["network"].state_dict(),
-            "meta": {
-                "frames": state["frames"],
-                "updates": state["updates"],
-                "episodes": state["episodes"],
-                "config": config,
-            },
-        },
+        {"kind": ASP_KIND, "network": modules["network"].state_dict(), "meta": {**meta, "config": config}},
         folder / EXPORT,
     )

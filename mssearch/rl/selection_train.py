@@ -28,7 +28,6 @@ held-out loss (``selected`` in ``metrics.csv``).
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 
@@ -43,7 +42,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import LossModule, SoftUpdate
 
 from mssearch.config import Config, ConfigError, SelectionTrainConfig
-from mssearch.eval.observations import find_parts
+from mssearch.eval.observations import load_episodes
 from mssearch.io import atomic_write_text, output_dir
 from mssearch.policies.learned.checkpoints import SELECTION_KIND
 from mssearch.policies.learned.selection import selection_network
@@ -55,18 +54,6 @@ EXPORT, CHECKPOINT = "selection_policy.pt", "checkpoint.pt"
 HOLD_OUT = 5  # episodes of heap seeds divisible by this are held out
 SUCCESS_REWARD, STEP_REWARD = 20.0, -1.0
 FAILED_STOPS = ("target_left_bin", "no_action", "sim_fault")
-
-
-def load_episodes(folders: list[Path | str]) -> list[dict]:
-    """Every stored episode below ``folders``: its arrays and its record."""
-    episodes = []
-    for part in find_parts(folders):
-        with np.load(part) as data:
-            episode = {key: data[key] for key in data.files if key != "record"}
-            episode["record"] = json.loads(str(data["record"]))
-        if len(episode["chosen"]):
-            episodes.append(episode)
-    return episodes
 
 
 def transitions(episode: dict, gamma: float, n_step: int, budget: int) -> list[dict]:

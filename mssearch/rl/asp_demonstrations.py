@@ -1,0 +1,273 @@
+"""Demonstrations for the ASP's DQN (``mssearch train asp dqn.demonstrations=[...]``): the paper's ASP (§V) fitted
+DQfD-style (Hester et al. 2018) on stored episodes before, or instead of, online training in the ASP env.
+
+Every episode the recorder stored (``mssearch eval ... eval.observations=true``, or the data of ``mssearch train
+selection``; ``mssearch/eval/observations.py``) holds, per observed scene, the ASP observation of paper §V-A of
+every visible object in the ranking's order, which of its primitives are feasible, and the executed (object, action)
+pair. In the ASP sub-POMDP (``mssearch/rl/asp_env.py``) a scene whose executed pair is (the j-th ranked object, a)
+was j skips, then a. So the episodes are ASP trajectories, whichever policy played them:
+
+- **the chain**: those steps in order, rewards as in the env (paper Eq. 5: +20 on success, -1 a step; the env's
+  end cost when the episode ends without the target), turned into n-step transitions (``dqn.n_step``; TorchRL's
+  TD0 estimator discounts a bootstrap by ``gamma ** steps_to_next_obs``). An episode the rollout ended with every
+  object skipped (``no_action``) ends in a chain of skips over the last scene's objects; one cut at its action
+  budget bootstraps from the last scene;
+- **infeasible choices, counterfactual but exact**: for each object the chain visits, each primitive the planner
+  found infeasible: reward -10 and the move to the next ranked object (the env's rule; no physics is involved, so
+  the outcome is known without running it);
+- **the demonstrator**: on every transition's observation, the heuristic ASP's choice from its q_grasp and q_push
+  (its thresholds, ``policies/setups.heuristic_asp``): the large-margin loss max_a [Q(s, a) + m 1(a != a_E)] -
+  Q(s, a_E) (``dqn.margin``, weight ``dqn.margin_weight``) keeps the greedy choice at the heuristic's where the
+  returns do not say otherwise.
+
+The TD part is TorchRL's ``DQNLoss`` (double DQN, the target network moved by ``SoftUpdate``), the trainer's own;
+the margin is added to it. Episodes of heap seeds divisible by 5 are held out; the pretraining logs their TD loss
+and how often the greedy action is the heuristic's, and keeps the weights of the lowest held-out TD loss.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+from mssearch.config import ConfigError, DqnConfig
+from mssearch.eval.observations import load_episodes
+from mssearch.policies.hierarchy import ACTIONS, HeuristicAsp
+from mssearch.rl.asp_env import INFEASIBLE_REWARD, STEP_REWARD, SUCCESS_REWARD
+
+log = logging.getLogger(__name__)
+HOLD_OUT = 5  # episodes of heap seeds divisible by this are held out
+FAILED_STOPS = ("target_left_bin", "no_action", "sim_fault")
+SKIP, GRASP, PUSH = (ACTIONS.index(name) for name in ("skip", "grasp", "push"))
+
+
+def asp_steps(episode: dict, max_steps: int) -> tuple[list[dict], tuple[int, int] | None]:
+    """The chain of one stored episode (module docstring): one entry per ASP step, (row, object, action, reward,
+    terminal), and the (row, object) a truncated chain bootstraps from (None: it ended, or nothing to read)."""
+    chosen, success, present = episode["chosen"], episode["success"], episode["present"]
+    stop = episode["record"]["stop"]
+    chain: list[dict] = []
+    for row in range(len(chosen)):
+        objects = int(present[row].sum())
+        if chosen[row] >= 0:
+            position, primitive = divmod(int(chosen[row]), 2)
+            for skipped in range(position):
+                chain.append({"row": row, "object": skipped, "action": SKIP, "reward": STEP_REWARD})
+            reward = SUCCESS_REWARD if success[row] else STEP_REWARD
+            chain.append({"row": row, "object": position, "action": (GRASP, PUSH)[primitive], "reward": reward})
+        elif stop == "no_action":
+            for skipped in range(objects):
+                chain.append({"row": row, "object": skipped, "action": SKIP, "reward": STEP_REWARD})
+    for entry in chain:
+        entry["terminal"] = False
+    bootstrap = None
+    if chain:
+        last = chain[-1]
+        if stop == "success" or stop in FAILED_STOPS:
+            last["terminal"] = True
+            if stop != "success":
+                last["reward"] += STEP_REWARD * max(0, max_steps - len(chain))  # the env's end cost
+        elif chosen[-1] < 0 and present[-1].any():
+            bootstrap = (len(chosen) - 1, 0)
+    return chain, bootstrap
+
+
+def episode_transitions(episode: dict, dqn: DqnConfig, max_steps: int) -> list[dict]:
+    """The n-step chain transitions and the counterfactual infeasible ones of one episode, as (row, object) refs:
+    ``next`` is the bootstrap's (row, object) or None (terminal), ``steps`` the bootstrap's distance."""
+    chain, tail = asp_steps(episode, max_steps)
+    found = []
+    for index, entry in enumerate(chain):
+        total, discount, following, steps = 0.0, 1.0, None, 0
+        for ahead in range(dqn.n_step):
+            step = chain[index + ahead] if index + ahead < len(chain) else None
+            if step is None:
+                following = tail  # past the chain's end: the last scene, or nothing (then dropped)
+                break
+            total += discount * step["reward"]
+            discount *= dqn.gamma
+            steps += 1
+            if step["terminal"]:
+                break
+            nxt = chain[index + ahead + 1] if index + ahead + 1 < len(chain) else None
+            following = (nxt["row"], nxt["object"]) if nxt is not None else tail
+        ended = chain[min(index + steps, len(chain)) - 1]["terminal"]
+        if not ended and following is None:
+            continue  # a truncated chain with nothing to bootstrap from
+        found.append(
+            {
+                "at": (entry["row"], entry["object"]),
+                "action": entry["action"],
+                "reward": total,
+                "next": None if ended else following,
+                "steps": steps,
+            }
+        )
+    feasible, present = episode["feasible"], episode["present"]
+    visited = {(entry["row"], entry["object"]) for entry in chain}
+    for row, position in sorted(visited):
+        objects = int(present[row].sum())
+        for primitive, action in enumerate((GRASP, PUSH)):
+            if feasible[row, position, primitive]:
+                continue
+            ends = position + 1 >= objects
+            reward = INFEASIBLE_REWARD
+            steps_so_far = _steps_before(chain, row, position) + 1
+            if ends:
+                reward += STEP_REWARD * max(0, max_steps - steps_so_far)
+            found.append(
+                {
+                    "at": (row, position),
+                    "action": action,
+                    "reward": reward,
+                    "next": None if ends else (row, position + 1),
+                    "steps": 1,
+                }
+            )
+    return found
+
+
+def _steps_before(chain: list[dict], row: int, position: int) -> int:
+    """How many ASP steps came before the step at (row, position) of the chain."""
+    return next(index for index, entry in enumerate(chain) if (entry["row"], entry["object"]) == (row, position))
+
+
+class Demonstrations:
+    """The transitions of every stored episode below some folders, as TensorDicts in DQNLoss's layout (``image``,
+    ``scalars``, one-hot ``action``, ``steps_to_next_obs``, ``next``: ``image``, ``scalars``, ``reward``, ``done``,
+    ``terminated``) plus ``expert`` (the heuristic's action index), split by heap seed."""
+
+    def __init__(self, folders: list[str | Path], dqn: DqnConfig, asp: HeuristicAsp, max_steps: int) -> None:
+        episodes = load_episodes(list(folders))
+        if not episodes:
+            raise ConfigError(f"dqn.demonstrations={list(map(str, folders))}: no stored episodes (selection_*.npz)")
+        parts: dict[bool, list[dict]] = {False: [], True: []}
+        for episode in episodes:
+            held_out = int(episode["record"]["seed"]) % HOLD_OUT == 0
+            parts[held_out].append(self._episode(episode, dqn, asp, max_steps))
+        self.train = _stack(parts[False])
+        self.held_out = _stack(parts[True]) if parts[True] else None
+        self.episodes = len(episodes)
+
+    @staticmethod
+    def _episode(episode: dict, dqn: DqnConfig, asp: HeuristicAsp, max_steps: int) -> dict[str, np.ndarray]:
+        items = episode_transitions(episode, dqn, max_steps)
+        image, scalars = episode["image"], episode["scalars"]
+        at = tuple(np.array([item["at"][axis] for item in items], dtype=int) for axis in (0, 1))
+        follow = [item["next"] or item["at"] for item in items]  # a terminal one reads its own state, unused
+        after = tuple(np.array([ref[axis] for ref in follow], dtype=int) for axis in (0, 1))
+        here = scalars[at]
+        q_grasp, q_push = here[:, 2], here[:, 3]
+        expert = np.array([ACTIONS.index(asp.select(None, 0, float(g), float(p))) for g, p in zip(q_grasp, q_push)])
+        return {
+            "image": image[at],
+            "scalars": here,
+            "action": np.array([item["action"] for item in items], dtype=int),
+            "reward": np.array([item["reward"] for item in items], dtype=np.float32),
+            "terminated": np.array([item["next"] is None for item in items], dtype=bool),
+            "steps": np.array([item["steps"] for item in items], dtype=np.float32),
+            "next_image": image[after],
+            "next_scalars": scalars[after],
+            "expert": expert.astype(int),
+        }
+
+
+def _stack(parts: list[dict[str, np.ndarray]]) -> TensorDict:
+    joined = {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
+    count = len(joined["action"])
+    terminated = torch.from_numpy(joined["terminated"])[:, None]
+    return TensorDict(
+        {
+            "image": torch.from_numpy(joined["image"]).to(torch.float16),
+            "scalars": torch.from_numpy(joined["scalars"]).float(),
+            "action": torch.nn.functional.one_hot(torch.from_numpy(joined["action"]), len(ACTIONS)).bool(),
+            "expert": torch.from_numpy(joined["expert"]),
+            "steps_to_next_obs": torch.from_numpy(joined["steps"])[:, None],
+            "next": {
+                "image": torch.from_numpy(joined["next_image"]).to(torch.float16),
+                "scalars": torch.from_numpy(joined["next_scalars"]).float(),
+                "reward": torch.from_numpy(joined["reward"])[:, None],
+                "done": terminated.clone(),
+                "terminated": terminated,
+            },
+        },
+        batch_size=[count],
+    )
+
+
+def as_float(batch: TensorDictBase) -> TensorDictBase:
+    """A batch with its float16 images as float32 (the network's input type)."""
+    batch.set("image", batch["image"].float())
+    batch.set(("next", "image"), batch["next", "image"].float())
+    return batch
+
+
+def margin_loss(network: torch.nn.Module, batch: TensorDictBase, margin: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """DQfD's large-margin loss towards ``expert`` (module docstring) and the share of greedy actions equal to it."""
+    values = network(batch["image"], batch["scalars"])
+    expert = batch["expert"][:, None]
+    bonus = torch.full_like(values, margin).scatter(1, expert, 0.0)
+    loss = ((values + bonus).max(1).values - values.gather(1, expert)[:, 0]).mean()
+    return loss, (values.detach().argmax(1) == batch["expert"]).float().mean()
+
+
+def pretrain(dqn_algorithm: object, data: Demonstrations, dqn: DqnConfig) -> pd.DataFrame:
+    """``dqn.pretrain_updates`` updates of ``dqn_algorithm``'s loss (TorchRL ``DQNLoss``) plus the margin on the
+    demonstrations; the online network ends with the weights of the logged update of the lowest held-out TD loss
+    (and the target network with them). Returns the logged history (``selected`` marks that update)."""
+    loss, optimizer, updater = dqn_algorithm.loss, dqn_algorithm.optimizer, dqn_algorithm.updater
+    network = dqn_algorithm.modules["network"]
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(len(data.train)), batch_size=dqn.batch_size)
+    buffer.extend(data.train)
+    history, running, best = [], [], None
+    for update in range(dqn.pretrain_updates):
+        batch = as_float(buffer.sample())
+        td = loss(batch)["loss"]
+        margin, agreement = margin_loss(network, batch, dqn.margin)
+        total = td + dqn.margin_weight * margin
+        optimizer.zero_grad()
+        total.backward()
+        optimizer.step()
+        updater.step()
+        running.append(
+            {"loss_td": float(td.detach()), "loss_margin": float(margin.detach()), "agreement": float(agreement)}
+        )
+        done = update + 1
+        if done % dqn.pretrain_log_every == 0 or done == dqn.pretrain_updates:
+            row = {"updates": done, **{f"train_{k}": float(np.mean([r[k] for r in running])) for k in running[0]}}
+            row.update({f"valid_{k}": v for k, v in held_out_metrics(loss, network, data, dqn.margin).items()})
+            history.append(row)
+            running = []
+            score = row.get("valid_loss_td", row["train_loss_td"])
+            if best is None or score < best[0]:
+                best = (score, done, {k: v.detach().clone() for k, v in network.state_dict().items()})
+            log.info("pretrain update %d: %s", done, {k: round(v, 3) for k, v in row.items() if k != "updates"})
+    frame = pd.DataFrame(history)
+    if best is not None:
+        network.load_state_dict(best[2])
+        with torch.no_grad():  # the target network starts from the kept weights too
+            loss.target_value_network_params.update_(loss.value_network_params.data)
+        frame["selected"] = frame["updates"] == best[1]
+    return frame
+
+
+@torch.no_grad()
+def held_out_metrics(
+    loss: object, network: torch.nn.Module, data: Demonstrations, margin: float, batch: int = 512
+) -> dict[str, float]:
+    """TD loss, margin loss and agreement with the heuristic over all held-out transitions."""
+    if data.held_out is None:
+        return {}
+    totals = {"loss_td": 0.0, "loss_margin": 0.0, "agreement": 0.0}
+    for start in range(0, len(data.held_out), batch):
+        part = as_float(data.held_out[start : start + batch].clone())
+        value, agree = margin_loss(network, part, margin)
+        for key, amount in (("loss_td", loss(part)["loss"]), ("loss_margin", value), ("agreement", agree)):
+            totals[key] += float(amount) * len(part)
+    return {key: value / len(data.held_out) for key, value in totals.items()}
