@@ -19,7 +19,7 @@ from mssearch.eval.records import read_records
 from mssearch.perception.scene import observe
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.grasp import AntipodalGraspPlanner
-from mssearch.policies.learned.checkpoints import GRASP_KIND
+from mssearch.policies.learned.checkpoints import GRASP_FILE, GRASP_KIND, shipped
 from mssearch.policies.learned.grasp import LearnedGraspPolicy
 from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.sim.factory import make_world
@@ -32,10 +32,13 @@ def bench_policies(cfg: Config) -> list[Row]:
     grasp_planner, push_policy = AntipodalGraspPlanner(cfg.grasp), FreeSpacePushPolicy(cfg.fsp)
     timings: dict[str, list[float]] = {"grasp": [], "learned_grasp": [], "fsp": []}
     feasible = {"grasp": 0, "learned_grasp": 0, "fsp": 0}
-    # The learned grasp plug-in's cost does not depend on its weights: an untrained network, exported.
+    # The learned grasp plug-in with the shipped network (its cost depends on the weights: the float32 screen
+    # rescores in float64 only the candidates near its best, and an untrained network's logits all lie near 0);
+    # an untrained one where none ships.
     folder = tempfile.TemporaryDirectory()
-    path = Path(folder.name) / "grasp_policy.pt"
-    torch.save({"kind": GRASP_KIND, "network": GraspQualityNetwork().state_dict()}, path)
+    path = shipped(GRASP_FILE) or Path(folder.name) / "grasp_policy.pt"
+    if not path.is_file():
+        torch.save({"kind": GRASP_KIND, "network": GraspQualityNetwork().state_dict()}, path)
     learned = LearnedGraspPolicy(path, cfg.grasp, cfg.learned_grasp.samples, cfg.learned_grasp.planned)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
