@@ -53,19 +53,19 @@ def asp_steps(episode: dict, max_steps: int) -> tuple[list[dict], tuple[int, int
     chosen, success, present = episode["chosen"], episode["success"], episode["present"]
     stop = episode["record"]["stop"]
     chain: list[dict] = []
+
+    def step(row: int, position: int, action: int, reward: float) -> None:
+        chain.append({"row": row, "object": position, "action": action, "reward": reward, "terminal": False})
+
     for row in range(len(chosen)):
-        objects = int(present[row].sum())
         if chosen[row] >= 0:
             position, primitive = divmod(int(chosen[row]), 2)
             for skipped in range(position):
-                chain.append({"row": row, "object": skipped, "action": SKIP, "reward": STEP_REWARD})
-            reward = SUCCESS_REWARD if success[row] else STEP_REWARD
-            chain.append({"row": row, "object": position, "action": (GRASP, PUSH)[primitive], "reward": reward})
+                step(row, skipped, SKIP, STEP_REWARD)
+            step(row, position, (GRASP, PUSH)[primitive], SUCCESS_REWARD if success[row] else STEP_REWARD)
         elif stop == "no_action":
-            for skipped in range(objects):
-                chain.append({"row": row, "object": skipped, "action": SKIP, "reward": STEP_REWARD})
-    for entry in chain:
-        entry["terminal"] = False
+            for skipped in range(int(present[row].sum())):
+                step(row, skipped, SKIP, STEP_REWARD)
     bootstrap = None
     if chain:
         last = chain[-1]
@@ -84,58 +84,45 @@ def episode_transitions(episode: dict, dqn: DqnConfig, max_steps: int) -> list[d
     chain, tail = asp_steps(episode, max_steps)
     found = []
     for index, entry in enumerate(chain):
-        total, discount, following, steps = 0.0, 1.0, None, 0
-        for ahead in range(dqn.n_step):
-            step = chain[index + ahead] if index + ahead < len(chain) else None
-            if step is None:
-                following = tail  # past the chain's end: the last scene, or nothing (then dropped)
-                break
-            total += discount * step["reward"]
-            discount *= dqn.gamma
-            steps += 1
-            if step["terminal"]:
-                break
-            nxt = chain[index + ahead + 1] if index + ahead + 1 < len(chain) else None
-            following = (nxt["row"], nxt["object"]) if nxt is not None else tail
-        ended = chain[min(index + steps, len(chain)) - 1]["terminal"]
-        if not ended and following is None:
+        window = chain[index : index + dqn.n_step]
+        ends = next((k for k, later in enumerate(window) if later["terminal"]), None)
+        window = window if ends is None else window[: ends + 1]
+        after = index + len(window)
+        following = None if ends is not None else (_ref(chain[after]) if after < len(chain) else tail)
+        if ends is None and following is None:
             continue  # a truncated chain with nothing to bootstrap from
         found.append(
             {
-                "at": (entry["row"], entry["object"]),
+                "at": _ref(entry),
                 "action": entry["action"],
-                "reward": total,
-                "next": None if ended else following,
-                "steps": steps,
+                "reward": sum(dqn.gamma**k * later["reward"] for k, later in enumerate(window)),
+                "next": following,
+                "steps": len(window),
             }
         )
     feasible, present = episode["feasible"], episode["present"]
-    visited = {(entry["row"], entry["object"]) for entry in chain}
-    for row, position in sorted(visited):
-        objects = int(present[row].sum())
+    position_in_chain = {_ref(entry): index for index, entry in enumerate(chain)}
+    for (row, position), index in sorted(position_in_chain.items()):
+        last = position + 1 >= int(present[row].sum())
         for primitive, action in enumerate((GRASP, PUSH)):
             if feasible[row, position, primitive]:
                 continue
-            ends = position + 1 >= objects
-            reward = INFEASIBLE_REWARD
-            steps_so_far = _steps_before(chain, row, position) + 1
-            if ends:
-                reward += STEP_REWARD * max(0, max_steps - steps_so_far)
+            reward = INFEASIBLE_REWARD + (STEP_REWARD * max(0, max_steps - index - 1) if last else 0.0)
             found.append(
                 {
                     "at": (row, position),
                     "action": action,
                     "reward": reward,
-                    "next": None if ends else (row, position + 1),
+                    "next": None if last else (row, position + 1),
                     "steps": 1,
                 }
             )
     return found
 
 
-def _steps_before(chain: list[dict], row: int, position: int) -> int:
-    """How many ASP steps came before the step at (row, position) of the chain."""
-    return next(index for index, entry in enumerate(chain) if (entry["row"], entry["object"]) == (row, position))
+def _ref(entry: dict) -> tuple[int, int]:
+    """A chain entry's state: (row, object)."""
+    return entry["row"], entry["object"]
 
 
 class Demonstrations:
@@ -208,13 +195,23 @@ def as_float(batch: TensorDictBase) -> TensorDictBase:
     return batch
 
 
+def large_margin(
+    values: torch.Tensor, expert: torch.Tensor, margin: float, allowed: torch.Tensor | None = None
+) -> torch.Tensor:
+    """DQfD's large-margin loss, mean over the batch: max_a [Q(s, a) + m 1(a != a_E)] - Q(s, a_E) for values (B, A)
+    and expert actions (B,); ``allowed`` (B, A) limits the max to those actions (the feasible ones)."""
+    expert = expert[:, None]
+    raised = values + torch.full_like(values, margin).scatter(1, expert, 0.0)
+    if allowed is not None:
+        raised = raised.masked_fill(~allowed, -torch.inf)
+    return (raised.max(1).values - values.gather(1, expert)[:, 0]).mean()
+
+
 def margin_loss(network: torch.nn.Module, batch: TensorDictBase, margin: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """DQfD's large-margin loss towards ``expert`` (module docstring) and the share of greedy actions equal to it."""
+    """:func:`large_margin` towards the batch's ``expert`` and the share of greedy actions equal to it."""
     values = network(batch["image"], batch["scalars"])
-    expert = batch["expert"][:, None]
-    bonus = torch.full_like(values, margin).scatter(1, expert, 0.0)
-    loss = ((values + bonus).max(1).values - values.gather(1, expert)[:, 0]).mean()
-    return loss, (values.detach().argmax(1) == batch["expert"]).float().mean()
+    agreement = (values.detach().argmax(1) == batch["expert"]).float().mean()
+    return large_margin(values, batch["expert"], margin), agreement
 
 
 def pretrain(dqn_algorithm: object, data: Demonstrations, dqn: DqnConfig) -> pd.DataFrame:

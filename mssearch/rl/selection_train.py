@@ -46,14 +46,13 @@ from mssearch.eval.observations import load_episodes
 from mssearch.io import atomic_write_text, output_dir
 from mssearch.policies.learned.checkpoints import SELECTION_KIND
 from mssearch.policies.learned.selection import selection_network
+from mssearch.rl.asp_demonstrations import FAILED_STOPS, HOLD_OUT, large_margin
 from mssearch.rl.files import load_checkpoint, save_atomic
 from mssearch.rl.selection_data import collect_shard
 
 log = logging.getLogger(__name__)
 EXPORT, CHECKPOINT = "selection_policy.pt", "checkpoint.pt"
-HOLD_OUT = 5  # episodes of heap seeds divisible by this are held out
 SUCCESS_REWARD, STEP_REWARD = 20.0, -1.0
-FAILED_STOPS = ("target_left_bin", "no_action", "sim_fault")
 
 
 def transitions(episode: dict, gamma: float, n_step: int, budget: int) -> list[dict]:
@@ -210,11 +209,8 @@ class PairDQNLoss(LossModule):
         demonstrated = batch["heuristic"] >= 0
         margin = torch.zeros(())
         if demonstrated.any():
-            mine = values[demonstrated]
-            expert = batch["heuristic"][demonstrated][:, None]
-            bonus = torch.full_like(mine, self.margin).scatter(1, expert, 0.0)
-            ceiling = (mine + bonus).masked_fill(~feasible[demonstrated], -torch.inf).max(1).values
-            margin = (ceiling - mine.gather(1, expert)[:, 0]).mean()
+            expert = batch["heuristic"][demonstrated]
+            margin = large_margin(values[demonstrated], expert, self.margin, feasible[demonstrated])
         agree = values.detach().masked_fill(~feasible, -torch.inf).argmax(1) == batch["heuristic"]
         return TensorDict(
             {
