@@ -14,7 +14,7 @@ from mssearch.config import Config, ConfigError, GraspTrainConfig
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.learned.checkpoints import GRASP_KIND
-from mssearch.policies.learned.grasp import LearnedGraspPolicy
+from mssearch.policies.learned.grasp import Float32Screen, LearnedGraspPolicy
 from mssearch.policies.learned.grasp_candidates import planned_candidates, sample_candidates
 from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.rl.grasp_train import _tensors, augment, fit, roc_auc
@@ -131,7 +131,7 @@ def test_the_float32_screen_picks_what_scoring_every_candidate_in_float64_picks(
         with torch.no_grad():
             for parameter in policy.network.parameters():
                 parameter.mul_(1.0 + 0.5 * torch.randn_like(parameter))
-        policy.screen.load_state_dict({k: v.float() for k, v in policy.network.state_dict().items()})
+        policy.screen = Float32Screen(policy.network)
         crops = rng.uniform(-1, 1, (35, 2, 32, 32)).astype(np.float32)
         grasps = rng.uniform(0.0, 0.08, (35, 2)).astype(np.float32)
         if trial % 2:  # a tie: the best candidate again, later

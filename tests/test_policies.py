@@ -216,6 +216,46 @@ def test_the_hand_centres_on_the_slice_of_a_tilted_top_that_reaches_the_pads(mon
     assert checked._evaluate(context, centre, along, 1.0) is None
 
 
+def _evaluated_in_one_batch(
+    planner: AntipodalGraspPlanner, context: _Context, centres: np.ndarray, angles: list, frictions: list
+) -> list:
+    """The batch's feasible candidates, each checked to equal the same candidate evaluated alone."""
+    batch = planner._evaluate_many(context, centres, angles, frictions)
+    for index, found in enumerate(batch):
+        alone = planner._evaluate(context, centres[index], angles[index], frictions[index])
+        assert (alone is None) == (found is None)
+        if alone is not None:
+            for name, value in vars(alone).items():
+                assert np.array_equal(value, getattr(found, name)), name
+    return [found for found in batch if found is not None]
+
+
+def test_candidates_evaluated_in_one_batch_are_those_evaluated_one_at_a_time(world: World, cfg) -> None:
+    """The planner evaluates its candidates in batches whose rays are padded to the longest: a candidate's result
+    must not depend on the others in its batch (a padding or masking slip would make it so)."""
+    world.new_trial(seed=21, heap=12)
+    scene = _scene(world)
+    planner = AntipodalGraspPlanner(cfg.grasp)
+    rng = np.random.default_rng(0)
+    found = []
+    for mask in scene.masks.values():
+        rows, cols = np.nonzero(mask)
+        picks = rng.integers(len(rows), size=80)
+        centres = np.stack([cols[picks], rows[picks]], axis=1) + rng.uniform(-0.5, 0.5, (80, 2))
+        angles, frictions = list(rng.uniform(0.0, math.pi, 80)), list(rng.uniform(0.4, 1.0, 80))
+        found += _evaluated_in_one_batch(planner, _Context(scene, mask, cfg.grasp), centres, angles, frictions)
+    low = [c for c in found if c.pad_height + grasp_module.HAND_ABOVE_PADS < scene.wall_height + cfg.grasp.clearance]
+    assert len(found) >= 30 and low  # feasible candidates, some with the hand below the walls' top
+    # A tilted box (the hand re-centres on the slice of its top that reaches the pads) beside a flat one.
+    config = GraspConfig(friction=1.0)
+    planner = AntipodalGraspPlanner(config)
+    for rise in (0.04, 0.0):
+        context = _Context(*_ramp_scene(40, rise=rise), config)
+        centres = np.array([79.5, 39.5]) + rng.uniform(-4.0, 4.0, (30, 2))
+        found = _evaluated_in_one_batch(planner, context, centres, list(rng.normal(0.0, 0.3, 30)), [1.0] * 30)
+        assert len(found) >= 10 and (any(c.shift != 0.0 for c in found) == (rise > 0))
+
+
 def test_grasp_qualities_lie_in_range_on_a_heap(world: World, cfg) -> None:
     world.new_trial(seed=21, heap=12)
     scene = _scene(world)

@@ -44,6 +44,7 @@ HAND_HALF_SPAN = 0.104
 # Design constants of the planner (docs/decisions.md says what each replaced and what it measured).
 THIN_CENTRES, THIN_SPACING = 8, 0.008  # extra centres on a mask's parts narrower than the open hand, 8 mm apart
 MAX_OFFSET = 0.003  # m: the pads' slice of the OOI off the contacts' midpoint beyond which the hand re-centres
+WINDOW_MARGIN = 4  # px: the gradient's window reaches this far past the blur's kernel around the mask's box
 RIM_DEPTH = 0.01  # m: a cavity this deep below the OOI's rim is also grasped on the rim, one finger inside
 
 
@@ -109,12 +110,15 @@ class AntipodalGraspPlanner:
         if mask is None or not mask.any():
             return [-1.0] * len(grasps)
         context = _Context(scene, mask, self.config)
-        qualities = []
-        for centre_uv, angle in grasps:
-            candidate = self._evaluate(context, np.asarray(centre_uv, dtype=float), angle, self.config.friction)
-            rng = np.random.default_rng(self.config.seed)  # each grasp's perturbations as if scored alone
-            qualities.append(-1.0 if candidate is None else self._robustness(context, candidate, rng))
-        return qualities
+        centres = np.array([centre_uv for centre_uv, _ in grasps], dtype=float).reshape(-1, 2)
+        evaluated = self._evaluate_many(
+            context, centres, [angle for _, angle in grasps], [self.config.friction] * len(grasps)
+        )
+        # Each grasp's perturbations drawn as if it were scored alone.
+        return [
+            -1.0 if found is None else self._robustness(context, found, np.random.default_rng(self.config.seed))
+            for found in evaluated
+        ]
 
     def _most_robust(
         self, context: _Context, rng: np.random.Generator, best: _Candidate | None, best_quality: float
@@ -128,130 +132,191 @@ class AntipodalGraspPlanner:
 
     def _nominal(self, context: _Context) -> list[_Candidate]:
         """The feasible antipodal candidates on ``context``'s outline, widest friction margin first."""
-        nominal = []
         centres = context.centres(self.config.centres)
         centres += context.thin_centres(THIN_CENTRES, self.max_width, THIN_SPACING)
-        for centre in centres:
-            for index in range(self.config.angles):
-                angle = math.pi * index / self.config.angles
-                candidate = self._evaluate(context, centre, angle, self.config.friction)
-                if candidate is not None:
-                    nominal.append(candidate)
+        if not centres:
+            return []
+        angles = [math.pi * index / self.config.angles for index in range(self.config.angles)]
+        grid = np.repeat(np.array(centres), len(angles), axis=0)  # each centre at every angle, centre by centre
+        evaluated = self._evaluate_many(context, grid, angles * len(centres), [self.config.friction] * len(grid))
+        nominal = [candidate for candidate in evaluated if candidate is not None]
         nominal.sort(key=lambda c: -c.margin)
         return nominal
 
     def _robustness(self, context: _Context, candidate: _Candidate, rng: np.random.Generator) -> float:
+        """The share of ``perturbations`` perturbed copies of ``candidate`` that stay feasible. The draws come in
+        the order they always did (centre, angle, friction per copy); the copies are evaluated in one batch."""
         config = self.config
         pixel = context.metres_per_pixel
-        successes = 0
+        centres, angles, frictions = [], [], []
         for _ in range(config.perturbations):
-            centre = candidate.centre_uv + rng.normal(0.0, config.centre_noise / pixel, size=2)
-            angle = candidate.angle + rng.normal(0.0, math.radians(config.angle_noise_deg))
-            friction = rng.uniform(config.friction_low, config.friction)
-            successes += self._evaluate(context, centre, angle, friction) is not None
-        return successes / config.perturbations
+            centres.append(candidate.centre_uv + rng.normal(0.0, config.centre_noise / pixel, size=2))
+            angles.append(candidate.angle + rng.normal(0.0, math.radians(config.angle_noise_deg)))
+            frictions.append(rng.uniform(config.friction_low, config.friction))
+        evaluated = self._evaluate_many(context, np.array(centres), angles, frictions)
+        return sum(found is not None for found in evaluated) / config.perturbations
 
     def _evaluate(self, context: _Context, centre: np.ndarray, angle: float, friction: float) -> _Candidate | None:
         """The candidate at ``centre`` (u, v) and image angle ``angle`` if antipodal and feasible, else None."""
-        config = self.config
-        direction = np.array([math.cos(angle), math.sin(angle)])
-        pixel = context.metres_per_pixel
+        return self._evaluate_many(context, np.asarray(centre, dtype=float)[None, :], [angle], [friction])[0]
+
+    def _evaluate_many(
+        self, context: _Context, centres: np.ndarray, angles: list[float], frictions: list[float]
+    ) -> list[_Candidate | None]:
+        """:meth:`_evaluate` of every (centre (N, 2), angle, friction) at once, stage by stage on the candidates still
+        alive: the same arithmetic, element by element, as one candidate at a time (the cosines and norms through
+        ``math``, the dot products of 2-vectors through ``@``, as before), so the same candidates come out, at a
+        fraction of the cost of a Python loop over them (numpy has no ragged rays; each stage pads its rays to the
+        longest and masks the rest)."""
+        config, pixel = self.config, context.metres_per_pixel
+        count = len(angles)
+        found: list[_Candidate | None] = [None] * count
+        if count == 0:
+            return found
+        directions = np.array([[math.cos(angle), math.sin(angle)] for angle in angles])
+        # Along each axis, the run of mask pixels through the centre: its ends are the contacts.
         reach = int(math.ceil(self.max_width / pixel)) + 2
         steps = np.arange(-reach, reach + 1)
-        inside = context.mask_at(centre[None, :] + steps[:, None] * direction)
-        if not inside[reach]:
-            return None
-        outside = np.flatnonzero(~inside)
-        before, after = outside[outside < reach], outside[outside > reach]
-        if before.size == 0 or after.size == 0:
-            return None
-        low, high = before[-1] - reach + 0.5, after[0] - reach - 0.5
+        rays = centres[:, None, :] + steps[None, :, None] * directions[:, None, :]
+        outside = ~context.mask_at(rays.reshape(-1, 2)).reshape(count, len(steps))
+        behind, ahead = outside[:, reach - 1 :: -1], outside[:, reach + 1 :]
+        alive = ~outside[:, reach] & behind.any(axis=1) & ahead.any(axis=1)
+        before = reach - 1 - np.argmax(behind, axis=1)  # the last pixel off the mask before the centre
+        after = reach + 1 + np.argmax(ahead, axis=1)  # the first after it
+        low, high = before - reach + 0.5, after - reach - 0.5
         width = (high - low) * pixel
-        if width > self.max_width:
-            return None
-        first, second = centre + low * direction, centre + high * direction
-        cone = math.cos(math.atan(friction))
-        normal_first, normal_second = context.inward_normal(first), context.inward_normal(second)
-        if normal_first is None or normal_second is None:
-            return None
-        margin = min(float(normal_first @ direction), float(-(normal_second @ direction)))
-        if margin < cone:
-            return None
+        alive &= width <= self.max_width
+        first, second = centres + low[:, None] * directions, centres + high[:, None] * directions
+        gradients_first, gradients_second = context.gradients_at(first), context.gradients_at(second)
+        margins = np.full(count, -np.inf)
+        for index in np.flatnonzero(alive):
+            normal_first, normal_second = _unit(gradients_first[index]), _unit(gradients_second[index])
+            if normal_first is None or normal_second is None:
+                continue
+            direction = directions[index]
+            margin = min(float(normal_first @ direction), float(-(normal_second @ direction)))
+            if margin >= math.cos(math.atan(frictions[index])):
+                margins[index] = margin
+        alive = np.flatnonzero(margins > -np.inf)
+        if alive.size == 0:
+            return found
         # The hand centres on the contacts' midpoint: the fingers close symmetrically.
-        middle = (first + second) / 2.0
+        directions, low, high, width = directions[alive], low[alive], high[alive], width[alive]
+        middle = (first[alive] + second[alive]) / 2.0
         half_width = (high - low) / 2.0
         # The OOI's top along the axis, contact to contact, 1 px apart (offsets -half_width .. half_width).
-        profile = context.heights_at(middle[None, :] + np.arange(-half_width, half_width + 1)[:, None] * direction)
-        top = float(profile.max())
-        opening = min(PAD_GAP_OPEN, width + 2 * config.width_margin)
-        pad_height = self._pad_height(context, middle, direction, half_width, half_width, opening, top)
-        shift = 0.0
+        length = (2.0 * half_width + 1.0).astype(int)
+        offsets = -half_width[:, None] + np.arange(length.max())[None, :]
+        on_profile = np.arange(length.max())[None, :] < length[:, None]
+        points = middle[:, None, :] + offsets[:, :, None] * directions[:, None, :]
+        profile = np.where(on_profile, context.heights_at(points.reshape(-1, 2)).reshape(on_profile.shape), -np.inf)
+        top = profile.max(axis=1)
+        opening = np.minimum(PAD_GAP_OPEN, width + 2 * config.width_margin)
+        pad_height = self._pad_heights(context, middle, directions, half_width, half_width, opening, top)
+        shift = np.zeros(len(alive))
         # The pads close symmetrically at pad_height, so the slice of the OOI that reaches that high must lie centred
         # between them, or the first pad to touch it pushes it over (a box lying tilted, a can on its rim). Where it
         # is not, the hand moves onto the slice's middle if it can open wide enough to clear both contacts from
         # there, and the slice must then be centred at the pads' height there; else the candidate is refused.
-        offset = self._slice_offset(profile, pad_height, top)
-        if abs(offset) * pixel > MAX_OFFSET:
-            clear = half_width + abs(offset)  # px from the slice's middle to the farther contact
-            if 2.0 * clear * pixel > self.max_width:
-                return None
-            shift, middle, width = offset, middle + offset * direction, 2.0 * clear * pixel
-            opening = min(PAD_GAP_OPEN, width + 2 * config.width_margin)
-            pad_height = self._pad_height(
-                context, middle, direction, half_width + shift, half_width - shift, opening, top
+        offset = self._slice_offsets(profile, length, pad_height, top)
+        keep = np.ones(len(alive), dtype=bool)
+        moved = np.flatnonzero(np.abs(offset) * pixel > MAX_OFFSET)
+        if moved.size:
+            clear = half_width[moved] + np.abs(offset[moved])  # px from the slice's middle to the farther contact
+            fits = 2.0 * clear * pixel <= self.max_width
+            keep[moved[~fits]] = False
+            moved, clear = moved[fits], clear[fits]
+            shift[moved] = offset[moved]
+            middle[moved] = middle[moved] + offset[moved, None] * directions[moved]
+            width[moved] = 2.0 * clear * pixel
+            opening[moved] = np.minimum(PAD_GAP_OPEN, width[moved] + 2 * config.width_margin)
+            behind, ahead = half_width[moved] + shift[moved], half_width[moved] - shift[moved]
+            pad_height[moved] = self._pad_heights(
+                context, middle[moved], directions[moved], behind, ahead, opening[moved], top[moved]
             )
-            if abs(self._slice_offset(profile, pad_height, top) - shift) * pixel > MAX_OFFSET:
-                return None
+            again = self._slice_offsets(profile[moved], length[moved], pad_height[moved], top[moved])
+            keep[moved[np.abs(again - shift[moved]) * pixel > MAX_OFFSET]] = False
         # Deep enough: the pads' centre ``min_depth`` below the top, or, for an object too thin for that (the
         # pads' centre cannot go below floor + 12 mm), the fingertips past its mid-height, where its silhouette
         # (the contacts above) is widest.
         tips_below_top = top - (pad_height - TIP_BELOW_PADS)
-        if top - pad_height < config.min_depth and tips_below_top < (top - context.scene.floor_height) / 2.0:
-            return None
+        floor = context.scene.floor_height
+        keep &= ~((top - pad_height < config.min_depth) & (tips_below_top < (top - floor) / 2.0))
+        # Where the hand is lower than the bin walls, both its ends stay inside the bin.
         hand_bottom = pad_height + HAND_ABOVE_PADS
         span = context.hand_span
-        if hand_bottom < context.scene.wall_height + config.clearance:
-            for end in (middle + span[0] * direction, middle + span[-1] * direction):
-                point = context.scene.world_point(end[0], end[1], context.depth_at_centre)
-                if np.any(point[:2] < context.scene.bin_low) or np.any(point[:2] > context.scene.bin_high):
-                    return None
-        return _Candidate(middle, angle, (first, second), width, top, pad_height, margin, shift / (high - low))
+        low_hand = np.flatnonzero(keep & (hand_bottom < context.scene.wall_height + config.clearance))
+        if low_hand.size:
+            ends = np.concatenate(
+                [middle[low_hand] + span[0] * directions[low_hand], middle[low_hand] + span[-1] * directions[low_hand]]
+            )
+            points = context.scene.deproject(ends[:, 0], ends[:, 1], context.depth_at_centre)[:, :2]
+            out = np.any(points < context.scene.bin_low, axis=1) | np.any(points > context.scene.bin_high, axis=1)
+            keep[low_hand[out[: low_hand.size] | out[low_hand.size :]]] = False
+        for row in np.flatnonzero(keep):
+            index = alive[row]
+            found[index] = _Candidate(
+                middle[row],
+                angles[index],
+                (first[index], second[index]),
+                width[row],
+                top[row],
+                pad_height[row],
+                margins[index],
+                shift[row] / (high[row] - low[row]),
+            )
+        return found
 
-    def _pad_height(
+    def _pad_heights(
         self,
         context: _Context,
         middle: np.ndarray,
-        direction: np.ndarray,
-        behind: float,
-        ahead: float,
-        opening: float,
-        top: float,
-    ) -> float:
-        """The pads' centre height (m) for a hand at ``middle`` whose contacts lie ``behind`` and ``ahead`` px from
-        it along ``direction``: ``max_depth`` below ``top``, but the open fingers' tips above what lies under them
-        (less ``clearance``), and at least 12 mm above the floor."""
+        directions: np.ndarray,
+        behind: np.ndarray,
+        ahead: np.ndarray,
+        opening: np.ndarray,
+        top: np.ndarray,
+    ) -> np.ndarray:
+        """The pads' centre height (m) of each hand at ``middle`` (N, 2) whose contacts lie ``behind`` and ``ahead``
+        px from it along ``directions`` (N, 2): ``max_depth`` below ``top``, but the open fingers' tips above what
+        lies under them (less ``clearance``), and at least 12 mm above the floor."""
         config, pixel = self.config, context.metres_per_pixel
+        if len(middle) == 0:
+            return np.zeros(0)
         outer = opening / 2.0 / pixel + config.finger_thickness / pixel
-        # Each open finger's path: from just beyond its contact (not the OOI's own edge) to its outer face.
-        along = np.concatenate(
-            [
-                np.arange(ahead + 1.5, max(ahead + 1.5, outer) + 1.0),
-                -np.arange(behind + 1.5, max(behind + 1.5, outer) + 1.0),
-            ]
+        # Each open finger's path: from just beyond its contact (not the OOI's own edge) to its outer face, 1 px
+        # apart (as np.arange(start, max(start, outer) + 1) counts them), the second finger's the other way.
+        starts = np.concatenate([ahead + 1.5, behind + 1.5])
+        lengths = np.ceil(np.maximum(starts, np.concatenate([outer, outer])) + 1.0 - starts).astype(int)
+        steps = np.arange(lengths.max())
+        along = starts[:, None] + steps[None, :]
+        on_path = steps[None, :] < lengths[:, None]
+        count = len(middle)
+        along = np.concatenate([along[:count], -along[count:]], axis=1)
+        on_path = np.concatenate([on_path[:count], on_path[count:]], axis=1)
+        across = np.stack([-directions[:, 1], directions[:, 0]], axis=1)
+        fingers = (
+            middle[:, None, None, :]
+            + along[:, :, None, None] * directions[:, None, None, :]
+            + context.finger_spread[None, None, :, None] * across[:, None, None, :]
         )
-        across = np.array([-direction[1], direction[0]])
-        fingers = middle + along[:, None, None] * direction + context.finger_spread[None, :, None] * across
-        finger_top = float(context.heights_at(fingers.reshape(-1, 2)).max())
-        return max(
-            top - config.max_depth, finger_top + config.clearance + TIP_BELOW_PADS, context.scene.floor_height + 0.012
+        heights = context.heights_at(fingers.reshape(-1, 2)).reshape(fingers.shape[:3])
+        finger_top = np.where(on_path[:, :, None], heights, -np.inf).max(axis=(1, 2))
+        return np.maximum(
+            np.maximum(top - config.max_depth, finger_top + config.clearance + TIP_BELOW_PADS),
+            context.scene.floor_height + 0.012,
         )
 
-    def _slice_offset(self, profile: np.ndarray, pad_height: float, top: float) -> float:
-        """Where (px along the axis, from the contacts' midpoint) the middle of the part of ``profile`` that reaches
-        the pads' centre lies; for a thin object, whose top may be below the pads' centre, the part ``min_depth``
-        below its top."""
-        reached = np.flatnonzero(profile >= min(pad_height, top - self.config.min_depth))
-        return (reached[0] + reached[-1]) / 2.0 - (len(profile) - 1) / 2.0
+    def _slice_offsets(
+        self, profile: np.ndarray, length: np.ndarray, pad_height: np.ndarray, top: np.ndarray
+    ) -> np.ndarray:
+        """Where (px along each axis, from the contacts' midpoint) the middle of the part of ``profile`` (N, L; the
+        first ``length`` entries of each row) that reaches the pads' centre lies; for a thin object, whose top may
+        be below the pads' centre, the part ``min_depth`` below its top."""
+        reached = profile >= np.minimum(pad_height, top - self.config.min_depth)[:, None]
+        first = np.argmax(reached, axis=1)
+        last = reached.shape[1] - 1 - np.argmax(reached[:, ::-1], axis=1)
+        return (first + last) / 2.0 - (length - 1) / 2.0
 
     def _to_world(self, scene: SceneObservation, candidate: _Candidate, quality: float) -> PlannedGrasp:
         first, second = candidate.contacts
@@ -277,14 +342,31 @@ class _Context:
         self.scene = scene
         self.mask = mask
         self.shape = mask.shape
-        rows, cols = np.nonzero(mask)
-        self.box = (int(rows.min()), int(rows.max()) + 1, int(cols.min()), int(cols.max()) + 1)
+        # The mask's pixels found in its bounding box: the same pixels in the same (row-major) order as
+        # np.nonzero(mask) on the whole image, at a fraction of the cost.
+        occupied_rows, occupied_cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+        top, left = int(occupied_rows[0]), int(occupied_cols[0])
+        self.box = (top, int(occupied_rows[-1]) + 1, left, int(occupied_cols[-1]) + 1)
+        rows, cols = np.nonzero(mask[top : self.box[1], left : self.box[3]])
+        rows, cols = rows + top, cols + left
         self.depth_at_centre = float(np.median(scene.depth[rows, cols]))
         self.metres_per_pixel = scene.metres_per_pixel(self.depth_at_centre)
-        smooth = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), config.edge_sigma_px)
+        # The smoothed mask's gradient on a window around the box (the image's edge where it is nearer): a
+        # candidate's contacts lie within a pixel of the mask, and the window reaches past them by more than the
+        # blur's and the Sobel's kernels, whose borders then see only zeros, as on the whole image: the same values
+        # at a fraction of the cost. (Not the distance transform: on a window its floats differ in the last bit,
+        # which reorders tied centres.)
+        reach = int(math.ceil(4.0 * config.edge_sigma_px)) + WINDOW_MARGIN  # OpenCV's float kernel: 4 sigma a side
+        bottom, right = self.box[1], self.box[3]
+        self.window = (max(top - reach, 0), min(bottom + reach, self.shape[0]), max(left - reach, 0))
+        self.window += (min(right + reach, self.shape[1]),)
+        w_top, w_bottom, w_left, w_right = self.window
+        around = mask[w_top:w_bottom, w_left:w_right]
+        smooth = cv2.GaussianBlur(around.astype(np.float32), (0, 0), config.edge_sigma_px)
         self.gradient_u = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3)
         self.gradient_v = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)
-        self.distance = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
+        distance = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
+        self.distance = distance[top:bottom, left:right]  # in the box: it is 0 off the mask
         # Sample offsets (px) across a finger, along and across the hand: fixed for this call's pixel size.
         pixel = self.metres_per_pixel
         self.finger_spread = np.linspace(-config.finger_width / 2.0, config.finger_width / 2.0, 5) / pixel
@@ -319,6 +401,7 @@ class _Context:
         """Deterministic grasp centres: mask pixels deep inside the mask, spread over it."""
         rows, cols = np.nonzero(self.distance > 0)
         order = np.argsort(-self.distance[rows, cols], kind="stable")
+        rows, cols = rows + self.box[0], cols + self.box[2]
         pool = order[: max(count, len(order) // 3)]
         picks = pool[np.linspace(0, len(pool) - 1, min(count, len(pool))).astype(int)]
         return [np.array([float(cols[i]), float(rows[i])]) for i in picks]
@@ -333,7 +416,7 @@ class _Context:
         corners)."""
         radius = max_width / 2.0 / self.metres_per_pixel
         top, bottom, left, right = self.box  # the opening lies inside the mask: its bounding box suffices
-        distance = self.distance[top:bottom, left:right]
+        distance = self.distance
         eroded = (distance <= radius).astype(np.uint8)  # zeros where the disc fits
         if eroded.all():
             return []  # no part is too wide: the deep centres already lie on what the hand fits
@@ -365,11 +448,21 @@ class _Context:
         rows, cols, valid = self._index(points)
         return np.where(valid, self.scene.heights[rows, cols], np.inf)
 
-    def inward_normal(self, point: np.ndarray) -> np.ndarray | None:
-        """Unit gradient of the smoothed mask at ``point`` (u, v): the inward surface normal seen from above."""
-        col, row = round(float(point[0])), round(float(point[1]))
-        if not (0 <= row < self.shape[0] and 0 <= col < self.shape[1]):
-            return None
-        gu, gv = float(self.gradient_u[row, col]), float(self.gradient_v[row, col])
-        norm = math.hypot(gu, gv)
-        return np.array([gu / norm, gv / norm]) if norm > 1e-6 else None
+    def gradients_at(self, points: np.ndarray) -> np.ndarray:
+        """The smoothed mask's gradient (N, 2) at pixel points (N, 2) (u, v), NaN outside its window (no contact
+        lies there)."""
+        rows, cols, valid = self._index(points)
+        top, bottom, left, right = self.window
+        valid &= (rows >= top) & (rows < bottom) & (cols >= left) & (cols < right)
+        rows, cols = np.where(valid, rows - top, 0), np.where(valid, cols - left, 0)
+        gradients = np.stack([self.gradient_u[rows, cols], self.gradient_v[rows, cols]], axis=1).astype(float)
+        gradients[~valid] = np.nan
+        return gradients
+
+
+def _unit(gradient: np.ndarray) -> np.ndarray | None:
+    """The unit gradient of the smoothed mask (its norm through ``math.hypot``): the inward surface normal seen from
+    above, or None where it vanishes or lies outside the image."""
+    gu, gv = float(gradient[0]), float(gradient[1])
+    norm = math.hypot(gu, gv)
+    return np.array([gu / norm, gv / norm]) if norm > 1e-6 else None

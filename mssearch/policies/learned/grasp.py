@@ -25,19 +25,42 @@ from pathlib import Path
 import numpy as np
 import torch
 from omegaconf import OmegaConf
+from torch import nn
+from torch.utils import mkldnn as mkldnn_utils
 
 from mssearch.config import ConfigError, GraspConfig
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.grasp import AntipodalGraspPlanner, PlannedGrasp
 from mssearch.policies.learned.checkpoints import GRASP_KIND, load_file, load_network
 from mssearch.policies.learned.grasp_candidates import Candidate, planned_candidates, sample_candidates, world_grasp
-from mssearch.policies.learned.networks import GraspQualityNetwork
+from mssearch.policies.learned.networks import GraspQualityNetwork, MaxPool2x2
 from mssearch.policies.learned.numerics import ASP_VALUE_GRID, NETWORK_DTYPE, logistic_quality, on_grid
 from mssearch.policies.learned.observations import grasp_crops
 
 # Logit units: the float32 screen keeps the candidates this close to its best. It must exceed one grid step plus
 # twice the float32 error (~1e-5); 0.5 is eight grid steps.
 SCREEN_MARGIN = 0.5
+
+
+class Float32Screen(nn.Module):
+    """A float32 copy of a :class:`GraspQualityNetwork` for the screen, its convolutions in oneDNN's blocked
+    layout with their weights reordered once (``torch.utils.mkldnn``; the dense CPU path reorders them on every
+    call, which makes the 2-to-16-channel 5x5 convolution of a batch of 38 crops four times slower). Its logits
+    are those of the network in float32 (~1e-6 apart). The plain float32 copy where oneDNN is not built in."""
+
+    def __init__(self, network: GraspQualityNetwork) -> None:
+        super().__init__()
+        self.network = copy.deepcopy(network).float().eval()
+        self.blocked = None
+        if torch.backends.mkldnn.is_available():
+            layers = [nn.MaxPool2d(2) if isinstance(m, MaxPool2x2) else m for m in self.network.convolutions[:-1]]
+            self.blocked = mkldnn_utils.to_mkldnn(nn.Sequential(*copy.deepcopy(layers)))
+
+    def forward(self, crop: torch.Tensor, grasp: torch.Tensor) -> torch.Tensor:
+        if self.blocked is None:
+            return self.network(crop, grasp)
+        features = self.blocked(crop.to_mkldnn()).to_dense().flatten(1)
+        return self.network.logits(features, grasp)
 
 
 def load_grasp_policy(path: str | Path) -> dict:
@@ -63,7 +86,7 @@ class LearnedGraspPolicy:
         self.grasp, self.samples, self.meta = grasp, int(samples), payload.get("meta", {})
         self.planned = int(planned)
         self.planner = AntipodalGraspPlanner(grasp) if planned else None
-        self.screen = copy.deepcopy(self.network).float()
+        self.screen = Float32Screen(self.network)
 
     @torch.no_grad()
     def scores(self, crops: np.ndarray, grasps: np.ndarray) -> np.ndarray:

@@ -118,4 +118,8 @@ class GraspQualityNetwork(nn.Module):
 
     def forward(self, crop: torch.Tensor, grasp: torch.Tensor) -> torch.Tensor:
         """crop (B, 2, 32, 32), grasp (B, 2) = (opening, pad depth) in m -> logits (B,)."""
-        return self.head(torch.cat([self.convolutions(crop), grasp * 10.0], dim=-1))[:, 0]
+        return self.logits(self.convolutions(crop), grasp)
+
+    def logits(self, features: torch.Tensor, grasp: torch.Tensor) -> torch.Tensor:
+        """The head on the convolutions' flat features (B, 512) and (opening, pad depth) (B, 2) -> logits (B,)."""
+        return self.head(torch.cat([features, grasp * 10.0], dim=-1))[:, 0]
