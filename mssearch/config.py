@@ -227,9 +227,12 @@ class AspConfig:
 @dataclass
 class SelectionConfig:
     """The learned selection over all visible objects (``setup.asp=selection``, setup 5): ``checkpoint``, a
-    selection_policy.pt written by ``mssearch train selection``; none: the shipped one."""
+    selection_policy.pt written by ``mssearch train selection``; none: the shipped one. A grasp is a pair the
+    selection may choose where its quality is at least ``grasp_threshold``: 0.0 offers every planned grasp; null
+    is the grasp policy's own threshold, as for ``asp.grasp_threshold``."""
 
     checkpoint: str | None = None
+    grasp_threshold: float | None = 0.0
 
 
 @dataclass

@@ -24,17 +24,18 @@ from mssearch.sim.factory import make_world
 
 
 class _Plan:
-    quality = 0.5
+    def __init__(self, quality: float) -> None:
+        self.quality = quality
 
 
 class _Fixed:
-    """A grasp or push policy that plans for the objects in ``feasible`` only."""
+    """A grasp or push policy that plans for the objects in ``feasible`` only (quality 0.5, or as ``qualities``)."""
 
-    def __init__(self, feasible: set[int]) -> None:
-        self.feasible = feasible
+    def __init__(self, feasible: set[int], qualities: dict[int, float] | None = None) -> None:
+        self.feasible, self.qualities = feasible, qualities or {}
 
     def plan(self, scene: object, ooi: int) -> object:
-        return _Plan() if ooi in self.feasible else None
+        return _Plan(self.qualities.get(ooi, 0.5)) if ooi in self.feasible else None
 
 
 class _Values:
@@ -63,6 +64,23 @@ def test_the_pair_policy_tries_feasible_pairs_best_first_and_never_skips() -> No
         (3, "grasp"),
     ]
     assert _pairs(set(), set(), values) == []  # nothing feasible: no decision, the episode ends for want of action
+
+
+def test_the_pair_policy_offers_only_grasps_at_or_above_its_threshold() -> None:
+    values = {7: (5.0, 1.0), 3: (4.0, 2.0), 5: (3.0, 0.0)}
+    grasps = _Fixed({7, 3, 5}, {7: 0.2, 3: 0.5, 5: 0.9})
+    for threshold, expected in (
+        (0.0, [(7, "grasp"), (3, "grasp"), (5, "grasp"), (3, "push"), (7, "push")]),
+        (0.5, [(3, "grasp"), (5, "grasp"), (3, "push"), (7, "push")]),  # 7's grasp (0.2) is not on offer
+    ):
+        policy = PairSelectionPolicy(
+            grasp_policy=grasps,
+            push_policy=_Fixed({7, 3}),
+            scorer=_Values(values),
+            ranking=lambda _: [7, 3, 5],
+            grasp_threshold=threshold,
+        )
+        assert [(decision.ooi, decision.action) for decision in policy.decisions(object())] == expected
 
 
 def test_the_recorder_stores_every_object_and_the_heuristic_choice_without_changing_the_episode() -> None:

@@ -29,7 +29,7 @@ from omegaconf import OmegaConf
 from mssearch.config import Config
 from mssearch.io import atomic_write_text
 from mssearch.policies.learned import checkpoints as shipped
-from mssearch.policies.setups import checkpoint_paths, component_name, grasp_threshold
+from mssearch.policies.setups import checkpoint_paths, component_name, grasp_threshold, selection_grasp_threshold
 from mssearch.sim.factory import object_set_for
 
 PROVENANCE = "provenance.json"
@@ -66,6 +66,8 @@ def comparable_config(cfg: Config) -> dict[str, Any]:
     if flat["setup.asp"] == "heuristic":
         flat["asp.grasp_threshold"] = grasp_threshold(cfg)
         flat["asp.push_threshold"] = float(cfg.asp.push_threshold)
+    if flat["setup.asp"] == "selection":
+        flat["selection.grasp_threshold"] = selection_grasp_threshold(cfg)
     for key, path in checkpoint_paths(cfg).items():
         flat[f"{key}.sha256"] = shipped.sha256(path)
     return dict(sorted(flat.items()))

@@ -187,16 +187,21 @@ class AntipodalGraspPlanner:
         width = (high - low) * pixel
         alive &= width <= self.max_width
         first, second = centres + low[:, None] * directions, centres + high[:, None] * directions
-        gradients_first, gradients_second = context.gradients_at(first), context.gradients_at(second)
+        # Antipodal: both inward normals (the smoothed mask's unit gradients) inside the friction cone around the
+        # closing direction. Norms and cone angles through ``math`` (numpy's hypot differs in the last bit).
+        alive = np.flatnonzero(alive)
+        directions_alive = directions[alive]
         margins = np.full(count, -np.inf)
-        for index in np.flatnonzero(alive):
-            normal_first, normal_second = _unit(gradients_first[index]), _unit(gradients_second[index])
-            if normal_first is None or normal_second is None:
-                continue
-            direction = directions[index]
-            margin = min(float(normal_first @ direction), float(-(normal_second @ direction)))
-            if margin >= math.cos(math.atan(frictions[index])):
-                margins[index] = margin
+        dots = []
+        for points, sign in ((first, 1.0), (second, -1.0)):
+            gradients = context.gradients_at(points[alive])
+            norms = np.array([math.hypot(gu, gv) for gu, gv in gradients.tolist()]).reshape(-1)
+            normals = gradients / np.where(norms > 1e-6, norms, np.nan)[:, None]  # NaN: no normal
+            dots.append(sign * (normals[:, 0] * directions_alive[:, 0] + normals[:, 1] * directions_alive[:, 1]))
+        margin = np.minimum(dots[0], dots[1])
+        cones = np.array([math.cos(math.atan(frictions[index])) for index in alive]).reshape(-1)
+        antipodal = margin >= cones  # False where a normal is NaN
+        margins[alive[antipodal]] = margin[antipodal]
         alive = np.flatnonzero(margins > -np.inf)
         if alive.size == 0:
             return found
@@ -458,11 +463,3 @@ class _Context:
         gradients = np.stack([self.gradient_u[rows, cols], self.gradient_v[rows, cols]], axis=1).astype(float)
         gradients[~valid] = np.nan
         return gradients
-
-
-def _unit(gradient: np.ndarray) -> np.ndarray | None:
-    """The unit gradient of the smoothed mask (its norm through ``math.hypot``): the inward surface normal seen from
-    above, or None where it vanishes or lies outside the image."""
-    gu, gv = float(gradient[0]), float(gradient[1])
-    norm = math.hypot(gu, gv)
-    return np.array([gu / norm, gv / norm]) if norm > 1e-6 else None

@@ -226,10 +226,12 @@ class HierarchicalPolicy(Planner):
 @dataclass(kw_only=True)
 class PairSelectionPolicy(Planner):
     """Setup 5 (see the module docstring): every visible object planned, the feasible (object, action) pairs tried
-    in the order of ``scorer``'s values, highest first (ties: the ranking's order, grasp before push). Each
-    decision's ``asp_ms`` is the time the scorer took for the whole scene."""
+    in the order of ``scorer``'s values, highest first (ties: the ranking's order, grasp before push). A grasp is a
+    feasible pair where its quality is at least ``grasp_threshold`` (0: every planned grasp). Each decision's
+    ``asp_ms`` is the time the scorer took for the whole scene."""
 
     scorer: PairScorer
+    grasp_threshold: float = 0.0
 
     def decisions(self, scene: SceneObservation) -> Iterator[Decision]:
         plans = [self.plan(scene, ooi) for ooi in self.ranking(scene)]
@@ -244,7 +246,7 @@ class PairSelectionPolicy(Planner):
             (-values[index, column], index, column)
             for index, plan in enumerate(plans)
             for column, action in enumerate(PRIMITIVES)
-            if plan.offers(action)
+            if plan.offers(action) and (action != "grasp" or plan.q_grasp >= self.grasp_threshold)
         ]
         for _, index, column in sorted(pairs):
             yield replace(plans[index], action=PRIMITIVES[column], asp_ms=scored_ms)

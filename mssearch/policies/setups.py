@@ -98,7 +98,13 @@ def make_policy(cfg: Config, asp: ActionSelection | None = None) -> Hierarchical
     push = PUSH_POLICIES[component_name(cfg.setup.push)](cfg)
     if asp is None and component_name(cfg.setup.asp) == "selection":
         scorer = LearnedSelection(_selection_path(cfg))
-        return PairSelectionPolicy(grasp_policy=grasp, push_policy=push, scorer=scorer, repeat_guard=RepeatGuard())
+        return PairSelectionPolicy(
+            grasp_policy=grasp,
+            push_policy=push,
+            scorer=scorer,
+            repeat_guard=RepeatGuard(),
+            grasp_threshold=selection_grasp_threshold(cfg),
+        )
     return HierarchicalPolicy(
         grasp_policy=grasp,
         push_policy=push,
@@ -114,6 +120,12 @@ GRASP_THRESHOLDS = {"analytic": 0.0, "learned": 0.5}
 def grasp_threshold(cfg: Config) -> float:
     """``asp.grasp_threshold``, or the setup's grasp policy's own where it is null."""
     given = cfg.asp.grasp_threshold
+    return float(given) if given is not None else GRASP_THRESHOLDS[component_name(cfg.setup.grasp)]
+
+
+def selection_grasp_threshold(cfg: Config) -> float:
+    """``selection.grasp_threshold``, or the setup's grasp policy's own where it is null."""
+    given = cfg.selection.grasp_threshold
     return float(given) if given is not None else GRASP_THRESHOLDS[component_name(cfg.setup.grasp)]
 
 
