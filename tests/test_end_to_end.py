@@ -56,6 +56,15 @@ def test_bench_sim_prints_and_writes_every_figure(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+def test_bench_policies_without_episodes_prints_the_planning_rows_only(tmp_path: Path) -> None:
+    # bench.episodes=0 once ran the test split's 100 heaps (an empty eval.seeds means "the split's first ones")
+    _, rows = _bench(tmp_path, "policies", "bench.repeats=1", "bench.episodes=0")
+    planning = [metric for metric in rows if "planning" in metric and "per object" in metric]
+    assert len(planning) == 3 and all(rows[metric]["value"] > 0 for metric in planning)
+    assert not any("episodes per hour" in metric for metric in rows)
+
+
+@pytest.mark.slow
 def test_multirun_sweeps_render_jobs(tmp_path: Path) -> None:
     result = subprocess.run(
         [

@@ -1,6 +1,6 @@
 """Suite ``policies``: planning ms of the grasp planner and the FSP for every visible object of 20-object heaps,
 and setup-1 rollouts on 20-object heaps: wall seconds per executed action and episodes per hour with 1 and with 2
-workers (the same seeds)."""
+workers (the same ``bench.episodes`` seeds; 0: no rollouts)."""
 
 from __future__ import annotations
 
@@ -75,6 +75,8 @@ def bench_policies(cfg: Config) -> list[Row]:
                 f"p95 {np.percentile(values, 95):.1f} ms, n={len(values)}, feasible {feasible[name]}",
             )
         )
+    if cfg.bench.episodes == 0:  # planning rows only (an empty eval.seeds would mean the split's first heaps)
+        return rows
     per_hour = {}
     with tempfile.TemporaryDirectory() as folder:
         for workers in (1, 2):
