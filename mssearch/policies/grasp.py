@@ -165,7 +165,7 @@ class AntipodalGraspPlanner:
     ) -> list[_Candidate | None]:
         """:meth:`_evaluate` of every (centre (N, 2), angle, friction) at once, stage by stage on the candidates still
         alive: the same arithmetic, element by element, as one candidate at a time (cosines, norms and cone angles
-        through ``math``; a 2-vector dot product as two products and a sum, which is what ``@`` gave on the machines
+        through ``math``; a 2-vector dot product as two products and a sum, which is what ``@`` gave on the machine
         measured), so the same candidates come out, at a fraction of the cost of a Python loop over them (numpy has
         no ragged rays; each stage pads its rays to the longest and masks the rest)."""
         config, pixel = self.config, context.metres_per_pixel
