@@ -27,3 +27,14 @@ def perceive(segmentation: np.ndarray, objects: list[int], target: int, min_targ
             masks[body], areas[body] = mask, area
     known = target if areas.get(target, 0) >= min_target_pixels else None
     return Perception(masks, areas, known)
+
+
+def box_and_pixels(mask: np.ndarray) -> tuple[tuple[int, int, int, int], np.ndarray, np.ndarray]:
+    """A non-empty mask's bounding box (top, bottom, left, right; bottom and right exclusive) and its pixels' rows
+    and columns: those of ``np.nonzero(mask)``, in the same row-major order, found in the box at a fraction of the
+    cost on a whole image."""
+    occupied_rows, occupied_cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    top, bottom = int(occupied_rows[0]), int(occupied_rows[-1]) + 1
+    left, right = int(occupied_cols[0]), int(occupied_cols[-1]) + 1
+    rows, cols = np.nonzero(mask[top:bottom, left:right])
+    return (top, bottom, left, right), rows + top, cols + left

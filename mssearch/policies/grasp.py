@@ -34,6 +34,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from mssearch.config import GraspConfig
+from mssearch.perception.masks import box_and_pixels
 from mssearch.perception.scene import SceneObservation
 from mssearch.sim.panda import FIT_MARGIN, PAD_GAP_OPEN
 
@@ -211,8 +212,7 @@ class AntipodalGraspPlanner:
         half_width = (high - low) / 2.0
         # The OOI's top along the axis, contact to contact, 1 px apart (offsets -half_width .. half_width).
         length = (2.0 * half_width + 1.0).astype(int)
-        offsets = -half_width[:, None] + np.arange(length.max())[None, :]
-        on_profile = np.arange(length.max())[None, :] < length[:, None]
+        offsets, on_profile = _padded_runs(-half_width, length)
         points = middle[:, None, :] + offsets[:, :, None] * directions[:, None, :]
         profile = np.where(on_profile, context.heights_at(points.reshape(-1, 2)).reshape(on_profile.shape), -np.inf)
         top = profile.max(axis=1)
@@ -291,14 +291,11 @@ class AntipodalGraspPlanner:
         outer = opening / 2.0 / pixel + config.finger_thickness / pixel
         # Each open finger's path: from just beyond its contact (not the OOI's own edge) to its outer face, 1 px
         # apart (as np.arange(start, max(start, outer) + 1) counts them), the second finger's the other way.
-        starts = np.concatenate([ahead + 1.5, behind + 1.5])
-        lengths = np.ceil(np.maximum(starts, np.concatenate([outer, outer])) + 1.0 - starts).astype(int)
-        steps = np.arange(lengths.max())
-        along = starts[:, None] + steps[None, :]
-        on_path = steps[None, :] < lengths[:, None]
-        count = len(middle)
-        along = np.concatenate([along[:count], -along[count:]], axis=1)
-        on_path = np.concatenate([on_path[:count], on_path[count:]], axis=1)
+        paths = []
+        for start, sign in ((ahead + 1.5, 1.0), (behind + 1.5, -1.0)):
+            along, on_path = _padded_runs(start, np.ceil(np.maximum(start, outer) + 1.0 - start).astype(int))
+            paths.append((sign * along, on_path))
+        along, on_path = (np.concatenate(parts, axis=1) for parts in zip(*paths))
         across = np.stack([-directions[:, 1], directions[:, 0]], axis=1)
         fingers = (
             middle[:, None, None, :]
@@ -340,6 +337,13 @@ class AntipodalGraspPlanner:
         )
 
 
+def _padded_runs(starts: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``start, start + 1, ...`` of ``lengths`` entries each (as ``np.arange(start, start + length)`` gives
+    them), padded to the longest: the values (N, L) and which of them are real (N, L). numpy has no ragged arrays."""
+    steps = np.arange(lengths.max())
+    return starts[:, None] + steps[None, :], steps[None, :] < lengths[:, None]
+
+
 class _Context:
     """Per-call precomputation: the OOI's smoothed mask and its gradient, lookups with bounds."""
 
@@ -347,13 +351,8 @@ class _Context:
         self.scene = scene
         self.mask = mask
         self.shape = mask.shape
-        # The mask's pixels found in its bounding box: the same pixels in the same (row-major) order as
-        # np.nonzero(mask) on the whole image, at a fraction of the cost.
-        occupied_rows, occupied_cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-        top, left = int(occupied_rows[0]), int(occupied_cols[0])
-        self.box = (top, int(occupied_rows[-1]) + 1, left, int(occupied_cols[-1]) + 1)
-        rows, cols = np.nonzero(mask[top : self.box[1], left : self.box[3]])
-        rows, cols = rows + top, cols + left
+        self.box, rows, cols = box_and_pixels(mask)
+        top, bottom, left, right = self.box
         self.depth_at_centre = float(np.median(scene.depth[rows, cols]))
         self.metres_per_pixel = scene.metres_per_pixel(self.depth_at_centre)
         # The smoothed mask's gradient on a window around the box (the image's edge where it is nearer): a
@@ -362,11 +361,14 @@ class _Context:
         # at a fraction of the cost. (Not the distance transform: on a window its floats differ in the last bit,
         # which reorders tied centres.)
         reach = int(math.ceil(4.0 * config.edge_sigma_px)) + WINDOW_MARGIN  # OpenCV's float kernel: 4 sigma a side
-        bottom, right = self.box[1], self.box[3]
-        self.window = (max(top - reach, 0), min(bottom + reach, self.shape[0]), max(left - reach, 0))
-        self.window += (min(right + reach, self.shape[1]),)
-        w_top, w_bottom, w_left, w_right = self.window
-        around = mask[w_top:w_bottom, w_left:w_right]
+        height, width = self.shape
+        self.window = (
+            max(top - reach, 0),
+            min(bottom + reach, height),
+            max(left - reach, 0),
+            min(right + reach, width),
+        )
+        around = mask[self.window[0] : self.window[1], self.window[2] : self.window[3]]
         smooth = cv2.GaussianBlur(around.astype(np.float32), (0, 0), config.edge_sigma_px)
         self.gradient_u = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3)
         self.gradient_v = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)

@@ -117,16 +117,18 @@ def make_policy(cfg: Config, asp: ActionSelection | None = None) -> Hierarchical
 GRASP_THRESHOLDS = {"analytic": 0.0, "learned": 0.5}
 
 
+def _or_grasp_policys_own(given: float | None, cfg: Config) -> float:
+    return float(given) if given is not None else GRASP_THRESHOLDS[component_name(cfg.setup.grasp)]
+
+
 def grasp_threshold(cfg: Config) -> float:
     """``asp.grasp_threshold``, or the setup's grasp policy's own where it is null."""
-    given = cfg.asp.grasp_threshold
-    return float(given) if given is not None else GRASP_THRESHOLDS[component_name(cfg.setup.grasp)]
+    return _or_grasp_policys_own(cfg.asp.grasp_threshold, cfg)
 
 
 def selection_grasp_threshold(cfg: Config) -> float:
     """``selection.grasp_threshold``, or the setup's grasp policy's own where it is null."""
-    given = cfg.selection.grasp_threshold
-    return float(given) if given is not None else GRASP_THRESHOLDS[component_name(cfg.setup.grasp)]
+    return _or_grasp_policys_own(cfg.selection.grasp_threshold, cfg)
 
 
 def heuristic_asp(cfg: Config) -> HeuristicAsp:

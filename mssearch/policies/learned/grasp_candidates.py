@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mssearch.config import GraspConfig
+from mssearch.perception.masks import box_and_pixels
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.sim.panda import PAD_GAP_OPEN
@@ -38,13 +39,10 @@ def sample_candidates(
     mask = scene.masks.get(ooi)
     if mask is None or np.count_nonzero(mask) < MIN_PIXELS:
         return []
-    # The mask's pixels and its edge (mask pixels with a 4-neighbour off it), found in its bounding box: the same
+    # The mask's pixels, and its edge (mask pixels with a 4-neighbour off it) found in its bounding box: the same
     # pixels in the same (row-major) order as on the whole image, at a fraction of the cost.
-    occupied_rows, occupied_cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-    top, left = int(occupied_rows[0]), int(occupied_cols[0])
-    box = mask[top : int(occupied_rows[-1]) + 1, left : int(occupied_cols[-1]) + 1]
-    rows, cols = np.nonzero(box)
-    rows, cols = rows + top, cols + left
+    (top, bottom, left, right), rows, cols = box_and_pixels(mask)
+    box = mask[top:bottom, left:right]
     padded = np.pad(box, 1)
     interior = padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:]
     edge_rows, edge_cols = np.nonzero(box & ~interior)
