@@ -110,6 +110,7 @@ class SimConfig:
     finger_force: float = 20.0
     kinematic_transit: bool = True
     kinematic_carry: bool = True
+    early_end: bool = True
     transit_height: float = 0.32
     push_speed: float = 0.1
     push_height: float = 0.015
@@ -119,7 +120,7 @@ class SimConfig:
     release_clearance: float = 0.01
     release_max_seconds: float = 3.0
     transit_speed: float = 0.5
-    approach_clearance: float = 0.01
+    approach_clearance: float = 0.003
     ik_every: int = 8
     camera: CameraConfig = field(default_factory=CameraConfig)
     bin: BinConfig = field(default_factory=BinConfig)
@@ -449,7 +450,8 @@ class SelectionTrainConfig:
 @dataclass
 class BenchConfig:
     """``mssearch bench``: which suite to run, how many repetitions of each primitive and how many episodes;
-    suite ``sweep``: episodes per setup x heap job and the Hydra launcher (basic, joblib, submitit_local)."""
+    suite ``sweep``: episodes per setup x heap job and the Hydra launcher (basic, joblib, submitit_local); suite
+    ``profile``: the setups profiled and how many bench heaps of 20 each."""
 
     suite: str = "sim"
     repeats: int = 10
@@ -457,6 +459,8 @@ class BenchConfig:
     output: str = "bench.json"
     sweep_episodes: int = 10
     sweep_launcher: str = "joblib"
+    profile_setups: list[int] = field(default_factory=lambda: [1, 2, 5])
+    profile_heaps: int = 1
 
 
 @dataclass
@@ -503,7 +507,7 @@ def register_configs() -> None:
     store.store(name="base_config", node=Config)
 
 
-BENCH_SUITES = ("sim", "policies", "push", "asp", "grasp", "selection", "sweep")
+BENCH_SUITES = ("sim", "policies", "push", "asp", "grasp", "selection", "sweep", "profile")
 SWEEP_LAUNCHERS = ("basic", "joblib", "submitit_local")
 SELECTION_BEHAVIOURS = ("heuristic", "setup")
 
@@ -552,6 +556,11 @@ def validate(cfg: Config, object_count: int | None = None) -> None:
         )
     if cfg.bench.suite not in BENCH_SUITES:
         raise ConfigError(f"bench.suite={cfg.bench.suite} is not a suite; valid: {', '.join(BENCH_SUITES)}")
+    if cfg.bench.profile_heaps < 1 or not set(cfg.bench.profile_setups) <= {1, 2, 3, 4, 5}:
+        raise ConfigError(
+            f"bench.profile_setups={list(cfg.bench.profile_setups)} bench.profile_heaps={cfg.bench.profile_heaps}: "
+            "valid: setups among 1-5, at least one heap"
+        )
     if cfg.selection_data.behaviour not in SELECTION_BEHAVIOURS:
         raise ConfigError(
             f"selection_data.behaviour={cfg.selection_data.behaviour} is not a behaviour; "

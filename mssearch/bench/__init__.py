@@ -2,7 +2,8 @@
 
 Suites: ``sim`` (heaps, rendering, physics, primitives; ``sim.py``), ``policies`` (planning ms, episodes per hour;
 ``policies.py``), ``push``, ``asp`` and ``grasp`` (training envs, updates, learned plug-ins, grasp labels;
-``training.py``), ``sweep`` (the 8-cell benchmark sweep; ``sweep.py``). Quality experiments are scripts
+``training.py``), ``sweep`` (the 8-cell benchmark sweep; ``sweep.py``), ``profile`` (where an episode's time goes, per
+setup; ``profile.py``). Quality experiments are scripts
 (``scripts/``), not suites.
 """
 
@@ -17,6 +18,7 @@ import pandas as pd
 
 from mssearch.bench.common import Row
 from mssearch.bench.policies import bench_policies
+from mssearch.bench.profile import bench_profile
 from mssearch.bench.sim import bench_sim
 from mssearch.bench.sweep import bench_sweep
 from mssearch.bench.training import bench_asp, bench_grasp, bench_push, bench_selection
@@ -33,6 +35,7 @@ SUITES: dict[str, Callable[[Config], list[Row]]] = {
     "grasp": bench_grasp,
     "selection": bench_selection,
     "sweep": bench_sweep,
+    "profile": bench_profile,
 }
 
 

@@ -30,6 +30,10 @@ REACH_TOLERANCE = 0.005
 # A contact with a bin pressing harder than this (N) during a motion counts as a bin collision.
 BIN_FORCE = 5.0
 RETREAT_HEIGHT = 0.06
+# The kinematic part of a descent goes down in 1 cm steps, then in 2 mm steps from the last free height (m).
+SCAN_STEPS = (0.01, 0.002)
+# A finger opening after a grasp is bounded by this many steps (at 0.2 m/s the full 4 cm take 48).
+OPEN_STEPS = 48
 # The carry brings a held object's lowest point this high over its destination's floor and contents (m).
 CARRY_GAP = 0.10
 
@@ -67,6 +71,8 @@ class Motion:
         self.p = world.physics.p
         self.steps = 0
         self.bin_contact = False
+        # Steps the lift left out by ending early (0: it ran whole).
+        self.left_out = 0
 
     # ----------------------------------------------------------------- kinematics and checks
     def solve(self, position: Sequence[float], yaw: float, seed: Sequence[float] | None = None) -> np.ndarray | None:
@@ -79,6 +85,19 @@ class Motion:
     def touching(self, bodies: Sequence[int], margin: float = 0.0) -> bool:
         """Whether the robot is within ``margin`` (m) of any of ``bodies`` in its current joint state."""
         return any(self.p.getClosestPoints(self.panda.body, body, margin) for body in bodies)
+
+    def free(self) -> bool:
+        """No object touches the robot (the contacts of the last step): whatever the arm does next in free space
+        cannot move an object."""
+        return not any(self.p.getContactPoints(self.panda.body, body) for body in self.world.objects)
+
+    def settle_heap(self, max_steps: int, check_every: int = 8) -> None:
+        """Step until every object is at rest (checked every ``check_every`` steps), at most ``max_steps``: what
+        replaces a contact-free tail of fixed duration, so that the next observation sees a heap at rest."""
+        for index in range(max_steps):
+            if index % check_every == 0 and self.world.at_rest():
+                return
+            self.step()
 
     def others(self, exclude: Sequence[int] = ()) -> list[int]:
         world = self.world
@@ -118,8 +137,9 @@ class Motion:
             self.jump(HOME_JOINTS)
         else:
             position, _ = self.panda.forward_kinematics(HOME_JOINTS)
-            self.line(position, self.current_yaw(), self.config.transit_speed)
-            self.settle_arm(HOME_JOINTS)
+            with self.world.in_phase("transit"):
+                self.line(position, self.current_yaw(), self.config.transit_speed)
+                self.settle_arm(HOME_JOINTS)
 
     def current_yaw(self) -> float:
         _, orientation = self.panda.tool_pose()
@@ -148,8 +168,9 @@ class Motion:
             return True
         start, _ = self.panda.tool_pose()
         lifted = np.array([*start[:2], max(start[2], position[2])])
-        self.line(lifted, yaw, self.config.transit_speed)
-        self.line(position, yaw, self.config.transit_speed)
+        with self.world.in_phase("transit"):
+            self.line(lifted, yaw, self.config.transit_speed)
+            self.line(position, yaw, self.config.transit_speed)
         return True
 
     def line(
@@ -159,12 +180,13 @@ class Motion:
         speed: float,
         max_extra_steps: int = 60,
         stop: Callable[[], bool] | None = None,
-    ) -> None:
+    ) -> int:
         """Move the tool along a straight line to ``target`` at ``speed`` (m/s) in physics.
 
         IK every ``sim.ik_every`` control steps; joint targets are interpolated in between. Bounded: the line's
         duration in steps plus ``max_extra_steps`` to converge. ``stop`` is asked after every IK block: when it says
-        True, the arm holds where it is and the line ends there.
+        True, the arm holds where it is and the line ends there. Returns how many steps the line left out by
+        stopping (at most what it would still have run; 0 when it ran to its end).
         """
         start, _ = self.panda.tool_pose()
         target = np.asarray(target, dtype=float)
@@ -187,12 +209,13 @@ class Motion:
             self._watch_bins(bins)
             if stop is not None and stop():
                 self.panda.command_joints(self.panda.joints())
-                return
+                return steps - block_end + max_extra_steps
         for _ in range(max_extra_steps):
             position, _ = self.panda.tool_pose()
             if np.linalg.norm(position - target) < 1e-3:
                 break
             self.step()
+        return 0
 
     def _watch_bins(self, bins: Sequence[int]) -> None:
         for body in bins:
@@ -203,24 +226,24 @@ class Motion:
     def scan_down(
         self, xy: Sequence[float], z_from: float, z_to: float, yaw: float, exclude: Sequence[int] = ()
     ) -> float:
-        """Lower the tool kinematically from ``z_from`` towards ``z_to`` in 1 cm steps while the robot stays
-        ``sim.approach_clearance`` away from everything; returns the lowest free height reached (the rest of the
-        descent then runs in physics)."""
+        """Lower the tool kinematically from ``z_from`` towards ``z_to`` while the robot stays
+        ``sim.approach_clearance`` away from everything: in 1 cm steps, then from the last free height in 2 mm
+        steps. Returns the lowest free height reached (the rest of the descent then runs in physics)."""
         bodies = self.others(exclude)
         z = z_from
         seed = self.panda.joints()
-        steps = int(math.ceil((z_from - z_to) / 0.01))
-        for index in range(1, steps + 1):
-            candidate = max(z_to, z_from - 0.01 * index)
-            joints = self.solve([xy[0], xy[1], candidate], yaw, seed)
-            if joints is None:
-                break
-            saved = self.panda.joints()
-            self.jump(joints)
-            if self.touching(bodies, self.config.approach_clearance):
-                self.jump(saved)
-                break
-            seed, z = joints, candidate
+        for step in SCAN_STEPS:
+            for _ in range(int(math.ceil((z - z_to) / step))):
+                candidate = max(z_to, z - step)
+                joints = self.solve([xy[0], xy[1], candidate], yaw, seed)
+                if joints is None:
+                    break
+                saved = self.panda.joints()
+                self.jump(joints)
+                if self.touching(bodies, self.config.approach_clearance):
+                    self.jump(saved)
+                    break
+                seed, z = joints, candidate
         return z
 
     def descend(self, xy: Sequence[float], z_from: float, z_to: float, yaw: float) -> None:
@@ -242,6 +265,13 @@ class Motion:
                 if abs(opening - previous) < 2e-4:
                     break
                 previous = opening
+
+
+def _ends_early(config) -> bool:
+    """Whether a primitive's contact-free tail ends early (``sim.early_end``): a line that leaves the heap stops once
+    no object touches the robot, and the rest of the way home is kinematic free-space transit, so only with
+    ``sim.kinematic_transit``; all-physics runs keep every motion whole."""
+    return bool(config.kinematic_transit and config.early_end)
 
 
 def _yaw_candidates(yaw: float) -> list[float]:
@@ -292,11 +322,17 @@ def push(
     if chosen is None or not motion.transit(above, chosen):
         world.panda.set_fingers(FINGER_OPEN)
         return _refused("push", reason if chosen is None else "blocked", clock)
-    motion.descend(start[:2], config.transit_height, float(start[2]), chosen)
-    motion.line(end, chosen, config.push_speed)
+    with world.in_phase("push.descend"):
+        motion.descend(start[:2], config.transit_height, float(start[2]), chosen)
+    with world.in_phase("push.line"):
+        motion.line(end, chosen, config.push_speed)
     position, _ = world.panda.tool_pose()
-    motion.line([*position[:2], position[2] + RETREAT_HEIGHT], chosen, config.lift_speed)
+    retreat = [*position[:2], position[2] + RETREAT_HEIGHT]
+    with world.in_phase("push.retreat"):
+        left_out = motion.line(retreat, chosen, config.lift_speed, stop=motion.free if _ends_early(config) else None)
     motion.go_home()
+    with world.in_phase("push.settle"):
+        motion.settle_heap(left_out)
     world.panda.set_fingers(FINGER_OPEN)
     return Outcome(
         "push", True, "ok", bin_collision=motion.bin_contact, sim_steps=motion.steps, wall_s=time.perf_counter() - clock
@@ -314,6 +350,7 @@ def grasp(world: World, centre: Sequence[float], axis_angle: float, width: float
         outcome.wall_s = time.perf_counter() - clock
         return outcome
     config = world.config
+    left_out = 0
     try:
         if outcome.lifted:
             held = outcome.grasped
@@ -323,12 +360,20 @@ def grasp(world: World, centre: Sequence[float], axis_angle: float, width: float
             outcome.delivered = bool(
                 world.in_drop_region(held) if outcome.destination == "drop_region" else world.in_secondary_bin(held)
             )
+        elif motion.left_out:
+            # The lift ended early, the hand touching nothing: opening the fingers and going home touch nothing
+            # either (free-space transit); the heap settles instead, for at most what the fixed tail took.
+            left_out = motion.left_out + OPEN_STEPS
         else:
-            motion.fingers(FINGER_OPEN, max_steps=48)
+            world.physics.set_solver_iterations(config.action_solver_iterations)
+            with world.in_phase("grasp.open"):
+                motion.fingers(FINGER_OPEN, max_steps=OPEN_STEPS)
     finally:
         world.physics.set_solver_iterations(config.action_solver_iterations)
     motion.go_home()
     world.panda.set_fingers(FINGER_OPEN)
+    with world.in_phase("grasp.settle"):
+        motion.settle_heap(left_out)
     outcome.sim_steps = motion.steps
     outcome.wall_s = time.perf_counter() - clock
     return outcome
@@ -379,14 +424,21 @@ def _squeeze_and_lift(
         world.panda.set_fingers(FINGER_OPEN)
         return _refused("grasp", reason if chosen is None else "blocked", clock), None, 0.0
     heights = {body: world.pose(body)[0][2] for body in world.objects}
-    motion.descend(centre[:2], config.transit_height, float(grasp_point[2]), chosen)
+    stop: Callable[[], bool] | None
+    with world.in_phase("grasp.descend"):
+        motion.descend(centre[:2], config.transit_height, float(grasp_point[2]), chosen)
     # The squeeze, lift and carry with more solver iterations (sim.grasp_solver_iterations): at the actions' 20, a
     # light object squeezed at 20 N per finger spins out between the pads.
     world.physics.set_solver_iterations(config.grasp_solver_iterations)
-    motion.fingers(0.0)
+    with world.in_phase("grasp.squeeze"):
+        motion.fingers(0.0)
+    if until_decided:  # a label: decided once no object touches a finger
+        stop = lambda: not _fingers_touch(world)  # noqa: E731
+    else:  # a grasp: nothing can be lifted once no object touches the robot, and the rest is free space
+        stop = motion.free if _ends_early(config) else None
     if not (until_decided and not _fingers_touch(world)):
-        dropped = (lambda: not _fingers_touch(world)) if until_decided else None
-        motion.line(lift_point, chosen, config.lift_speed, stop=dropped)
+        with world.in_phase("grasp.lift"):
+            motion.left_out = motion.line(lift_point, chosen, config.lift_speed, stop=stop)
     held = _held_object(world)
     lifted = bool(held is not None and world.pose(held)[0][2] - heights[held] > 0.5 * config.lift_height)
     outcome = Outcome("grasp", True, "ok" if lifted else "not_lifted", bin_collision=motion.bin_contact)
@@ -429,34 +481,46 @@ def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float
     # A long object held near one end (a banana) is placed by its centre, not by where the pads hold it.
     target_xy = area.centre - (world.pose(body)[0][:2] - tool_position[:2])
     over = np.array([*target_xy, max([floor, *tops]) + CARRY_GAP + below_tool])
-    if config.kinematic_carry and (joints := motion.solve(over, yaw, HOME_JOINTS)) is not None:
-        # Keep the object's pose relative to the tool while the arm jumps: the lift already proved the grasp.
-        object_position, object_orientation = world.pose(body)
-        tool_inverse = p.invertTransform(tool_position.tolist(), world.panda.tool_pose()[1].tolist())
-        relative = p.multiplyTransforms(*tool_inverse, object_position.tolist(), object_orientation.tolist())
-        motion.jump(joints)
-        new_tool, new_orientation = world.panda.tool_pose()
-        position, orientation = p.multiplyTransforms(new_tool.tolist(), new_orientation.tolist(), *relative)
-        p.resetBasePositionAndOrientation(body, position, orientation)
-        p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0])
-        motion.settle_arm(joints, max_steps=12)
-    else:
-        high = np.array([*tool_position[:2], max(config.transit_height + 0.05, over[2])])
-        motion.line(high, yaw, config.transit_speed)
-        motion.line([*target_xy, high[2]], yaw, config.transit_speed)
-        motion.line(over, yaw, config.transit_speed)
+    with world.in_phase("grasp.carry"):
+        if config.kinematic_carry and (joints := motion.solve(over, yaw, HOME_JOINTS)) is not None:
+            # Keep the object's pose relative to the tool while the arm jumps: the lift already proved the grasp.
+            object_position, object_orientation = world.pose(body)
+            tool_inverse = p.invertTransform(tool_position.tolist(), world.panda.tool_pose()[1].tolist())
+            relative = p.multiplyTransforms(*tool_inverse, object_position.tolist(), object_orientation.tolist())
+            motion.jump(joints)
+            new_tool, new_orientation = world.panda.tool_pose()
+            position, orientation = p.multiplyTransforms(new_tool.tolist(), new_orientation.tolist(), *relative)
+            p.resetBasePositionAndOrientation(body, position, orientation)
+            p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0])
+            motion.settle_arm(joints, max_steps=12)
+        else:
+            high = np.array([*tool_position[:2], max(config.transit_height + 0.05, over[2])])
+            motion.line(high, yaw, config.transit_speed)
+            motion.line([*target_xy, high[2]], yaw, config.transit_speed)
+            motion.line(over, yaw, config.transit_speed)
 
     def touches() -> bool:  # lowered onto an earlier object, it would be pressed out of the pads and flung
         return any(contact[2] != robot for contact in p.getContactPoints(bodyA=body))
 
     if destination == "drop_region":
-        release = np.array([*target_xy, floor + config.release_clearance + below_tool])
-        motion.line(release, yaw, config.lift_speed, stop=touches)
-    motion.fingers(FINGER_OPEN, max_steps=48)
-    position, _ = world.panda.tool_pose()
-    motion.line([*position[:2], position[2] + RETREAT_HEIGHT], yaw, config.lift_speed, max_extra_steps=0)
-    for _ in range(int(round(config.release_max_seconds / config.time_step))):
-        if world.body_at_rest(body):
-            return True
-        motion.step()
+        with world.in_phase("grasp.lower"):
+            release = np.array([*target_xy, floor + config.release_clearance + below_tool])
+            motion.line(release, yaw, config.lift_speed, stop=touches)
+    # Once the fingers open nothing is held: the actions' solver iterations from here on.
+    world.physics.set_solver_iterations(config.action_solver_iterations)
+    with world.in_phase("grasp.release"):
+        motion.fingers(FINGER_OPEN, max_steps=OPEN_STEPS)
+        position, _ = world.panda.tool_pose()
+        motion.line(
+            [*position[:2], position[2] + RETREAT_HEIGHT],
+            yaw,
+            config.lift_speed,
+            max_extra_steps=0,
+            stop=motion.free if _ends_early(config) else None,
+        )
+    with world.in_phase("grasp.rest"):
+        for _ in range(int(round(config.release_max_seconds / config.time_step))):
+            if world.body_at_rest(body):
+                return True
+            motion.step()
     return world.body_at_rest(body)

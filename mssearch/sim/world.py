@@ -7,9 +7,11 @@ scene with ``resetSimulation``, which keeps memory flat across episodes.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
-from collections.abc import Sequence
+from collections import Counter
+from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -114,6 +116,23 @@ def build_bin(physics: Physics, config: BinConfig) -> Bin:
     )
 
 
+@dataclass
+class StepLedger:
+    """Physics steps and their wall seconds per phase (``World.phase``: ``settle``, ``push.line``, ``grasp.lift``,
+    ...), counted since the world was built or :meth:`clear` was called: what ``mssearch bench profile`` reports."""
+
+    steps: Counter = field(default_factory=Counter)
+    seconds: Counter = field(default_factory=Counter)
+
+    def add(self, phase: str, seconds: float) -> None:
+        self.steps[phase] += 1
+        self.seconds[phase] += seconds
+
+    def clear(self) -> None:
+        self.steps.clear()
+        self.seconds.clear()
+
+
 class World:
     """One simulated work cell. Build it once per worker; call :meth:`new_trial` for each episode."""
 
@@ -130,6 +149,8 @@ class World:
         self.objects: dict[int, str] = {}
         self.target: int = -1
         self.sim_steps = 0
+        self.phase = "idle"
+        self.ledger = StepLedger()
         self._build()
 
     # ----------------------------------------------------------------- building
@@ -286,18 +307,28 @@ class World:
         below it) or ``max_seconds`` of simulated time pass; returns (steps, at rest)."""
         max_steps = int(round(max_seconds / self.config.time_step))
         check_every = max(1, int(round(0.1 / self.config.time_step)))
-        for step in range(1, max_steps + 1):
-            self.physics.step()
-            if step % check_every == 0 and self.at_rest():
-                self.sim_steps += step
-                return step, True
-        self.sim_steps += max_steps
+        with self.in_phase("settle"):
+            for step in range(1, max_steps + 1):
+                self.step()
+                if step % check_every == 0 and self.at_rest():
+                    return step, True
         return max_steps, self.at_rest()
 
     def step(self) -> None:
-        """One physics step (``sim.time_step`` seconds), counted in ``sim_steps``."""
+        """One physics step (``sim.time_step`` seconds), counted in ``sim_steps`` and in the ledger's phase."""
+        start = time.perf_counter()
         self.physics.step()
+        self.ledger.add(self.phase, time.perf_counter() - start)
         self.sim_steps += 1
+
+    @contextlib.contextmanager
+    def in_phase(self, phase: str) -> Iterator[None]:
+        """Count the steps taken inside the block under ``phase`` (nested blocks: the innermost)."""
+        outer, self.phase = self.phase, phase
+        try:
+            yield
+        finally:
+            self.phase = outer
 
     def at_rest(self) -> bool:
         """Every object is at rest (:meth:`body_at_rest`)."""
