@@ -78,10 +78,14 @@ class BinConfig:
 
 @dataclass
 class RegionConfig:
-    """A marked rectangle on the table (x, y centre and size), drawn in green."""
+    """The target's drop region: a marked rectangle on the table (x, y centre and size), drawn in green, inside a
+    rim ``rim_height`` high and ``rim_thickness`` thick (a shallow tray, so that a released target that rolls stays
+    in it; 0: a flat marked region)."""
 
     center: list[float] = field(default_factory=lambda: [0.35, 0.45])
     size: list[float] = field(default_factory=lambda: [0.20, 0.20])
+    rim_height: float = 0.03
+    rim_thickness: float = 0.01
 
 
 @dataclass
@@ -125,7 +129,7 @@ class SimConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     bin: BinConfig = field(default_factory=BinConfig)
     secondary_bin: BinConfig = field(
-        default_factory=lambda: BinConfig(center=[0.45, -0.45], inner_size=[0.25, 0.25], wall_height=0.08)
+        default_factory=lambda: BinConfig(center=[0.45, -0.475], inner_size=[0.30, 0.30], wall_height=0.08)
     )
     drop_region: RegionConfig = field(default_factory=RegionConfig)
 

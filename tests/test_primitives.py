@@ -154,3 +154,109 @@ def test_a_lift_until_decided_ends_early_only_when_nothing_can_come_up(world: Wo
         empty[early] = primitives.lift(world, [*away, world.bin.floor_top + 0.03], 0.0, 0.07, 0.015, early)
     assert empty[True].executed and not empty[True].lifted and empty[True].grasped is None
     assert not empty[False].lifted and empty[True].sim_steps < empty[False].sim_steps
+
+
+def _early_and_fixed(cfg) -> dict[bool, World]:
+    return {early: make_world(compose_config(["command=render", f"sim.early_end={early}"])) for early in (True, False)}
+
+
+def _poses(world: World) -> np.ndarray:
+    return np.array([world.pose(body)[0] for body in world.objects])
+
+
+def test_an_early_ending_push_retreat_and_failed_lift_end_where_the_fixed_ones_did(cfg) -> None:
+    """``sim.early_end``: a push's retreat and a lift that caught nothing stop once no object touches the robot, and
+    the heap settles instead of the fixed tail. On the same heap, the same push and the same empty grasp leave every
+    object where the fixed motions left it (within 5 mm), with the same outcome, in fewer simulation steps."""
+    worlds = _early_and_fixed(cfg)
+    try:
+        for seed in (10_000, 10_003):
+            outcomes, poses = {}, {}
+            for early, world in worlds.items():
+                world.new_trial(seed, 20)
+                body = max(world.objects_in_bin(), key=lambda b: world.aabb(b)[1][2])  # the top object
+                position, _ = world.pose(body)
+                start = np.array([*(position[:2] - [0.07, 0.0]), world.aabb(body)[1][2] - 0.02])
+                push = primitives.push(world, start, 0.0, math.pi / 2)
+                # An empty grasp well above the heap's top object: the fingers close on nothing.
+                empty = primitives.grasp(world, [*world.bin.inner.centre, 0.30], 0.0, 0.07, 0.0)
+                outcomes[early], poses[early] = (push, empty), _poses(world)
+            (push_early, empty_early), (push_fixed, empty_fixed) = outcomes[True], outcomes[False]
+            assert push_early.executed and push_fixed.executed
+            assert push_early.sim_steps < push_fixed.sim_steps
+            assert not empty_early.lifted and not empty_fixed.lifted and empty_early.reason == empty_fixed.reason
+            assert empty_early.sim_steps < empty_fixed.sim_steps
+            apart = np.linalg.norm(poses[True] - poses[False], axis=1)
+            assert np.median(apart) < 0.001 and np.max(apart) < 0.01, seed
+    finally:
+        for world in worlds.values():
+            world.close()
+
+
+def test_the_secondary_bin_keeps_five_discarded_occluders(world: World) -> None:
+    """Five of a heap's largest graspable occluders discarded one after another: each is released over the
+    secondary bin's lowest free spot, and all five are still in it at the end (dropped onto the bin's centre, three
+    of these five ended beside it)."""
+    names = ["cracker_box", "bleach_cleanser", "mustard_bottle", "sugar_box", "potted_meat_can"]
+    spots = [[0.40, -0.15], [0.40, 0.0], [0.40, 0.15], [0.60, -0.15], [0.60, 0.0]]
+    placements = [(KINDS["golf_ball"], [0.5, 0.2, 0.05], _yaw(0.0))]
+    placements += [(KINDS[name], [*xy, 0.14], _yaw(0.3 * index)) for index, (name, xy) in enumerate(zip(names, spots))]
+    world.arrange(placements, target=0)
+    occluders = [body for body in world.objects if body != world.target]
+    released = []
+    for body in occluders:
+        plan = ground_truth_grasp(world, body, KINDS[world.objects[body]])
+        assert plan is not None
+        outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
+        assert outcome.lifted and outcome.destination == "secondary_bin" and outcome.delivered, world.objects[body]
+        released.append(world.pose(body)[0][:2])
+    for _ in range(240):
+        world.step()
+    assert all(world.in_secondary_bin(body) for body in occluders)
+    # Not onto one pile: the later ones went where the bin was still empty.
+    assert min(np.linalg.norm(a - b) for i, a in enumerate(released) for b in released[i + 1 :]) > 0.03
+
+
+def test_release_spots_avoid_what_lies_in_the_destination(world: World) -> None:
+    """The lowest spot of an empty area is its centre; with a box lying at the centre, the lowest spots are
+    beside it, clear of its footprint."""
+    world.arrange([(KINDS["sugar_box"], [0.5, 0.0, 0.12], _yaw(0.0))])
+    area = world.secondary_bin.inner
+    spot, height = primitives.release_spots(world, world.target, area)[0]
+    assert height == 0.0 and np.allclose(spot, area.centre)
+    lying = world.arrange(
+        [(KINDS["golf_ball"], [0.5, 0.0, 0.05], _yaw(0.0)), (KINDS["cracker_box"], [*area.centre, 0.06], _yaw(0.0))]
+    )
+    box = next(body for body in world.objects if world.objects[body] == "cracker_box")
+    assert lying.outside_bin == ["cracker_box"] and world.in_secondary_bin(box)
+    spot, height = primitives.release_spots(world, world.target, area)[0]
+    box_low, box_high = world.aabb(box)
+    ball_low, ball_high = world.aabb(world.target)
+    half = (ball_high - ball_low)[:2] / 2
+    assert height == 0.0 and not (np.all(box_low[:2] < spot + half) and np.all(box_high[:2] > spot - half))
+
+
+@pytest.mark.parametrize("kind", ["tennis_ball", "racquetball", "tomato_soup_can"])
+def test_a_released_ball_or_can_stays_in_the_drop_tray(kind: str) -> None:
+    """A round target grasped and released over the drop region is judged at rest inside it; and the tray's rim is
+    what holds one that rolls: rolled at 0.8 m/s towards the rim it stays in, without a rim it leaves the region."""
+    worlds = {
+        rim: make_world(compose_config(["command=render", f"sim.drop_region.rim_height={rim}"])) for rim in (0.03, 0.0)
+    }
+    try:
+        world = worlds[0.03]
+        lying = _yaw(0.0) if kind != "tomato_soup_can" else [math.sin(math.pi / 4), 0.0, 0.0, math.cos(math.pi / 4)]
+        world.arrange([(KINDS[kind], [0.5, 0.0, 0.08], lying)])
+        plan = ground_truth_grasp(world, world.target, KINDS[kind])
+        assert plan is not None
+        outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
+        assert outcome.lifted and outcome.delivered and outcome.at_rest and world.target_in_drop_region()
+        for rim, rolled in worlds.items():
+            region = rolled.config.drop_region
+            rolled.arrange([(KINDS[kind], [*region.center, 0.05], lying)])
+            rolled.physics.p.resetBaseVelocity(rolled.target, [0.8, 0.0, 0.0], [0.0, -0.8 / 0.03, 0.0])  # rolling on
+            rolled.settle(3.0)
+            assert rolled.target_in_drop_region() == (rim > 0), (kind, rim)
+    finally:
+        for world in worlds.values():
+            world.close()

@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from mssearch.sim.panda import FINGER_OPEN, HOME_JOINTS, PAD_GAP_OPEN, hand_yaw_for_axis, top_down, wrap_angle
-from mssearch.sim.world import World
+from mssearch.sim.world import Box2D, World
 
 PUSH_DISTANCE = 0.10
 # IK solutions farther than this from the requested tool position count as unreachable (m).
@@ -36,6 +36,8 @@ SCAN_STEPS = (0.01, 0.002)
 OPEN_STEPS = 48
 # The carry brings a held object's lowest point this high over its destination's floor and contents (m).
 CARRY_GAP = 0.10
+# Release spots over a destination: a lattice of this many points a side (primitives.release_spots).
+RELEASE_GRID = 5
 
 
 @dataclass
@@ -101,7 +103,8 @@ class Motion:
 
     def others(self, exclude: Sequence[int] = ()) -> list[int]:
         world = self.world
-        return [world.bin.body, world.secondary_bin.body, *[b for b in world.objects if b not in exclude]]
+        fixed = [world.bin.body, world.secondary_bin.body, *([world.drop_tray] if world.drop_tray is not None else [])]
+        return [*fixed, *[b for b in world.objects if b not in exclude]]
 
     def path_hits(self, waypoints: Sequence[Sequence[float]], yaw: float, bodies: Sequence[int]) -> bool | None:
         """Kinematic check of tool waypoints against ``bodies``: True if any pose touches them, None when a
@@ -463,26 +466,61 @@ def _held_object(world: World) -> int | None:
     return None
 
 
+def release_spots(world: World, body: int, area: Box2D, grid: int = RELEASE_GRID) -> list[tuple[np.ndarray, float]]:
+    """Where over ``area`` the held ``body`` may be released, lowest first: the centres of a ``grid`` x ``grid``
+    lattice that keep its footprint (its bounding box in the world's x, y) inside the area, each with the height of
+    what lies under the footprint there (the tops of the bounding boxes of the objects already in the area; the
+    floor, 0, where none). Ties go to the spot nearest the area's centre, so an empty area is filled from its
+    centre. A destination filled this way holds what an episode puts there: each object goes where the pile is
+    lowest, not onto the last one."""
+    low, high = world.aabb(body)
+    half = (high - low)[:2] / 2.0
+    inside = [world.aabb(other) for other in world.objects if other != body and area.contains(world.pose(other)[0])]
+    first, last = area.low + half, area.high - half
+    axes = [np.linspace(a, b, grid) if b > a else np.array([(a + b) / 2.0]) for a, b in zip(first, last)]
+    spots = []
+    for x in axes[0]:
+        for y in axes[1]:
+            centre = np.array([x, y])
+            under = [
+                float(box_high[2])
+                for box_low, box_high in inside
+                if np.all(box_low[:2] < centre + half) and np.all(box_high[:2] > centre - half)
+            ]
+            spots.append((centre, max([0.0, *under])))
+    return sorted(spots, key=lambda spot: (round(spot[1], 3), float(np.linalg.norm(spot[0] - area.centre))))
+
+
 def _carry(world: World, motion: Motion, body: int, destination: str, yaw: float) -> bool:
-    """Bring the held object's centre over its destination's, its lowest point ``CARRY_GAP`` above the floor there
-    and above whatever lies there already. Over the drop region, lower it until it is ``sim.release_clearance``
-    above the table or touches something; over the secondary bin, release it where it arrived, so that an occluder
-    falls in over the walls as it always did. Then open the fingers and wait until it is at rest, at most
-    ``sim.release_max_seconds``. Returns whether it came to rest. Only the carry's transit may be kinematic
-    (``sim.kinematic_carry``); the lowering, release and fall run in physics."""
+    """Bring the held object's centre over the lowest spot of its destination (:func:`release_spots`, the first one
+    the arm reaches), its lowest point ``CARRY_GAP`` above the floor there and above whatever lies there already.
+    Over the drop region, lower it until it is ``sim.release_clearance`` above the table or touches something; over
+    the secondary bin, release it where it arrived, so that an occluder falls in over the walls as it always did.
+    Then open the fingers and wait until it is at rest, at most ``sim.release_max_seconds``. Returns whether it came
+    to rest. Only the carry's transit may be kinematic (``sim.kinematic_carry``); the lowering, release and fall run
+    in physics."""
     config = world.config
     p, robot = world.physics.p, world.panda.body
     area = world.drop_region if destination == "drop_region" else world.secondary_bin.inner
     floor = 0.0 if destination == "drop_region" else world.secondary_bin.wall_top
-    # What was put there before may stand higher than the floor: the carry arrives above it.
-    tops = [world.aabb(other)[1][2] for other in world.objects if other != body and area.contains(world.pose(other)[0])]
     tool_position, _ = world.panda.tool_pose()
     below_tool = float(tool_position[2] - world.aabb(body)[0][2])  # the held object's lowest point under the tool
     # A long object held near one end (a banana) is placed by its centre, not by where the pads hold it.
-    target_xy = area.centre - (world.pose(body)[0][:2] - tool_position[:2])
-    over = np.array([*target_xy, max([floor, *tops]) + CARRY_GAP + below_tool])
+    offset = world.pose(body)[0][:2] - tool_position[:2]
+    # What was put there before may stand higher than the floor: the carry arrives above it.
+    overs = [
+        np.array([*(spot - offset), max(floor, height) + CARRY_GAP + below_tool])
+        for spot, height in release_spots(world, body, area)
+    ]
+    joints = None
+    for over in overs if config.kinematic_carry else []:
+        if (joints := motion.solve(over, yaw, HOME_JOINTS)) is not None:
+            break
+    else:
+        over = overs[0]  # none reached kinematically (or an all-physics carry): the lowest spot, in physics
+    target_xy = over[:2]
     with world.in_phase("grasp.carry"):
-        if config.kinematic_carry and (joints := motion.solve(over, yaw, HOME_JOINTS)) is not None:
+        if config.kinematic_carry and joints is not None:
             # Keep the object's pose relative to the tool while the arm jumps: the lift already proved the grasp.
             object_position, object_orientation = world.pose(body)
             tool_inverse = p.invertTransform(tool_position.tolist(), world.panda.tool_pose()[1].tolist())

@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from mssearch.config import BinConfig, SimConfig
+from mssearch.config import BinConfig, RegionConfig, SimConfig
 from mssearch.sim.camera import Camera, Frame
 from mssearch.sim.client import Physics
 from mssearch.sim.objects import ObjectKind, ObjectSet, UrdfKind, check_loadable
@@ -133,6 +133,21 @@ class StepLedger:
         self.seconds.clear()
 
 
+def build_rim(physics: Physics, region: RegionConfig) -> int:
+    """The drop region's rim: four boxes on the table around the region, so that the region inside stays
+    ``region.size``."""
+    cx, cy = region.center
+    sx, sy = region.size
+    wall, height = region.rim_thickness, region.rim_height
+    boxes = [
+        ((cx + (sx + wall) / 2, cy, height / 2), (wall, sy + 2 * wall, height)),
+        ((cx - (sx + wall) / 2, cy, height / 2), (wall, sy + 2 * wall, height)),
+        ((cx, cy + (sy + wall) / 2, height / 2), (sx, wall, height)),
+        ((cx, cy - (sy + wall) / 2, height / 2), (sx, wall, height)),
+    ]
+    return physics.static_boxes(boxes, BIN_COLOR)
+
+
 class World:
     """One simulated work cell. Build it once per worker; call :meth:`new_trial` for each episode."""
 
@@ -168,7 +183,10 @@ class World:
             np.asarray(region.center) + np.asarray(region.size) / 2,
         )
         physics.visual_box((*region.center, 0.0005), (*region.size, 0.001), DROP_COLOR)
-        for body in (self.table, self.bin.body, self.secondary_bin.body):
+        self.drop_tray = build_rim(physics, region) if region.rim_height > 0 else None
+        for body in (self.table, self.bin.body, self.secondary_bin.body, self.drop_tray):
+            if body is None:
+                continue
             p.changeDynamics(body, -1, lateralFriction=0.6)
         self.panda = Panda(physics, self.twin)
         for finger in (9, 10):
