@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pandas as pd
@@ -188,7 +189,7 @@ def test_success_by_target_kind_and_the_kinds_never_retrieved(tmp_path: Path) ->
 
 
 def test_paired_comparisons_count_the_heaps_only_one_setup_retrieved() -> None:
-    from mssearch.eval.report import mcnemar_p, paired
+    from mssearch.eval.report import detectable_difference, mcnemar_p, paired
 
     first = [_record(seed, 1, seed in (1, 2), ["grasp"]) for seed in range(1, 6)]
     second = [_record(seed, 2, seed in (2, 3, 4), ["grasp"]) for seed in range(1, 7)]  # seed 6: only setup 2 ran it
@@ -201,3 +202,31 @@ def test_paired_comparisons_count_the_heaps_only_one_setup_retrieved() -> None:
     assert row["mcnemar_p"] == pytest.approx(mcnemar_p(3, 1)) == pytest.approx(2 * (1 + 4) / 16)
     # Exact binomial tails: 0 vs 6 discordant heaps is p = 2 / 64; none at all, 1.
     assert mcnemar_p(0, 6) == pytest.approx(1 / 32) and mcnemar_p(0, 0) == 1.0 and mcnemar_p(4, 4) == 1.0
+    # What those heaps could detect: Connor's formula at the observed 4 of 6 discordant.
+    assert row["detectable_points"] == pytest.approx(100 * detectable_difference(6, 4 / 6))
+
+
+def test_the_detectable_difference_shrinks_with_the_square_root_of_the_heaps() -> None:
+    """At 22% discordant heaps: about 13 points at 100 heaps, 8 at 300, 5 at 700 (docs/benchmark.md), and each
+    solves Connor's sample size formula for its heaps."""
+    from mssearch.eval.report import detectable_difference
+
+    values = {heaps: detectable_difference(heaps, 0.22) for heaps in (100, 300, 700)}
+    assert [round(100 * values[h]) for h in (100, 300, 700)] == [13, 8, 5]
+    for heaps, d in values.items():
+        needed = (1.959964 * 0.22**0.5 + 0.841621 * (0.22 - d**2) ** 0.5) ** 2 / d**2
+        assert needed == pytest.approx(heaps, rel=1e-6)
+    assert math.isnan(detectable_difference(100, 0.0))
+
+
+def test_the_destinations_table_counts_what_ended_beside_them() -> None:
+    from mssearch.eval.merged import destinations
+
+    def grasp(is_target: bool, delivered: bool, lifted: bool = True) -> dict:
+        return {"type": "grasp", "is_target": is_target, "lifted": lifted, "delivered": delivered}
+
+    record = _record(1, 1, False, [])
+    record["actions"] = [grasp(False, True), grasp(False, False), grasp(False, False, lifted=False), grasp(True, False)]
+    row = destinations([record]).to_dict("records")[0]
+    assert (row["occluders lifted"], row["beside the secondary bin"]) == (2, 1)
+    assert (row["targets lifted"], row["outside the drop region"]) == (1, 1)

@@ -9,10 +9,12 @@ Writes into one folder:
 - ``table3.{csv,md}`` (Table III): shares of executed grasps and pushes per setup;
 - ``planning_times.{csv,md}``: push planning (FSP vs learned; the paper: "seconds" vs "< 10 ms"), the grasp
   planner and the action selection, median and 95th percentile in ms;
+- ``destinations.{csv,md}``: lifted occluders that ended beside the secondary bin, lifted targets that ended
+  outside the drop region;
 - ``targets.{csv,md}``: success within 17 actions by the target's kind, per setup (heaps pooled), hardest first,
   and which kinds no episode retrieved: what the object set lets any policy reach;
 - ``paired.{csv,md}``: every two setups (and configurations) at the same heap size on the heaps both ran: the
-  episodes only one retrieved within 17 actions, and McNemar's exact test;
+  episodes only one retrieved within 17 actions, McNemar's exact test, and the difference those heaps detect;
 - ``runs.csv`` (one row per records folder: what produced it) and ``report.md`` putting it all together.
 
 Records of differing configurations are kept apart: each folder's ``provenance.json`` holds its comparable
@@ -192,6 +194,30 @@ def table3(records: list[dict]) -> pd.DataFrame:
     return drop_empty_config(pd.DataFrame(rows))
 
 
+def destinations(records: list[dict]) -> pd.DataFrame:
+    """Where lifted objects ended, per (config, setup, heap): occluders lifted and those that did not end in the
+    secondary bin (beside it), targets lifted and those not at rest in the drop region."""
+    actions = actions_frame(records)
+    if not {"lifted", "delivered", "is_target"} <= set(actions.columns):
+        return pd.DataFrame()
+    rows = []
+    for (config, setup, heap), group in actions.groupby(["config", "setup", "heap"], sort=True):
+        lifted = group[(group["type"] == "grasp") & group["lifted"].astype(bool)]
+        occluders, targets = lifted[~lifted["is_target"].astype(bool)], lifted[lifted["is_target"].astype(bool)]
+        rows.append(
+            {
+                "config": config,
+                "setup": setup,
+                "heap": heap,
+                "occluders lifted": len(occluders),
+                "beside the secondary bin": int((~occluders["delivered"].astype(bool)).sum()),
+                "targets lifted": len(targets),
+                "outside the drop region": int((~targets["delivered"].astype(bool)).sum()),
+            }
+        )
+    return drop_empty_config(pd.DataFrame(rows))
+
+
 def planning_times(records: list[dict]) -> pd.DataFrame:
     """Median and 95th percentile (ms) of push planning, grasp planning and action selection per setup, over the
     executed actions (records keep per-action timings)."""
@@ -301,6 +327,7 @@ def build_report(paths: list[str | Path], folder: Path) -> Path:
         "table1": table1(table),
         "table3": table3(records),
         "planning_times": planning_times(records),
+        "destinations": destinations(records),
         "targets": targets_table(records),
         "paired": paired(records),
         "runs": runs_frame(runs, labels),
@@ -368,6 +395,9 @@ def _markdown(
     lines += ["## Planning times (ms, per executed action)", ""]
     lines += [frames["planning_times"].to_markdown(index=False, floatfmt=".3g")]
     lines += ["", 'The paper: FSP "multiple seconds" per push, the learned push policy "< 10 ms".', ""]
+    if len(frames["destinations"]):
+        lines += ["## Where lifted objects ended", ""]
+        lines += [frames["destinations"].to_markdown(index=False), ""]
     kinds, drew, total = never_retrieved(frames["targets"])
     if total:
         lines += ["## Success by target kind (within 17 actions; per setup, heaps pooled)", ""]
@@ -381,7 +411,8 @@ def _markdown(
     if len(frames["paired"]):
         lines += ["## Paired comparisons (the same heaps; success within 17 actions)", ""]
         lines += [
-            "up: heaps the second retrieved and the first did not; down: the reverse; p: McNemar's exact test.",
+            "up: heaps the second retrieved and the first did not; down: the reverse; p: McNemar's exact test;",
+            "detectable_points: the difference these heaps detect at 5% with 80% power, at their discordance.",
             "",
             frames["paired"].to_markdown(index=False, floatfmt=".3g"),
             "",

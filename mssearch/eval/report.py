@@ -134,10 +134,25 @@ def mcnemar_p(up: int, down: int) -> float:
     return min(1.0, 2 * tail)
 
 
+def detectable_difference(heaps: int, discordant: float, z_alpha: float = 1.959964, z_power: float = 0.841621) -> float:
+    """The smallest paired difference in success (a share) that McNemar's test finds at two-sided 5% with 80%
+    power on ``heaps`` paired heaps whose share ``discordant`` disagree: Connor's (1987) sample size
+    n = (z_a sqrt(psi) + z_b sqrt(psi - d^2))^2 / d^2 solved for d by fixed-point iteration. About 8 points at 300
+    heaps and 5 at 700 for psi = 0.22. NaN without heaps or discordant pairs."""
+    if heaps <= 0 or discordant <= 0:
+        return float("nan")
+    difference = (z_alpha + z_power) * math.sqrt(discordant / heaps)
+    for _ in range(50):
+        spread = math.sqrt(max(discordant - difference**2, 0.0))
+        difference = (z_alpha * math.sqrt(discordant) + z_power * spread) / math.sqrt(heaps)
+    return min(difference, discordant)
+
+
 def paired(records: list[dict], within: int = 17) -> pd.DataFrame:
     """Every two (config, setup) groups at the same heap size, on the seeds both ran: successes within ``within``
-    actions of each, ``up`` (episodes the second retrieved and the first did not), ``down`` (the reverse) and
-    McNemar's exact p of up against down."""
+    actions of each, ``up`` (episodes the second retrieved and the first did not), ``down`` (the reverse),
+    McNemar's exact p of up against down, and the difference in points these heaps could detect
+    (:func:`detectable_difference` at the observed share of discordant heaps)."""
     episodes = episodes_frame(records)
     episodes["won"] = episodes["success"] & (episodes["n_actions"] <= within)
     rows = []
@@ -162,6 +177,7 @@ def paired(records: list[dict], within: int = 17) -> pd.DataFrame:
                         "up": up,
                         "down": down,
                         "mcnemar_p": mcnemar_p(up, down),
+                        "detectable_points": 100 * detectable_difference(len(seeds), (up + down) / len(seeds)),
                     }
                 )
     return pd.DataFrame(rows)
