@@ -34,6 +34,7 @@ bench: $(STAMP)
 	$(BIN)/mssearch bench asp
 	$(BIN)/mssearch bench selection heap=20
 	$(BIN)/mssearch bench sweep
+	$(BIN)/mssearch bench profile
 
 lint: $(STAMP)
 	$(BIN)/pip install --quiet ruff

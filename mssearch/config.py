@@ -93,7 +93,10 @@ class SimConfig:
     """The physics world and the motion primitives (``mssearch/sim/``); lengths in m, times in s.
 
     Free-space transit and the carry after a proven lift may be kinematic (``kinematic_*``); every contact with the
-    heap is physics. Solver iterations: ``settle_*`` while a heap settles, ``action_*`` during pushes and transit,
+    heap is physics. ``early_end`` (with kinematic transit): a push's retreat and a lift that caught nothing stop
+    once no object touches the robot, and the heap settles until at rest instead of the motion's fixed tail. The
+    kinematic part of a descent comes within ``approach_clearance`` of the nearest body. Solver iterations:
+    ``settle_*`` while a heap settles, ``action_*`` during pushes, transit and from a grasp's release on,
     ``grasp_*`` from a grasp's squeeze to its release. A delivered target is lowered until its lowest point is
     ``release_clearance`` above the drop region before the fingers open; a released object is judged once at rest
     (at most ``release_max_seconds`` later). ``docs/design.md`` says why each default is what it is.

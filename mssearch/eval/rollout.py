@@ -119,6 +119,7 @@ def play(
                 if keep_steps:
                     kept.append(Step(frame, scene, decision, False))
                 continue
+            before = world.pose(decision.ooi)[0]
             outcome = execute_decision(world, decision)
             if keep_steps:
                 kept.append(Step(frame, scene, decision, outcome.executed))
@@ -127,7 +128,7 @@ def play(
                 if recorder is not None:
                     recorder.refused(world, decision)
                 continue
-            actions.append(_action_record(world, decision, outcome))
+            actions.append(_action_record(world, decision, outcome, before))
             if recorder is not None:
                 recorder.acted(world, decision)
             last = (decision, scene)
@@ -174,7 +175,9 @@ def execute_decision(world: World, decision: Decision) -> primitives.Outcome:
     return primitives.push(world, push.start, push.direction, push.yaw, push.distance)
 
 
-def _action_record(world: World, decision: Decision, outcome: primitives.Outcome) -> dict:
+def _action_record(world: World, decision: Decision, outcome: primitives.Outcome, before: np.ndarray) -> dict:
+    """What an executed action did; ``moved_m``: how far (m, in x and y) the object of interest moved, a pushed one
+    in the bin or a lifted one to its destination."""
     quality = decision.q_grasp if decision.action == "grasp" else decision.q_push
     planning = decision.grasp_ms if decision.action == "grasp" else decision.push_ms
     return {
@@ -194,6 +197,7 @@ def _action_record(world: World, decision: Decision, outcome: primitives.Outcome
         "at_rest": outcome.at_rest,
         "bin_collision": outcome.bin_collision,
         "sim_steps": outcome.sim_steps,
+        "moved_m": round(float(np.linalg.norm(world.pose(decision.ooi)[0][:2] - before[:2])), 6),
     }
 
 

@@ -1,0 +1,75 @@
+"""Two record folders of the same setup on the same heaps, side by side: what a change to the work cell moved.
+
+    python scripts/compare_cells.py BEFORE_DIR AFTER_DIR [BEFORE_DIR AFTER_DIR ...]
+
+For each pair of folders (each holding an ``episodes.jsonl`` of ``mssearch eval``), on the seeds both ran: success
+within 17 actions, the heaps only one retrieved and McNemar's exact p, the difference these heaps could detect,
+and per primitive the outcome rates (grasps lifted per attempt, lifted occluders delivered to the secondary bin,
+lifted targets delivered, bin collisions per push), physics steps and wall seconds per executed action. Prints a
+Markdown table (one row per folder) for docs/results.md.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from mssearch.eval.records import RECORDS, read_records
+from mssearch.eval.report import detectable_difference, mcnemar_p
+
+
+def _rates(records: list[dict]) -> dict:
+    actions = pd.DataFrame([action for record in records for action in record["actions"]])
+    grasps, pushes = actions[actions["type"] == "grasp"], actions[actions["type"] == "push"]
+    lifted = grasps[grasps["lifted"]]
+    occluders, targets = lifted[~lifted["is_target"]], lifted[lifted["is_target"]]
+    return {
+        "actions": len(actions),
+        "grasps lifted": f"{len(lifted)}/{len(grasps)} ({len(lifted) / max(1, len(grasps)):.0%})",
+        "occluders delivered": f"{int(occluders['delivered'].sum())}/{len(occluders)}",
+        "targets delivered": f"{int(targets['delivered'].sum())}/{len(targets)}",
+        "bin collisions per push": round(float(pushes["bin_collision"].mean()), 3) if len(pushes) else float("nan"),
+        "sim steps per action": round(sum(r["sim_steps"] for r in records) / max(1, len(actions))),
+        "wall s per action": round(sum(r["wall_s"] for r in records) / max(1, len(actions)), 3),
+    }
+
+
+def compare(before: Path, after: Path) -> list[dict]:
+    first = {r["seed"]: r for r in read_records(before / RECORDS)}
+    second = {r["seed"]: r for r in read_records(after / RECORDS)}
+    seeds = sorted(set(first) & set(second))
+
+    def won(record: dict) -> bool:
+        return bool(record["success"]) and record["n_actions"] <= 17
+
+    up = sum(won(second[s]) and not won(first[s]) for s in seeds)
+    down = sum(won(first[s]) and not won(second[s]) for s in seeds)
+    rows = []
+    for name, records in (("before", [first[s] for s in seeds]), ("after", [second[s] for s in seeds])):
+        row = {
+            "cell": f"setup {records[0]['setup']}, heap {records[0]['heap']}, {name}",
+            "heaps": len(seeds),
+            "within 17": sum(won(r) for r in records),
+            "within 25": sum(bool(r["success"]) for r in records),
+        }
+        if name == "after":
+            row["up / down"] = f"{up} / {down}"
+            row["McNemar p"] = round(mcnemar_p(up, down), 2)
+            row["detectable points"] = round(100 * detectable_difference(len(seeds), (up + down) / len(seeds)), 1)
+        rows.append({**row, **_rates(records)})
+    return rows
+
+
+def main(folders: list[str]) -> None:
+    if len(folders) < 2 or len(folders) % 2:
+        raise SystemExit("usage: python scripts/compare_cells.py BEFORE_DIR AFTER_DIR [BEFORE_DIR AFTER_DIR ...]")
+    rows = []
+    for before, after in zip(folders[::2], folders[1::2]):
+        rows += compare(Path(before), Path(after))
+    print(pd.DataFrame(rows).fillna("").to_markdown(index=False))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
