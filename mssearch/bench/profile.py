@@ -3,10 +3,12 @@ on ``bench.profile_heaps`` bench heaps of 20 objects (train-split seeds).
 
 Each setup's episodes run under ``cProfile``; the physics steps come from the world's step ledger
 (``World.ledger``: steps and seconds per primitive phase, ``push.line``, ``grasp.lift``, ...), the rest from the
-profile's cumulative times of the functions that do it: rendering, perception, each planner's ``plan`` (per object
-planned), IK, the kinematic collision queries, heap building, and writing a record. Figures are per executed
-action unless the row says otherwise; the profiler's own overhead inflates the Python-heavy rows a little (the
-``unprofiled`` row is the same episodes' wall time per action from their records, run without it).
+profile's cumulative times of the functions that do it: rendering, perception, each planner's ``plan`` (one call
+per object planned; the learned grasp plug-in's rows include the analytic plans it asks for, the selection's
+scoring is one call per decision), IK, the kinematic collision queries, heap building, and writing a record.
+Figures are per executed action unless the row says otherwise; the profiler's own overhead inflates the
+Python-heavy rows a little (the ``unprofiled`` row is the same episodes' wall time per action from their records,
+run without it).
 """
 
 from __future__ import annotations
@@ -140,7 +142,7 @@ def profile_setup(cfg: Config, setup: int, heaps: int) -> list[Row]:
                     f"{label}: {name}",
                     1000 * seconds / per,
                     "ms/action",
-                    f"{1000 * seconds / calls:.1f} ms per object planned, {calls / per:.1f} per action",
+                    f"{1000 * seconds / calls:.1f} ms per call, {calls / per:.1f} calls per action",
                 )
             )
     calls, seconds = _cumulative(stats, RecordWriter.write)

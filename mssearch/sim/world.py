@@ -258,8 +258,20 @@ class World:
     def restore_state(self, state: int) -> None:
         """Return to a state of :meth:`save_state`, the arm at home and the fingers open: positions and velocities
         come back, the motors' targets (which a state does not hold) are set again. Restore before every trial,
-        the first included: a trial run straight after saving differs by millimetres from one after restoring."""
-        self.physics.p.restoreState(stateId=state)
+        the first included: a trial run straight after saving differs by millimetres from one after restoring.
+
+        A state does not hold the contact manifolds either, whose cached impulses warm-start the solver: restored as
+        they were left, they carry the previous trial into the next, and a grasp whose fingers arrive within
+        millimetres of the heap (``sim.approach_clearance``) came out differently depending on which trials ran
+        before it. So every object leaves the collision world and comes back (Bullet's default filter: group 1, all
+        masks), which drops its manifolds: each trial starts from the same cold contacts."""
+        p = self.physics.p
+        p.restoreState(stateId=state)
+        for body in self.objects:
+            p.setCollisionFilterGroupMask(body, -1, 0, 0)
+        p.performCollisionDetection()
+        for body in self.objects:
+            p.setCollisionFilterGroupMask(body, -1, 1, -1)
         self.panda.set_joints(HOME_JOINTS)
         self.panda.set_fingers(FINGER_OPEN)
 
