@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from mssearch.config import SimConfig
 from mssearch.sim.panda import FINGER_OPEN, HOME_JOINTS, PAD_GAP_OPEN, hand_yaw_for_axis, top_down, wrap_angle
 from mssearch.sim.world import Box2D, World
 
@@ -270,7 +271,7 @@ class Motion:
                 previous = opening
 
 
-def _ends_early(config) -> bool:
+def _ends_early(config: SimConfig) -> bool:
     """Whether a primitive's contact-free tail ends early (``sim.early_end``): a line that leaves the heap stops once
     no object touches the robot, and the rest of the way home is kinematic free-space transit, so only with
     ``sim.kinematic_transit``; all-physics runs keep every motion whole."""
