@@ -17,7 +17,7 @@ from pathlib import Path
 import pandas as pd
 
 from mssearch.eval.records import RECORDS, read_records
-from mssearch.eval.report import detectable_difference, mcnemar_p
+from mssearch.eval.report import paired
 
 
 def _rates(records: list[dict]) -> dict:
@@ -40,24 +40,25 @@ def compare(before: Path, after: Path) -> list[dict]:
     first = {r["seed"]: r for r in read_records(before / RECORDS)}
     second = {r["seed"]: r for r in read_records(after / RECORDS)}
     seeds = sorted(set(first) & set(second))
-
-    def won(record: dict) -> bool:
-        return bool(record["success"]) and record["n_actions"] <= 17
-
-    up = sum(won(second[s]) and not won(first[s]) for s in seeds)
-    down = sum(won(first[s]) and not won(second[s]) for s in seeds)
+    cells = {"before": [first[s] for s in seeds], "after": [second[s] for s in seeds]}
+    # The report's paired comparison, the two folders told apart as configurations "before" and "after".
+    (pair,) = paired([{**record, "config": name} for name, records in cells.items() for record in records]).to_dict(
+        "records"
+    )
+    if pair["first"].startswith("after"):  # groups are compared in sorted order, "after" first: turn it round
+        pair = {**pair, "up": pair["down"], "down": pair["up"]}
     rows = []
-    for name, records in (("before", [first[s] for s in seeds]), ("after", [second[s] for s in seeds])):
+    for name, records in cells.items():
         row = {
             "cell": f"setup {records[0]['setup']}, heap {records[0]['heap']}, {name}",
             "heaps": len(seeds),
-            "within 17": sum(won(r) for r in records),
+            "within 17": sum(bool(r["success"]) and r["n_actions"] <= 17 for r in records),
             "within 25": sum(bool(r["success"]) for r in records),
         }
         if name == "after":
-            row["up / down"] = f"{up} / {down}"
-            row["McNemar p"] = round(mcnemar_p(up, down), 2)
-            row["detectable points"] = round(100 * detectable_difference(len(seeds), (up + down) / len(seeds)), 1)
+            row["up / down"] = f"{pair['up']} / {pair['down']}"
+            row["McNemar p"] = round(pair["mcnemar_p"], 2)
+            row["detectable points"] = round(pair["detectable_points"], 1)
         rows.append({**row, **_rates(records)})
     return rows
 
@@ -68,7 +69,7 @@ def main(folders: list[str]) -> None:
     rows = []
     for before, after in zip(folders[::2], folders[1::2]):
         rows += compare(Path(before), Path(after))
-    print(pd.DataFrame(rows).fillna("").to_markdown(index=False))
+    print(pd.DataFrame(rows).astype(object).fillna("").to_markdown(index=False))
 
 
 if __name__ == "__main__":

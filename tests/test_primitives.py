@@ -156,7 +156,7 @@ def test_a_lift_until_decided_ends_early_only_when_nothing_can_come_up(world: Wo
     assert not empty[False].lifted and empty[True].sim_steps < empty[False].sim_steps
 
 
-def _early_and_fixed(cfg) -> dict[bool, World]:
+def _early_and_fixed() -> dict[bool, World]:
     return {early: make_world(compose_config(["command=render", f"sim.early_end={early}"])) for early in (True, False)}
 
 
@@ -164,11 +164,11 @@ def _poses(world: World) -> np.ndarray:
     return np.array([world.pose(body)[0] for body in world.objects])
 
 
-def test_an_early_ending_push_retreat_and_failed_lift_end_where_the_fixed_ones_did(cfg) -> None:
+def test_an_early_ending_push_retreat_and_failed_lift_end_where_the_fixed_ones_did() -> None:
     """``sim.early_end``: a push's retreat and a lift that caught nothing stop once no object touches the robot, and
     the heap settles instead of the fixed tail. On the same heap, the same push and the same empty grasp leave every
     object where the fixed motions left it (within 5 mm), with the same outcome, in fewer simulation steps."""
-    worlds = _early_and_fixed(cfg)
+    worlds = _early_and_fixed()
     try:
         for seed in (10_000, 10_003):
             outcomes, poses = {}, {}
