@@ -9,8 +9,10 @@ import numpy as np
 import pybullet_data
 import pytest
 
+from mssearch.bench.sim import _push_from_behind
 from mssearch.cli import compose_config
 from mssearch.config import SimConfig
+from mssearch.sim import primitives
 from mssearch.sim.factory import make_world, object_set_for
 from mssearch.sim.graspability import fits_open_hand, narrowest_grip, resting_directions
 from mssearch.sim.objects import (
@@ -22,7 +24,7 @@ from mssearch.sim.objects import (
     make_object_set,
     urdf_kinds,
 )
-from mssearch.sim.panda import PAD_GAP_OPEN
+from mssearch.sim.panda import PAD_GAP_OPEN, top_down
 from mssearch.sim.world import World
 
 KINDS = {kind.name: kind for kind in builtin_kinds()}
@@ -197,6 +199,44 @@ def test_visible_masks_match_segmentation(world: World) -> None:
     assert set(masks) == set(world.objects)
     assert all(int(masks[body].sum()) == areas[body] for body in masks)
     assert sum(areas.values()) > 0.1 * frame.segmentation.size
+
+
+def _whole_render(world: World, hidden: list[int]):
+    with world.hidden(hidden):
+        return world.camera.render(world.physics)
+
+
+def test_a_frame_renders_what_moves_over_the_static_scene_and_equals_the_whole_render(world: World) -> None:
+    """The static layer (table, bins, drop region) merged with a render of what moves gives the depth and
+    segmentation of rendering everything at once: in a heap, after a push, with objects in the secondary bin and
+    the drop region, and with the arm in view. A stale layer, a wrong tie rule or a body left hidden would show."""
+
+    def check(hide_robot: bool) -> None:
+        frame = world.render(hide_robot=hide_robot)
+        whole = _whole_render(world, [world.panda.body] if hide_robot else [])
+        np.testing.assert_array_equal(frame.segmentation, whole.segmentation)
+        np.testing.assert_array_equal(frame.depth, whole.depth)
+        assert (frame.rgb != whole.rgb).any(axis=2).mean() < 1e-4  # colour: a pixel in 10,000 may shade otherwise
+
+    for seed in (3, 4):
+        world.new_trial(seed=seed, heap=20)
+        check(hide_robot=True)
+        top = max(world.objects_in_bin(), key=lambda body: world.aabb(body)[1][2])
+        primitives.push(world, *_push_from_behind(world, top))
+        check(hide_robot=True)
+    region = world.drop_region.centre
+    secondary = world.secondary_bin.inner.centre
+    world.arrange(
+        [
+            (KINDS["tomato_soup_can"], [*region, 0.06], [0, 0, 0, 1]),
+            (KINDS["cracker_box"], [*secondary, 0.08], [0, 0, 0, 1]),
+            (KINDS["mug"], [0.5, 0.0, 0.08], [0, 0, 0, 1]),
+        ]
+    )
+    world.panda.set_joints(world.panda.inverse_kinematics([0.5, 0.05, 0.25], top_down(0.0))[0])
+    check(hide_robot=True)
+    check(hide_robot=False)
+    assert (world.render(hide_robot=False).segmentation == world.panda.body).any()  # the arm is in view
 
 
 def test_region_queries(world: World) -> None:

@@ -166,6 +166,7 @@ class World:
         self.sim_steps = 0
         self.phase = "idle"
         self.ledger = StepLedger()
+        self._static_layer: Frame | None = None
         self._build()
 
     # ----------------------------------------------------------------- building
@@ -182,18 +183,26 @@ class World:
             np.asarray(region.center) - np.asarray(region.size) / 2,
             np.asarray(region.center) + np.asarray(region.size) / 2,
         )
-        physics.visual_box((*region.center, 0.0005), (*region.size, 0.001), DROP_COLOR)
+        drop_marker = physics.visual_box((*region.center, 0.0005), (*region.size, 0.001), DROP_COLOR)
         self.drop_tray = build_rim(physics, region) if region.rim_height > 0 else None
-        for body in (self.table, self.bin.body, self.secondary_bin.body, self.drop_tray):
-            if body is None:
-                continue
-            p.changeDynamics(body, -1, lateralFriction=0.6)
+        statics = [
+            b
+            for b in (self.table, self.bin.body, self.secondary_bin.body, drop_marker, self.drop_tray)
+            if b is not None
+        ]
+        for body in statics:
+            if body != drop_marker:
+                p.changeDynamics(body, -1, lateralFriction=0.6)
         self.panda = Panda(physics, self.twin)
         for finger in (9, 10):
             p.changeDynamics(self.panda.body, finger, lateralFriction=self.config.finger_friction)
-        self._panda_colors = {shape[1]: shape[7] for shape in p.getVisualShapeData(self.panda.body)}
+        self._colors = {body: _colors(p, body) for body in (*statics, self.panda.body)}
+        self._statics = statics
         self.objects = {}
         self.target = -1
+        if self._static_layer is None and not self.physics.gui:
+            with self.hidden([self.panda.body]):
+                self._static_layer = self.camera.render(self.physics)
 
     def check_objects(self) -> None:
         """Load every URDF kind once so that a model that does not load fails now, naming its file."""
@@ -426,16 +435,33 @@ class World:
     # ----------------------------------------------------------------- perception
     def render(self, hide_robot: bool = True) -> Frame:
         """Render the camera; with ``hide_robot`` the Panda is transparent (it is not part of the observation,
-        and rendering its triangles is most of a frame's cost)."""
+        and rendering its triangles costs a fifth of a frame even out of view).
+
+        The static scene (table, bins, drop region) never moves and the camera is fixed, so it is rendered once
+        per world, when it is built; each frame renders only what moves and takes, pixel by pixel, the nearer of
+        the two (:func:`nearer`, a z-buffer merge). Depth and segmentation come out identical to a render of the
+        whole scene (a test checks it); a frame costs about a third (the table alone, a box larger than the view,
+        is half of a whole render in TinyRenderer). In the GUI the whole scene renders, robot included."""
+        if self.physics.gui:
+            return self.camera.render(self.physics)
+        with self.hidden([*self._statics, *([self.panda.body] if hide_robot else [])]):
+            moving = self.camera.render(self.physics)
+        return nearer(self._static_layer, moving)
+
+    @contextlib.contextmanager
+    def hidden(self, bodies: Sequence[int]) -> Iterator[None]:
+        """Make the static bodies or the robot in ``bodies`` transparent (alpha 0: left out of the render) for the
+        block's duration, then give them their colours back."""
         p = self.physics.p
-        if hide_robot and not self.physics.gui:
-            for link in self._panda_colors:
-                p.changeVisualShape(self.panda.body, link, rgbaColor=[0, 0, 0, 0])
-        frame = self.camera.render(self.physics)
-        if hide_robot and not self.physics.gui:
-            for link, color in self._panda_colors.items():
-                p.changeVisualShape(self.panda.body, link, rgbaColor=list(color))
-        return frame
+        for body in bodies:
+            for link in self._colors[body]:
+                p.changeVisualShape(body, link, rgbaColor=[0, 0, 0, 0])
+        try:
+            yield
+        finally:
+            for body in bodies:
+                for link, color in self._colors[body].items():
+                    p.changeVisualShape(body, link, rgbaColor=list(color))
 
     def bin_bottom_pixels(self) -> np.ndarray:
         """Pixels (u, v) of the main bin floor's four inner corners, as the camera sees them (4, 2)."""
@@ -453,6 +479,22 @@ class World:
         """Visible pixels per object id."""
         counts = np.bincount(frame.segmentation[frame.segmentation >= 0].ravel())
         return {body: int(counts[body]) if body < len(counts) else 0 for body in self.objects}
+
+
+def _colors(p, body: int) -> dict[int, list[float]]:
+    """The colour of each link of ``body`` that has a visual shape (a link's shapes share one colour here)."""
+    return {shape[1]: list(shape[7]) for shape in p.getVisualShapeData(body)}
+
+
+def nearer(far: Frame, near: Frame) -> Frame:
+    """Pixel by pixel, whichever of two renders of the same camera is nearer (a z-buffer merge of opaque layers,
+    shadows off); a tie, which needs a moving surface at exactly a static one's depth, goes to ``far``."""
+    first = far.depth <= near.depth
+    return Frame(
+        np.where(first[..., None], far.rgb, near.rgb),
+        np.where(first, far.depth, near.depth),
+        np.where(first, far.segmentation, near.segmentation),
+    )
 
 
 def random_quaternion(rng: np.random.Generator) -> list[float]:
