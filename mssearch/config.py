@@ -122,7 +122,7 @@ class SimConfig:
     push_speed: float = 0.1
     push_height: float = 0.015
     descend_speed: float = 0.1
-    lift_speed: float = 0.25
+    lift_speed: float = 0.4
     lift_height: float = 0.15
     release_clearance: float = 0.01
     release_max_seconds: float = 3.0
