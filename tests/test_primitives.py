@@ -166,18 +166,22 @@ def _poses(world: World) -> np.ndarray:
 
 def test_an_early_ending_push_retreat_and_failed_lift_end_where_the_fixed_ones_did() -> None:
     """``sim.early_end``: a push's retreat and a lift that caught nothing stop once no object touches the robot, and
-    the heap settles instead of the fixed tail. On the same heap, the same push and the same empty grasp leave every
-    object where the fixed motions left it (within 5 mm), with the same outcome, in fewer simulation steps."""
+    the heap settles instead of the fixed tail. On the same heap, the same push leaves every object where the fixed
+    push left it (within 5 mm), with the same outcome, in fewer simulation steps. The empty grasp above the heap
+    touches nothing in either version; over it the heap's slow creep runs at other solver iterations (the fixed lift's
+    100 against the settle's 20), which moved a leaning mustard bottle 11 mm and a pear 6 mm: the bound after it is
+    1 mm for the median object and 2 cm for any."""
     worlds = _early_and_fixed()
     try:
         for seed in (10_000, 10_003):
-            outcomes, poses = {}, {}
+            outcomes, pushed, poses = {}, {}, {}
             for early, world in worlds.items():
                 world.new_trial(seed, 20)
                 body = max(world.objects_in_bin(), key=lambda b: world.aabb(b)[1][2])  # the top object
                 position, _ = world.pose(body)
                 start = np.array([*(position[:2] - [0.07, 0.0]), world.aabb(body)[1][2] - 0.02])
                 push = primitives.push(world, start, 0.0, math.pi / 2)
+                pushed[early] = _poses(world)
                 # An empty grasp well above the heap's top object: the fingers close on nothing.
                 empty = primitives.grasp(world, [*world.bin.inner.centre, 0.30], 0.0, 0.07, 0.0)
                 outcomes[early], poses[early] = (push, empty), _poses(world)
@@ -186,8 +190,10 @@ def test_an_early_ending_push_retreat_and_failed_lift_end_where_the_fixed_ones_d
             assert push_early.sim_steps < push_fixed.sim_steps
             assert not empty_early.lifted and not empty_fixed.lifted and empty_early.reason == empty_fixed.reason
             assert empty_early.sim_steps < empty_fixed.sim_steps
+            apart = np.linalg.norm(pushed[True] - pushed[False], axis=1)
+            assert np.median(apart) < 0.001 and np.max(apart) < 0.005, seed
             apart = np.linalg.norm(poses[True] - poses[False], axis=1)
-            assert np.median(apart) < 0.001 and np.max(apart) < 0.01, seed
+            assert np.median(apart) < 0.001 and np.max(apart) < 0.02, seed
     finally:
         for world in worlds.values():
             world.close()
