@@ -4,9 +4,10 @@
 
 For each pair of folders (each holding an ``episodes.jsonl`` of ``mssearch eval``), on the seeds both ran: success
 within 17 actions, the heaps only one retrieved and McNemar's exact p, the difference these heaps could detect,
-and per primitive the outcome rates (grasps lifted per attempt, lifted occluders delivered to the secondary bin,
-lifted targets delivered, bin collisions per push), physics steps and wall seconds per executed action. Prints a
-Markdown table (one row per folder) for docs/results.md.
+the first actions' grasps compared from the same state (lost / gained), and per primitive the outcome rates (grasps
+lifted per attempt, lifted occluders delivered to the secondary bin, lifted targets delivered, bin collisions per
+push), physics steps and wall seconds per executed action. Prints a Markdown table (one row per folder) for
+docs/results.md.
 """
 
 from __future__ import annotations
@@ -36,6 +37,23 @@ def _rates(records: list[dict]) -> dict:
     }
 
 
+def _first_grasps(before: list[dict], after: list[dict]) -> str:
+    """The grasp primitive compared from one state: on the heaps where both cells' first action grasped the same
+    object (the heap as built, so the same state), how many lifted only before (lost) and only after (gained), of how
+    many. Rates over all attempts mix in the states the episodes reach once they have diverged."""
+    pairs = [
+        (b["actions"][0]["lifted"], a["actions"][0]["lifted"])
+        for b, a in zip(before, after)
+        if b["actions"]
+        and a["actions"]
+        and b["actions"][0]["type"] == a["actions"][0]["type"] == "grasp"
+        and b["actions"][0]["object"] == a["actions"][0]["object"]
+    ]
+    lost = sum(bool(b) and not a for b, a in pairs)
+    gained = sum(bool(a) and not b for b, a in pairs)
+    return f"{lost} / {gained} of {len(pairs)}"
+
+
 def compare(before: Path, after: Path) -> list[dict]:
     first = {r["seed"]: r for r in read_records(before / RECORDS)}
     second = {r["seed"]: r for r in read_records(after / RECORDS)}
@@ -59,6 +77,7 @@ def compare(before: Path, after: Path) -> list[dict]:
             row["up / down"] = f"{pair['up']} / {pair['down']}"
             row["McNemar p"] = round(pair["mcnemar_p"], 2)
             row["detectable points"] = round(pair["detectable_points"], 1)
+            row["first-action grasps lost / gained"] = _first_grasps(cells["before"], cells["after"])
         rows.append({**row, **_rates(records)})
     return rows
 
