@@ -185,14 +185,10 @@ class World:
         )
         drop_marker = physics.visual_box((*region.center, 0.0005), (*region.size, 0.001), DROP_COLOR)
         self.drop_tray = build_rim(physics, region) if region.rim_height > 0 else None
-        statics = [
-            b
-            for b in (self.table, self.bin.body, self.secondary_bin.body, drop_marker, self.drop_tray)
-            if b is not None
-        ]
-        for body in statics:
-            if body != drop_marker:
-                p.changeDynamics(body, -1, lateralFriction=0.6)
+        solid = [b for b in (self.table, self.bin.body, self.secondary_bin.body, self.drop_tray) if b is not None]
+        for body in solid:
+            p.changeDynamics(body, -1, lateralFriction=0.6)
+        statics = [*solid, drop_marker]
         self.panda = Panda(physics, self.twin)
         for finger in (9, 10):
             p.changeDynamics(self.panda.body, finger, lateralFriction=self.config.finger_friction)
