@@ -174,12 +174,51 @@ def check_config(cfg: Config) -> None:
             from mssearch.policies.setups import check_checkpoints
 
             check_checkpoints(cfg)  # loads each file once, builds no network
+        if cfg.command.startswith("train_"):
+            _check_training_data(cfg)
         if cfg.command == "report":
             from mssearch.eval.merged import collect
 
             collect(list(cfg.report.paths))
     except ConfigError as error:
         raise UsageError(str(error)) from None
+
+
+def _check_training_data(cfg: Config) -> None:
+    """Every folder named as training data holds data of its kind (a path holding nothing is not an empty fit)."""
+    from mssearch.eval.observations import PREFIX
+    from mssearch.io import require_data
+
+    episodes = f"{PREFIX}*.npz"
+    if cfg.command == "train_grasp":
+        from mssearch.rl.grasp_data import MANIFEST
+
+        require_data("grasp_train.data", cfg.grasp_train.data, MANIFEST, "grasp label shards")
+    if cfg.command == "train_selection":
+        require_data("selection_train.data", cfg.selection_train.data, episodes, "stored episodes")
+    if cfg.command == "train_asp":
+        require_data("dqn.demonstrations", cfg.dqn.demonstrations, episodes, "stored episodes")
+
+
+def check_output_dir(overrides: Sequence[str], multirun: bool) -> None:
+    """The run dir (``hydra.run.dir``), or a sweep's dir (``hydra.sweep.dir``), can be made and written: a UsageError
+    naming it otherwise, before any work is done."""
+    from mssearch.io import writable_folder
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
+    try:
+        with initialize_config_module(config_module=CONFIG_MODULE, version_base="1.3"):
+            cfg = compose(config_name="config", overrides=list(overrides), return_hydra_config=True)
+            folder = OmegaConf.select(cfg, key)
+    except (HydraException, OmegaConfBaseException, ValueError) as error:
+        raise UsageError(_one_line(error)) from None
+    finally:
+        GlobalHydra.instance().clear()
+    why = writable_folder(folder)
+    if why is not None:
+        raise UsageError(f"{key}={folder} cannot be written: {why}; valid: a folder path this user may write")
 
 
 def run_hydra(command: str, task: Callable[[Any], Any], overrides: Sequence[str], multirun: bool) -> None:
@@ -295,8 +334,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     name = args.command if args.command != "train" else f"train_{args.policy}"
     overrides.append(f"command={name}")
     try:
-        for point in _expand(overrides) if args.multirun else [overrides]:
+        points = _expand(overrides) if args.multirun else [overrides]
+        for point in points:
             check_config(compose_config(point))
+        check_output_dir(points[0], args.multirun)
     except UsageError as error:
         print(f"mssearch {args.command}: {error}", file=sys.stderr)
         return USAGE_ERROR

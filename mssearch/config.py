@@ -555,6 +555,12 @@ def validate(cfg: Config, object_count: int | None = None) -> None:
     for name, value in counts.items():
         if value < 0:
             raise ConfigError(f"{name}={value} must not be negative")
+    bad_seeds = [seed for seed in (cfg.eval.seeds or []) if seed < 0]
+    if bad_seeds:
+        raise ConfigError(
+            f"eval.seeds={list(cfg.eval.seeds)}: {bad_seeds[0]} is not a seed; valid: integers >= 0 (the splits: "
+            "train from 0, validation from 2,000,000, test from 3,000,000)"
+        )
     if cfg.eval.threads < 1:
         raise ConfigError(f"eval.threads={cfg.eval.threads} must be at least 1 (torch threads per worker)")
     if cfg.bench.sweep_launcher not in SWEEP_LAUNCHERS:

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
+
+from mssearch.config import ConfigError
 
 
 def output_dir() -> Path:
@@ -48,3 +51,29 @@ def atomic_savez(path: Path, **arrays: object) -> None:
     temporary = path.parent / f".{path.name}.tmp.npz"
     np.savez_compressed(temporary, **arrays)
     os.replace(temporary, path)
+
+
+def require_data(setting: str, folders: Sequence[str], pattern: str, what: str) -> None:
+    """Each folder a user named as training data exists and holds a file matching ``pattern`` below it: a path that
+    holds nothing is a one-line :class:`ConfigError`, not a fit on nothing."""
+    for folder in folders:
+        path = Path(folder)
+        if not path.exists():
+            raise ConfigError(f"{setting}: {folder} does not exist; valid: folders holding {what}")
+        if not path.is_dir() or next(path.rglob(pattern), None) is None:
+            raise ConfigError(f"{setting}: {folder} holds no {what} ({pattern} below it)")
+
+
+def writable_folder(path: Path) -> str | None:
+    """Why ``path`` cannot be made into a folder that a run writes to (its nearest existing parent is not a folder,
+    or a folder cannot be created in it), or None where it can. Creates and removes one empty folder to find out."""
+    probe = Path(path).absolute()
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        return f"{probe} is not a folder"
+    try:
+        tempfile.TemporaryDirectory(dir=probe, prefix=".mssearch-probe-").cleanup()
+    except OSError as error:
+        return f"no folder can be made in {probe} ({error.strerror or error})"
+    return None

@@ -135,3 +135,21 @@ def test_train_asp_offline_writes_a_policy_that_setup_4_loads(tmp_path: Path) ->
 def test_a_failed_episode_ends_with_the_end_cost(stop: str) -> None:
     chain, tail = asp_steps(_episode([3], [False], stop), max_steps=10)  # a skip, then a push
     assert chain[-1]["terminal"] and chain[-1]["reward"] == -1.0 - (10 - 2) and tail is None
+
+
+def test_stored_episodes_of_another_split_than_train_are_refused_by_name(tmp_path: Path) -> None:
+    """Training data come from train heaps only: one validation episode among train ones stops the load, named."""
+    from mssearch.config import ConfigError
+    from mssearch.eval.observations import load_episodes
+
+    episodes = [_episode([0], [True], "success", seed=seed) for seed in (3, 4)]
+    _write(tmp_path / "data", episodes)
+    assert len(load_episodes([tmp_path / "data"])) == 2
+    _write(tmp_path / "more", [_episode([0], [True], "success", seed=2_000_007)])
+    with pytest.raises(ConfigError, match=r"more/selection_00000.npz is an episode of the validation split"):
+        load_episodes([tmp_path / "data", tmp_path / "more"])
+    test_episode = _episode([0], [True], "success", seed=1)
+    test_episode["record"]["split"] = "test"  # the record's own split wins over its seed's block
+    _write(tmp_path / "stamped", [test_episode])
+    with pytest.raises(ConfigError, match="test split"):
+        load_episodes([tmp_path / "stamped"])

@@ -30,6 +30,12 @@ from mssearch.cli import USAGE_ERROR, main
         (["render", "--frobnicate"], "--frobnicate"),
         (["render", "-m", "heap=5,50"], "heap=50"),
         (["bench", "nosuchsuite"], "nosuchsuite"),
+        (["eval", "eval.seeds=[-5]"], "-5 is not a seed"),
+        (["render", "hydra.run.dir=/proc/nope"], "hydra.run.dir=/proc/nope"),
+        (["eval", "-m", "setup=1,2", "hydra.sweep.dir=/proc/nope"], "hydra.sweep.dir=/proc/nope"),
+        (["train", "grasp", "grasp_train.data=[/nonexistent]"], "grasp_train.data: /nonexistent does not exist"),
+        (["train", "selection", "selection_train.data=[/nonexistent]"], "selection_train.data: /nonexistent"),
+        (["train", "asp", "dqn.demonstrations=[/nonexistent]"], "dqn.demonstrations: /nonexistent"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv: list[str], fragment: str, capsys: pytest.CaptureFixture) -> None:
@@ -91,6 +97,23 @@ def test_an_evaluation_worker_reports_a_mistake_as_one_line(tmp_path: Path) -> N
     with pytest.raises(ConfigError) as error:
         _run_pool(cfg, [1, 2], 2, tmp_path, written.append)
     assert "broken.urdf" in str(error.value) and "\n" not in str(error.value) and not written
+
+
+def test_a_data_folder_that_holds_nothing_and_an_unwritable_run_dir_are_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (tmp_path / "a_file").write_text("")
+    for argv, fragment in [
+        (["train", "grasp", f"grasp_train.data=[{empty}]"], f"{empty} holds no grasp label shards"),
+        (["train", "selection", f"selection_train.data=[{empty}]"], f"{empty} holds no stored episodes"),
+        (["render", f"hydra.run.dir={tmp_path / 'a_file' / 'run'}"], "is not a folder"),
+    ]:
+        assert main(argv) == USAGE_ERROR, argv
+        err = capsys.readouterr().err.strip()
+        assert fragment in err and "\n" not in err, err
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["a_file", "empty"]  # nothing made
 
 
 def test_folder_without_urdfs_is_named(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

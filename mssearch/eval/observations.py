@@ -21,11 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
+from mssearch.config import ConfigError
 from mssearch.eval.rollout import Policy
 from mssearch.io import atomic_savez
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.hierarchy import Decision, HeuristicAsp
 from mssearch.policies.learned.selection import PAIR_ACTIONS, observe_plans
+from mssearch.seeds import Split, split_of
 from mssearch.sim.world import World
 
 PREFIX = "selection_"
@@ -128,12 +130,21 @@ def find_parts(folders: list[Path | str]) -> list[Path]:
 
 
 def load_episodes(folders: list[Path | str]) -> list[dict]:
-    """Every stored episode below ``folders``: its arrays and its record."""
+    """Every stored episode below ``folders``: its arrays and its record. These are training data, so an episode of
+    any other split than train is a one-line :class:`ConfigError` naming its file (a policy trained on validation
+    or test heaps could not be judged on them)."""
     episodes = []
     for part in find_parts(folders):
         with np.load(part) as data:
             episode = {key: data[key] for key in data.files if key != "record"}
             episode["record"] = json.loads(str(data["record"]))
+        seed = int(episode["record"]["seed"])
+        split = episode["record"].get("split") or getattr(split_of(seed), "value", None)
+        if split != Split.train.value:
+            raise ConfigError(
+                f"{part} is an episode of the {split} split (seed {seed}); training learns from train-split "
+                "episodes only (store them with eval.split=train)"
+            )
         if len(episode["chosen"]):
             episodes.append(episode)
     return episodes

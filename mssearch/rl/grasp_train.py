@@ -27,12 +27,13 @@ import pandas as pd
 import torch
 from omegaconf import OmegaConf
 
-from mssearch.config import Config, GraspTrainConfig
+from mssearch.config import Config, ConfigError, GraspTrainConfig
 from mssearch.io import atomic_write_text, output_dir
 from mssearch.policies.learned.checkpoints import GRASP_KIND
 from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.rl.files import save_atomic
 from mssearch.rl.grasp_data import MANIFEST, collect_shard, listed_parts
+from mssearch.seeds import Split, split_of
 
 log = logging.getLogger(__name__)
 EXPORT = "grasp_policy.pt"
@@ -47,6 +48,11 @@ def load_shards(folders: list[Path]) -> dict[str, np.ndarray]:
     columns: dict[str, list[np.ndarray]] = {}
     for shard in shards:
         for entry in listed_parts(shard):
+            if split_of(int(entry["seed"])) is not Split.train:
+                raise ConfigError(
+                    f"{shard}: a part of heap seed {entry['seed']}, outside the train split; the grasp network "
+                    "learns from train-split heaps only"
+                )
             with np.load(shard / entry["part"]) as part:
                 keep = part["executed"]
                 for key in ("crop", "opening", "depth", "analytic", "lifted", "is_target", "object"):
