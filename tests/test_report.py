@@ -131,6 +131,47 @@ def test_the_commits_come_from_the_records_when_they_carry_them(tmp_path: Path) 
     assert runs["git commit"].tolist() == ["1111, 2222, abc"]
 
 
+def test_records_of_a_dirty_tree_are_marked_with_their_diff(tmp_path: Path) -> None:
+    dirty = "f" * 40 + "-dirty-0123456789ab"
+    records = [{**SETUP1[0], "git_commit": dirty}, {**SETUP1[1], "git_commit": "1111"}, SETUP1[2]]
+    _folder(tmp_path / "sweep", "setup1_heap10_0", records, CONFIG)
+    report = build_report([tmp_path / "sweep"], tmp_path / "out").read_text()
+    assert "**Uncommitted changes: 1 of the 3 records" in report and "ffffffffffff-dirty-0123456789ab" in report
+    clean = [{**record, "git_commit": "1111"} for record in SETUP1]
+    _folder(tmp_path / "clean", "setup1_heap10_0", clean, CONFIG)
+    assert "Uncommitted" not in build_report([tmp_path / "clean"], tmp_path / "out2").read_text()
+
+
+def test_a_dirty_tree_is_stamped_with_the_hash_of_its_diff(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two different uncommitted changes give two different stamps on the same commit; committing gives the bare
+    commit."""
+    import subprocess
+
+    from mssearch.eval import provenance
+
+    repo = tmp_path / "repo"
+    module = repo / "mssearch" / "eval" / "provenance.py"
+    module.parent.mkdir(parents=True)
+    (repo / "pyproject.toml").write_text("")
+    module.write_text("a = 1\n")
+
+    def git(*args: str) -> None:
+        subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True)
+
+    git("init", "-q")
+    git("-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qam", "x", "--allow-empty")
+    git("add", ".")
+    git("-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "y")
+    monkeypatch.setattr(provenance, "__file__", str(module))
+    clean = provenance.git_commit()
+    module.write_text("a = 2\n")
+    one = provenance.git_commit()
+    module.write_text("a = 3\n")
+    two = provenance.git_commit()
+    assert len(clean) == 40 and one.startswith(clean + "-dirty-") and two.startswith(clean + "-dirty-")
+    assert one != two and len(one) == len(clean) + len("-dirty-") + 12
+
+
 def test_report_command_writes_the_report(tmp_path: Path) -> None:
     from mssearch.cli import main
 

@@ -380,6 +380,14 @@ def _markdown(
         ]
         lines += [f"- **{label}**: {description}" for label, description in sorted(descriptions.items())]
         lines.append("")
+    dirty = [commit for commit in commits if "-dirty" in commit]
+    if dirty:
+        count = sum("-dirty" in commit for run in runs for commit in _record_commits(run))
+        lines += [
+            f"**Uncommitted changes: {count} of the {len(records)} records were written from a source tree with "
+            f"uncommitted changes** ({', '.join(dirty)}): no commit reproduces them.",
+            "",
+        ]
     if duplicates:
         lines += [
             f"{duplicates} record(s) repeated a seed of the same configuration, setup and heap; counted once.",
@@ -447,15 +455,23 @@ def _split(record: dict) -> str:
     return str(split or "none")
 
 
-def _run_commits(run: RunRecords) -> list[str]:
-    """The commits that wrote a folder's records: each record's own stamp, else (older records) the folder's
+def _record_commits(run: RunRecords) -> list[str]:
+    """The commit that wrote each of a folder's records: the record's own stamp, else (older records) the folder's
     provenance, which a resumed run rewrites with its own commit."""
     fallback = str((run.provenance or {}).get("git_commit", "unknown"))
-    return sorted({_commit(str(record.get("git_commit", fallback))) for record in run.records})
+    return [_commit(str(record.get("git_commit", fallback))) for record in run.records]
+
+
+def _run_commits(run: RunRecords) -> list[str]:
+    """The commits that wrote a folder's records, each once."""
+    return sorted(set(_record_commits(run)))
 
 
 def _commit(commit: str) -> str:
-    return commit[:12] + ("-dirty" if commit.endswith("-dirty") else "")
+    """A commit stamp shortened to 12 digits; a dirty tree's stamp keeps its diff's hash (or, older records, the
+    bare ``-dirty``)."""
+    base, dirty, diff = commit.partition("-dirty")
+    return base[:12] + (f"-dirty{diff}" if dirty else "")
 
 
 def _label(index: int) -> str:

@@ -35,6 +35,7 @@ from mssearch.sim.factory import object_set_for
 PROVENANCE = "provenance.json"
 EPISODE_SECTIONS = ("sim", "objects", "perception", "grasp", "fsp")
 SWEPT = ("setup.id", "setup.asp", "setup.push", "heap")
+DIRTY = "-dirty-"  # between a commit and the hash of the uncommitted diff it ran with (git_commit)
 
 
 def _flatten(prefix: str, value: Any, into: dict[str, Any]) -> None:
@@ -79,7 +80,9 @@ def config_id(comparable: dict[str, Any]) -> str:
 
 
 def git_commit() -> str:
-    """The commit of the mssearch source tree (with ``-dirty`` for local changes), or ``unknown``."""
+    """The commit of the mssearch source tree, or ``unknown``. A tree with uncommitted changes to tracked files gives
+    ``<commit>-dirty-<hash>``, the hash the first 12 hex digits of the SHA-256 of ``git diff HEAD``: no commit
+    reproduces such records, and two runs of different changes are told apart (``mssearch report`` marks them)."""
     root = Path(__file__).resolve().parents[2]
     if not (root / "pyproject.toml").is_file():  # an installed copy: a git repo around it says nothing about it
         return "unknown"
@@ -93,9 +96,18 @@ def git_commit() -> str:
             text=True,
             timeout=10,
         ).stdout.strip()
+        diff = (
+            subprocess.run(
+                ["git", "-C", str(root), "diff", "HEAD", "--binary"], capture_output=True, timeout=30, check=True
+            ).stdout
+            if dirty
+            else b""
+        )
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-    return commit + ("-dirty" if dirty else "") if commit else "unknown"
+    if not commit:
+        return "unknown"
+    return f"{commit}{DIRTY}{hashlib.sha256(diff).hexdigest()[:12]}" if dirty else commit
 
 
 def cpu_model() -> str:
