@@ -64,3 +64,25 @@ def test_perturbing_every_network_weight_by_1e_6_leaves_the_records_unchanged(se
     perturbed = _records([f"setup='{setup}'", f"push.checkpoint={push}", f"asp.checkpoint={asp}"], seeds)
     assert sum(record["n_decisions"] for record in original) >= 6
     assert original == perturbed
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("setup", ["1", "5"])
+def test_perturbing_the_grasp_and_selection_networks_by_1e_6_leaves_the_records_unchanged(
+    setup: str, tmp_path: Path
+) -> None:
+    """The learned grasp (setup 1 with it) and the learned selection over every object (setup 5, with the learned
+    grasp and push): the same protocol as above, every network of the setup perturbed."""
+    grasp = _perturbed(shipped.GRASP_FILE, ("network",), tmp_path)
+    selection = _perturbed(shipped.SELECTION_FILE, ("network",), tmp_path)
+    push = _perturbed(shipped.PUSH_FILE, ("encoder", "actor", "critic"), tmp_path)
+    assert shipped.sha256(grasp) != shipped.sha256(shipped.SHIPPED / shipped.GRASP_FILE)
+    uses = [f"setup='{setup}'", "setup.grasp=learned"]
+    seeds = split_seeds(Split.validation, 3)
+    original = _records(uses, seeds)
+    perturbed = _records(
+        [*uses, f"learned_grasp.checkpoint={grasp}", f"selection.checkpoint={selection}", f"push.checkpoint={push}"],
+        seeds,
+    )
+    assert sum(record["n_decisions"] for record in original) >= 6
+    assert original == perturbed
