@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -415,3 +416,51 @@ def test_the_grasp_crop_turns_the_closing_axis_onto_its_rows_at_a_fixed_metric_s
     assert np.array_equal(grasp_crop(scene, bar, (90.0, 90.0), 0.6, pad_height)[1].T > 0.5, crop[1] > 0.5)
     turned = grasp_crop(scene, bar, (90.0, 90.0), across + math.pi, pad_height)
     assert np.allclose(turned, crop[:, ::-1, ::-1], atol=1e-4)
+
+
+@pytest.mark.parametrize("setup", ["1", "2", "3", "4", "5"])
+def test_a_setup_without_a_shipped_checkpoint_names_the_setting_to_give(
+    setup: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every learned component of the registry a setup uses: with no shipped file and none given, one line naming
+    the key and the command that writes one; the components without a checkpoint still build."""
+    from mssearch.cli import compose_config
+    from mssearch.config import ConfigError
+    from mssearch.policies import setups
+    from mssearch.policies.learned import checkpoints
+
+    monkeypatch.setattr(checkpoints, "SHIPPED", tmp_path)  # an installation that ships no checkpoint
+    cfg = compose_config(["command=eval", f"setup='{setup}'"])
+    learned = [part for part in setups.components(cfg).values() if part.shipped is not None]
+    assert setups.checkpoint_paths(cfg) == {}
+    if not learned:
+        assert setups.check_checkpoints(cfg) == {}
+        return
+    with pytest.raises(ConfigError) as error:
+        setups.check_checkpoints(cfg)
+    first = learned[0]
+    message = str(error.value)
+    assert f"{first.checkpoint_key}=PATH" in message and first.trainer in message and "\n" not in message
+    assert all(hasattr(getattr(cfg, part.section), "checkpoint") for part in learned)
+
+
+def test_the_registry_names_what_each_setup_composes() -> None:
+    from mssearch.cli import compose_config
+    from mssearch.policies.hierarchy import PairSelectionPolicy
+    from mssearch.policies.setups import episode_settings, make_policy
+
+    expected = {
+        "1": ("analytic", "fsp", "heuristic"),
+        "2": ("analytic", "learned", "heuristic"),
+        "3": ("analytic", "fsp", "learned"),
+        "4": ("analytic", "learned", "learned"),
+        "5": ("learned", "learned", "selection"),
+    }
+    for setup, (grasp, push, asp) in expected.items():
+        settings = episode_settings(compose_config([f"setup='{setup}'"]))
+        assert (settings["setup.grasp"], settings["setup.push"], settings["setup.asp"]) == (grasp, push, asp)
+        assert ("asp.grasp_threshold" in settings) == (asp == "heuristic")
+        assert ("selection.grasp_threshold" in settings) == (asp == "selection")
+        assert ("learned_grasp.samples" in settings) == (grasp == "learned")
+    policy = make_policy(compose_config(["setup='5'"]))
+    assert isinstance(policy, PairSelectionPolicy)

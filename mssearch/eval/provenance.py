@@ -29,7 +29,7 @@ from omegaconf import OmegaConf
 from mssearch.config import Config
 from mssearch.io import atomic_write_text
 from mssearch.policies.learned import checkpoints as shipped
-from mssearch.policies.setups import checkpoint_paths, component_name, grasp_threshold, selection_grasp_threshold
+from mssearch.policies.setups import checkpoint_paths, episode_settings
 from mssearch.sim.factory import object_set_for
 
 PROVENANCE = "provenance.json"
@@ -53,22 +53,9 @@ def comparable_config(cfg: Config) -> dict[str, Any]:
     for section in EPISODE_SECTIONS:
         _flatten(section, plain.get(section, {}), flat)
     flat.pop("sim.gui", None)  # a window does not change the physics
-    flat["setup.id"], flat["setup.asp"], flat["setup.push"] = (
-        int(cfg.setup.id),
-        component_name(cfg.setup.asp),
-        component_name(cfg.setup.push),
-    )
-    flat["setup.grasp"] = component_name(cfg.setup.grasp)
-    if flat["setup.grasp"] == "learned":
-        flat["learned_grasp.samples"] = int(cfg.learned_grasp.samples)
-        flat["learned_grasp.planned"] = int(cfg.learned_grasp.planned)
+    flat.update(episode_settings(cfg))  # the setup's components and their own settings (setups.REGISTRY)
     flat["heap"] = int(cfg.heap)
     flat["eval.max_actions"] = int(cfg.eval.max_actions)
-    if flat["setup.asp"] == "heuristic":
-        flat["asp.grasp_threshold"] = grasp_threshold(cfg)
-        flat["asp.push_threshold"] = float(cfg.asp.push_threshold)
-    if flat["setup.asp"] == "selection":
-        flat["selection.grasp_threshold"] = selection_grasp_threshold(cfg)
     for key, path in checkpoint_paths(cfg).items():
         flat[f"{key}.sha256"] = shipped.sha256(path)
     return dict(sorted(flat.items()))
