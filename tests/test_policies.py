@@ -245,7 +245,7 @@ def test_candidates_evaluated_in_one_batch_are_those_evaluated_one_at_a_time(wor
         centres = np.stack([cols[picks], rows[picks]], axis=1) + rng.uniform(-0.5, 0.5, (80, 2))
         angles, frictions = list(rng.uniform(0.0, math.pi, 80)), list(rng.uniform(0.4, 1.0, 80))
         found += _evaluated_in_one_batch(planner, _Context(scene, mask, cfg.grasp), centres, angles, frictions)
-    low = [c for c in found if c.pad_height + grasp_module.HAND_ABOVE_PADS < scene.wall_height + cfg.grasp.clearance]
+    low = [c for c in found if c.pad_height + grasp_module.HAND_ABOVE_TOOL < scene.wall_height + cfg.grasp.clearance]
     assert len(found) >= 30 and low  # feasible candidates, some with the hand below the walls' top
     # A tilted box (the hand re-centres on the slice of its top that reaches the pads) beside a flat one.
     config = GraspConfig(friction=1.0)

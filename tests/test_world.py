@@ -15,6 +15,7 @@ from mssearch.config import SimConfig
 from mssearch.sim import primitives
 from mssearch.sim.factory import make_world, object_set_for
 from mssearch.sim.graspability import fits_open_hand, narrowest_grip, resting_directions
+from mssearch.sim.gripper import PAD_GAP_OPEN
 from mssearch.sim.objects import (
     ObjectKind,
     ObjectSet,
@@ -24,7 +25,7 @@ from mssearch.sim.objects import (
     make_object_set,
     urdf_kinds,
 )
-from mssearch.sim.panda import PAD_GAP_OPEN, top_down
+from mssearch.sim.panda import top_down
 from mssearch.sim.world import World
 
 KINDS = {kind.name: kind for kind in builtin_kinds()}

@@ -8,16 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mssearch.perception.scene import SceneObservation
-
-# The closed hand spans this far (m) to each side along the fingers' closing axis and (with a margin) this far
-# across it; its body starts this far above the tool point, and the fingertips end this far below it (the
-# Panda URDF of pybullet_data, docs/design.md). The closed fingers (two 2 cm wide pads) fit in a square of
-# FINGER_HALF_SIZE around the tool point.
-HAND_HALF_SPAN = 0.104
-HAND_HALF_THICKNESS = 0.01
-HAND_ABOVE_TOOL = 0.035
-TIP_BELOW_TOOL = 0.011
-FINGER_HALF_SIZE = 0.012
+from mssearch.sim.gripper import FINGER_HALF_SIZE, HAND_ABOVE_TOOL, HAND_HALF_SPAN, HAND_HALF_THICKNESS, TIP_BELOW_TOOL
 
 
 def hand_clear_of_bin(

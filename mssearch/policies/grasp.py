@@ -36,12 +36,8 @@ from omegaconf import OmegaConf
 from mssearch.config import GraspConfig
 from mssearch.perception.masks import box_and_pixels
 from mssearch.perception.scene import SceneObservation
-from mssearch.sim.panda import FIT_MARGIN, PAD_GAP_OPEN
+from mssearch.sim.gripper import FIT_MARGIN, HAND_ABOVE_TOOL, HAND_HALF_SPAN, PAD_GAP_OPEN, TIP_BELOW_TOOL
 
-# Fingertips are 11 mm below the pads' centre (the grasp target link); the hand body starts 35 mm above it.
-TIP_BELOW_PADS = 0.011
-HAND_ABOVE_PADS = 0.035
-HAND_HALF_SPAN = 0.104
 # Design constants of the planner (docs/decisions.md says what each replaced and what it measured).
 THIN_CENTRES, THIN_SPACING = 8, 0.008  # extra centres on a mask's parts narrower than the open hand, 8 mm apart
 MAX_OFFSET = 0.003  # m: the pads' slice of the OOI off the contacts' midpoint beyond which the hand re-centres
@@ -244,11 +240,11 @@ class AntipodalGraspPlanner:
         # Deep enough: the pads' centre ``min_depth`` below the top, or, for an object too thin for that (the
         # pads' centre cannot go below floor + 12 mm), the fingertips past its mid-height, where its silhouette
         # (the contacts above) is widest.
-        tips_below_top = top - (pad_height - TIP_BELOW_PADS)
+        tips_below_top = top - (pad_height - TIP_BELOW_TOOL)
         floor = context.scene.floor_height
         keep &= ~((top - pad_height < config.min_depth) & (tips_below_top < (top - floor) / 2.0))
         # Where the hand is lower than the bin walls, both its ends stay inside the bin.
-        hand_bottom = pad_height + HAND_ABOVE_PADS
+        hand_bottom = pad_height + HAND_ABOVE_TOOL
         span = context.hand_span
         low_hand = np.flatnonzero(keep & (hand_bottom < context.scene.wall_height + config.clearance))
         if low_hand.size:
@@ -305,7 +301,7 @@ class AntipodalGraspPlanner:
         heights = context.heights_at(fingers.reshape(-1, 2)).reshape(fingers.shape[:3])
         finger_top = np.where(on_path[:, :, None], heights, -np.inf).max(axis=(1, 2))
         return np.maximum(
-            np.maximum(top - config.max_depth, finger_top + config.clearance + TIP_BELOW_PADS),
+            np.maximum(top - config.max_depth, finger_top + config.clearance + TIP_BELOW_TOOL),
             context.scene.floor_height + 0.012,
         )
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from mssearch.config import Config, ObjectSource
 from mssearch.sim.graspability import fits_open_hand
+from mssearch.sim.gripper import FIT_MARGIN, PAD_GAP_OPEN
 from mssearch.sim.objects import ObjectKind, ObjectSet, make_object_set
-from mssearch.sim.panda import FIT_MARGIN, PAD_GAP_OPEN
 from mssearch.sim.world import World
 
 

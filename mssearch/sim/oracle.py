@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mssearch.sim.gripper import PAD_GAP_OPEN
 from mssearch.sim.objects import ObjectKind
-from mssearch.sim.panda import PAD_GAP_OPEN
 from mssearch.sim.world import World
 
 # The pads' centre may go this far below the object's top: the hand body is 35 mm above it (m).

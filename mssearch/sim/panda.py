@@ -14,16 +14,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from mssearch.sim.client import Physics
+from mssearch.sim.gripper import FINGER_OPEN
 
 ARM_JOINTS = list(range(7))
 FINGER_JOINTS = [9, 10]
 TOOL_LINK = 11
 HAND_LINKS = [8, 9, 10, 11]
-FINGER_OPEN = 0.04
-# Pad gap at full opening (m): 77.8 mm, not the nominal 80 mm (measured in PyBullet).
-PAD_GAP_OPEN = 0.0778
-# What an object must leave of that gap to be grasped: the 73 mm gelatin box lying flat fits, with 3 mm.
-FIT_MARGIN = 0.003
 HOME_JOINTS = [0.0, -0.6, 0.0, -2.4, 0.0, 1.8, math.pi / 4]
 URDF = "franka_panda/panda.urdf"
 

@@ -22,7 +22,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from mssearch.config import SimConfig
-from mssearch.sim.panda import FINGER_OPEN, HOME_JOINTS, PAD_GAP_OPEN, hand_yaw_for_axis, top_down, wrap_angle
+from mssearch.sim.gripper import FINGER_OPEN, PAD_GAP_OPEN
+from mssearch.sim.panda import HOME_JOINTS, hand_yaw_for_axis, top_down, wrap_angle
 from mssearch.sim.world import Box2D, World
 
 PUSH_DISTANCE = 0.10

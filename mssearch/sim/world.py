@@ -19,8 +19,9 @@ import numpy as np
 from mssearch.config import BinConfig, RegionConfig, SimConfig
 from mssearch.sim.camera import Camera, Frame
 from mssearch.sim.client import Physics
+from mssearch.sim.gripper import FINGER_OPEN
 from mssearch.sim.objects import ObjectKind, ObjectSet, UrdfKind, check_loadable
-from mssearch.sim.panda import FINGER_OPEN, HOME_JOINTS, Panda
+from mssearch.sim.panda import HOME_JOINTS, Panda
 
 BIN_COLOR = (0.55, 0.55, 0.6, 1.0)
 DROP_COLOR = (0.1, 0.8, 0.2, 1.0)

@@ -12,7 +12,7 @@ from mssearch.config import GraspConfig
 from mssearch.perception.masks import box_and_pixels
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.grasp import AntipodalGraspPlanner
-from mssearch.sim.panda import PAD_GAP_OPEN
+from mssearch.sim.gripper import PAD_GAP_OPEN
 
 MIN_PIXELS = 50  # objects with fewer visible pixels get no candidates
 FLOOR_CLEARANCE = 0.012  # m: the pads' centre stays this far above the bin floor (the planner's bound)
