@@ -115,43 +115,41 @@ class Panda:
         Null-space IK (rest pose = ``seed``) first, then plain IK refined from that answer up to 4 times: the
         null-space solution alone is off by millimetres to centimetres.
         """
-        twin = self.twin.p
         seed = np.asarray(HOME_JOINTS if seed is None else seed, dtype=float)
         self._set_twin(seed)
-        ranges = self.upper - self.lower
-        solution = np.array(
-            twin.calculateInverseKinematics(
-                self.twin_body,
-                TOOL_LINK,
-                list(position),
-                list(orientation),
-                lowerLimits=self.lower.tolist(),
-                upperLimits=self.upper.tolist(),
-                jointRanges=ranges.tolist(),
-                restPoses=seed.tolist(),
-                maxNumIterations=100,
-                residualThreshold=1e-5,
-            )[:7]
+        solution = self._solve(
+            position,
+            orientation,
+            lowerLimits=self.lower.tolist(),
+            upperLimits=self.upper.tolist(),
+            jointRanges=(self.upper - self.lower).tolist(),
+            restPoses=seed.tolist(),
         )
         error = math.inf
         for _ in range(5):
             solution = np.clip(solution, self.lower, self.upper)
             self._set_twin(solution)
-            reached = np.array(twin.getLinkState(self.twin_body, TOOL_LINK, computeForwardKinematics=True)[4])
+            reached = np.array(self.twin.p.getLinkState(self.twin_body, TOOL_LINK, computeForwardKinematics=True)[4])
             error = float(np.linalg.norm(reached - np.asarray(position)))
             if error < 1e-4:
                 break
-            solution = np.array(
-                twin.calculateInverseKinematics(
-                    self.twin_body,
-                    TOOL_LINK,
-                    list(position),
-                    list(orientation),
-                    maxNumIterations=100,
-                    residualThreshold=1e-5,
-                )[:7]
-            )
+            solution = self._solve(position, orientation)
         return solution, error
+
+    def _solve(self, position: Sequence[float], orientation: Sequence[float], **null_space: list[float]) -> np.ndarray:
+        """One call of PyBullet's IK on the twin from its current joints; ``null_space``: the limits, ranges and
+        rest poses of its null-space variant."""
+        return np.array(
+            self.twin.p.calculateInverseKinematics(
+                self.twin_body,
+                TOOL_LINK,
+                list(position),
+                list(orientation),
+                maxNumIterations=100,
+                residualThreshold=1e-5,
+                **null_space,
+            )[:7]
+        )
 
     def _set_twin(self, joints: Sequence[float]) -> None:
         for joint, value in zip(ARM_JOINTS, joints):
