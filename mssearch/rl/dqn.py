@@ -32,7 +32,7 @@ from mssearch.policies.setups import heuristic_asp
 from mssearch.rl.asp_demonstrations import Demonstrations, pretrain
 from mssearch.rl.asp_env import make_asp_env
 from mssearch.rl.curves import plot_learning_curve
-from mssearch.rl.files import load_checkpoint, load_replay, loss_state, prune_replays, save_atomic, save_replay
+from mssearch.rl.files import load_checkpoint, load_replay, loss_state, save_atomic, save_checkpoint
 from mssearch.rl.symmetry import MirrorAugmentation
 from mssearch.rl.trainer import (
     CHECKPOINT,
@@ -236,23 +236,17 @@ def heuristic_choice(asp: HeuristicAsp) -> Callable[[Any, dict], int]:
 
 
 def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, buffer: Any, state: dict, config: dict) -> None:
-    """The replay buffer first, then the checkpoint that names it, then the older replays go (as for the push
-    policy)."""
-    replay = save_replay(buffer, folder, state["frames"])
-    save_atomic(
-        {
-            "kind": "mssearch-asp-checkpoint",
-            "replay": replay,
-            "network": modules["network"].state_dict(),
-            "loss": loss_state(loss),
-            "optimizer": optimizer.state_dict(),
-            "epsilon": float(modules["greedy"].eps),
-            "counters": dict(state),
-            "config": config,
-        },
+    save_checkpoint(
         folder / CHECKPOINT,
+        "mssearch-asp-checkpoint",
+        buffer,
+        state,
+        config,
+        network=modules["network"].state_dict(),
+        loss=loss_state(loss),
+        optimizer=optimizer.state_dict(),
+        epsilon=float(modules["greedy"].eps),
     )
-    prune_replays(folder, replay)
     # The inference weights too, at every checkpoint: an interrupted run still has a policy to evaluate.
     _export(folder, modules, state, config)
 

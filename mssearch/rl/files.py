@@ -48,6 +48,16 @@ def prune_replays(folder: Path, keep: dict | None) -> None:
             shutil.rmtree(path, ignore_errors=True)
 
 
+def save_checkpoint(path: Path, kind: str, buffer: Any, state: dict, config: dict, **weights: Any) -> None:
+    """A trainer's checkpoint protocol: the replay buffer first (``replay_<frames>/``), then the checkpoint at
+    ``path`` that names it (``kind``, the ``weights``, the counters ``state`` and the run's ``config``; atomically),
+    then the older replays go. A kill at any point leaves a checkpoint whose replay exists, and a resumed run
+    continues with the transitions it had."""
+    replay = save_replay(buffer, path.parent, state["frames"])
+    save_atomic({"kind": kind, "replay": replay, **weights, "counters": dict(state), "config": config}, path)
+    prune_replays(path.parent, replay)
+
+
 def load_replay(buffer: Any, checkpoint: str | Path, entry: dict | None) -> int:
     """Fill ``buffer`` with the replay that ``checkpoint`` names (its ``replay`` entry, :func:`save_replay`).
     Returns how many transitions it holds now; a checkpoint that names none (its buffer was empty, or an older

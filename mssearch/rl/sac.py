@@ -34,7 +34,7 @@ from mssearch.policies.learned.networks import ActorHead, CriticHead, Encoder
 from mssearch.policies.learned.observations import OBSERVATION
 from mssearch.policies.learned.push import FALLBACK_SAMPLES, LearnedPushPolicy
 from mssearch.rl.curves import plot_learning_curve
-from mssearch.rl.files import load_checkpoint, load_replay, loss_state, prune_replays, save_atomic, save_replay
+from mssearch.rl.files import load_checkpoint, load_replay, loss_state, save_atomic, save_checkpoint
 from mssearch.rl.push_env import WallProjection, make_push_env
 from mssearch.rl.push_eval import baselines, plugin_reward_per_push, policy_reward_per_push
 from mssearch.rl.symmetry import D4Augmentation
@@ -285,20 +285,14 @@ def _export_meta(state: dict, config: dict) -> dict:
 
 
 def _checkpoint(folder: Path, modules: dict, loss: Any, optimizer: Any, buffer: Any, state: dict, config: dict) -> None:
-    """The replay buffer first (``replay_<steps>/``), then the checkpoint that names it, then the older replays go:
-    a resumed run continues with the transitions it had."""
-    replay = save_replay(buffer, folder, state["frames"])
-    save_atomic(
-        {
-            "kind": "mssearch-push-checkpoint",
-            "replay": replay,
-            "encoder": modules["encoder"].module.state_dict(),
-            "target_encoder": modules["target_encoder"].state_dict(),
-            "loss": loss_state(loss),
-            "optimizer": optimizer.state_dict(),
-            "counters": dict(state),
-            "config": config,
-        },
+    save_checkpoint(
         folder / CHECKPOINT,
+        "mssearch-push-checkpoint",
+        buffer,
+        state,
+        config,
+        encoder=modules["encoder"].module.state_dict(),
+        target_encoder=modules["target_encoder"].state_dict(),
+        loss=loss_state(loss),
+        optimizer=optimizer.state_dict(),
     )
-    prune_replays(folder, replay)
