@@ -18,7 +18,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from mssearch.io import atomic_write_text
+from mssearch.io import atomic_write_text, save_figure
 
 MAX_K = 25
 Z_95 = 1.959963984540054
@@ -218,9 +218,7 @@ def plot_success_vs_actions(curves: pd.DataFrame, path: Path, title: str | None 
     if title:
         axis.set_title(title)
     axis.legend(fontsize=8)
-    figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    save_figure(figure, path)
 
 
 def success_table(curves: pd.DataFrame) -> pd.DataFrame:

@@ -7,6 +7,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import pandas as pd
 
+from mssearch.io import save_figure
+
 
 def read_scalar(folder: Path, name: str) -> pd.DataFrame:
     """Columns step, value; empty when the metric was never logged."""
@@ -59,8 +61,4 @@ def plot_learning_curve(
         more = rates.get_legend_handles_labels()
         handles, labels = handles + more[0], labels + more[1]
     (rates if rates is not None else axis).legend(handles, labels, fontsize=7, loc="lower right")
-    figure.tight_layout()
-    path = Path(run) / "learning_curve.png"
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    return path
+    return save_figure(figure, Path(run) / "learning_curve.png")

@@ -28,7 +28,7 @@ import torch
 from omegaconf import OmegaConf
 
 from mssearch.config import Config, ConfigError, GraspTrainConfig
-from mssearch.io import atomic_write_text, output_dir
+from mssearch.io import atomic_write_text, output_dir, save_figure
 from mssearch.policies.learned.checkpoints import GRASP_KIND
 from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.rl.files import save_atomic
@@ -180,9 +180,7 @@ def plot_curve(history: pd.DataFrame, path: Path) -> None:
     handles = axis.get_legend_handles_labels()[0] + rates.get_legend_handles_labels()[0]
     labels = axis.get_legend_handles_labels()[1] + rates.get_legend_handles_labels()[1]
     rates.legend(handles, labels, fontsize=7, loc="lower right")
-    figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    save_figure(figure, path)
 
 
 def train_grasp(cfg: Config) -> Path:

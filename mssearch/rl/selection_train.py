@@ -43,7 +43,7 @@ from torchrl.objectives import LossModule, SoftUpdate
 
 from mssearch.config import Config, ConfigError, SelectionTrainConfig
 from mssearch.eval.observations import load_episodes
-from mssearch.io import atomic_write_text, output_dir
+from mssearch.io import atomic_write_text, output_dir, save_figure
 from mssearch.policies.learned.checkpoints import SELECTION_KIND
 from mssearch.policies.learned.selection import selection_network
 from mssearch.rl.asp_demonstrations import FAILED_STOPS, HOLD_OUT, large_margin
@@ -329,9 +329,7 @@ def plot_curve(history: pd.DataFrame, path: Path) -> None:
     agreement.set(xlabel="updates", ylabel="share", title="greedy pair = the heuristic's")
     losses.legend()
     agreement.legend()
-    figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    save_figure(figure, path)
 
 
 def train_selection(cfg: Config) -> Path:
