@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -13,6 +12,7 @@ from gymnasium.utils.env_checker import check_env
 
 import mssearch.rl  # noqa: F401  (registers the envs)
 from mssearch.cli import main
+from mssearch.eval.records import read_records
 from mssearch.rl.asp_env import INFEASIBLE_REWARD, SUCCESS_REWARD, ActionSelectionEnv, make_asp_env
 from mssearch.sim.objects import builtin_kinds
 
@@ -189,8 +189,8 @@ def test_learned_asp_runs_setups_3_and_4(trained: dict[str, Path], tmp_path: Pat
         )
         == 0
     )
-    record = json.loads((tmp_path / "episodes.jsonl").read_text().splitlines()[0])
-    assert record["setup"] == int(setup)
+    record = read_records(tmp_path / "episodes.jsonl")[0]
+    assert record.setup == int(setup)
 
 
 def test_resume_continues_counters_and_epsilon(trained: dict[str, Path], tmp_path: Path) -> None:

@@ -12,8 +12,9 @@ import pandas as pd
 import pytest
 
 from mssearch.cli import compose_config
+from mssearch.config import ConfigError
 from mssearch.eval.evaluator import evaluate, evaluation_seeds
-from mssearch.eval.records import RecordWriter, read_records
+from mssearch.eval.records import SCHEMA, ActionRecord, EpisodeRecord, RecordWriter, read_records
 from mssearch.eval.report import success_vs_actions, summary, wilson_interval, write_reports
 from mssearch.eval.rollout import play, timing_free
 from mssearch.policies.fsp import PlannedPush
@@ -44,9 +45,9 @@ def test_success_when_the_target_reaches_the_drop_region(world: World, cfg) -> N
     world.arrange(
         [(KINDS["sugar_box"], [0.5, 0.05, 0.12], _yaw(0.3)), (KINDS["tennis_ball"], [0.38, -0.15, 0.05], _yaw(0))]
     )
-    record = play(world, make_policy(cfg), max_actions=25, min_target_pixels=50).record
-    assert record["stop"] == "success" and record["success"]
-    assert record["n_actions"] == 1 and record["actions"][0]["type"] == "grasp" and record["actions"][0]["is_target"]
+    record = play(world, make_policy(cfg), max_actions=25, min_target_pixels=50)
+    assert record.stop == "success" and record.success
+    assert record.n_actions == 1 and record.actions[0].type == "grasp" and record.actions[0].is_target
     assert world.target_in_drop_region()
 
 
@@ -54,17 +55,17 @@ def test_no_action_when_every_object_is_skipped(world: World, cfg) -> None:
     world.arrange([(KINDS["sugar_box"], [0.5, 0.05, 0.12], _yaw(0.3))])
     policy = make_policy(cfg)
     policy.asp = _Never()
-    record = play(world, policy, max_actions=25, min_target_pixels=50).record
-    assert record["stop"] == "no_action" and record["n_actions"] == 0 and record["n_decisions"] == 1
+    record = play(world, policy, max_actions=25, min_target_pixels=50)
+    assert record.stop == "no_action" and record.n_actions == 0 and record.n_decisions == 1
 
 
 def test_max_actions_counts_executed_actions_only(world: World, cfg) -> None:
     world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0))])
     policy = make_policy(cfg)
     policy.asp = _AlwaysPush()
-    record = play(world, policy, max_actions=2, min_target_pixels=50).record
-    assert record["stop"] == "max_actions" and record["n_actions"] == 2
-    assert all(action["type"] == "push" for action in record["actions"])
+    record = play(world, policy, max_actions=2, min_target_pixels=50)
+    assert record.stop == "max_actions" and record.n_actions == 2
+    assert all(action.type == "push" for action in record.actions)
 
 
 class _PushBeside:
@@ -82,12 +83,12 @@ def test_an_action_that_moved_nothing_is_not_repeated(world: World, guarded: boo
     if not guarded:
         policy.repeat_guard = None
     policy.push_policy, policy.asp = _PushBeside(), _AlwaysPush()
-    record = play(world, policy, max_actions=4, min_target_pixels=50).record
+    record = play(world, policy, max_actions=4, min_target_pixels=50)
     if not guarded:  # the paper's hierarchy plans the same push in the same scene, until the limit
-        assert record["stop"] == "max_actions" and record["n_actions"] == 4 and record["n_blocked"] == 0
+        assert record.stop == "max_actions" and record.n_actions == 4 and record.n_blocked == 0
     else:  # the guard blocks it: nothing else to do, so the episode ends at once
-        assert record["stop"] == "no_action" and record["n_actions"] == 1 and record["n_blocked"] == 1
-    assert all(action["type"] == "push" for action in record["actions"])
+        assert record.stop == "no_action" and record.n_actions == 1 and record.n_blocked == 1
+    assert all(action.type == "push" for action in record.actions)
 
 
 def test_the_repeat_guard_blocks_a_futile_push_until_the_object_moved() -> None:
@@ -112,8 +113,8 @@ def test_the_repeat_guard_blocks_a_futile_push_until_the_object_moved() -> None:
 
 def test_target_that_left_the_bin_ends_the_episode(world: World, cfg) -> None:
     world.arrange([(KINDS["tomato_soup_can"], [0.2, -0.5, 0.06], _yaw(0.0))])
-    record = play(world, make_policy(cfg), max_actions=25, min_target_pixels=50).record
-    assert record["stop"] == "target_left_bin" and not record["success"] and record["n_actions"] == 0
+    record = play(world, make_policy(cfg), max_actions=25, min_target_pixels=50)
+    assert record.stop == "target_left_bin" and not record.success and record.n_actions == 0
 
 
 def test_evaluation_seeds_come_from_the_chosen_split() -> None:
@@ -142,13 +143,13 @@ def test_two_workers_give_the_same_records_as_one(tmp_path: Path) -> None:
     one = _run(tmp_path, "one", "eval.episodes=4", "eval.workers=1")
     two = _run(tmp_path, "two", "eval.episodes=4", "eval.workers=2")
     assert len(one) == len(two) == 4
-    by_seed = {record["seed"]: timing_free(record) for record in one}
-    assert all(by_seed[record["seed"]] == timing_free(record) for record in two)
+    by_seed = {record.seed: timing_free(record) for record in one}
+    assert all(by_seed[record.seed] == timing_free(record) for record in two)
     # Every record names its configuration and the commit that wrote it (the workers' stamps too).
     from mssearch.eval.provenance import git_commit
 
-    assert {record["git_commit"] for record in one + two} == {git_commit()}
-    assert len({record["config_id"] for record in one + two}) == 1
+    assert {record.git_commit for record in one + two} == {git_commit()}
+    assert len({record.config_id for record in one + two}) == 1
     assert (tmp_path / "two" / "outputs" / "summary.csv").exists()
 
 
@@ -158,7 +159,7 @@ def test_one_and_two_torch_threads_give_the_same_records_of_the_learned_setup(tm
     options = ("setup='4'", "eval.episodes=2", "eval.workers=1", "eval.max_actions=4", "eval.split=validation")
     one = _run(tmp_path, "one", *options, "eval.threads=1")
     two = _run(tmp_path, "two", *options, "eval.threads=2")
-    assert sum(record["n_actions"] for record in one) >= 4  # the networks did decide something
+    assert sum(record.n_actions for record in one) >= 4  # the networks did decide something
     assert [timing_free(record) for record in one] == [timing_free(record) for record in two]
 
 
@@ -174,7 +175,7 @@ def test_episodes_run_on_eval_threads(tmp_path: Path, monkeypatch: pytest.Monkey
 
     def episode(*args: object, **kwargs: object) -> SimpleNamespace:
         seen.append(torch.get_num_threads())
-        return SimpleNamespace(record={"seed": args[2], "success": False}, steps=[])
+        return SimpleNamespace(record=SimpleNamespace(seed=args[2], success=False), steps=[])
 
     monkeypatch.setattr(evaluator, "run_episode", episode)
     monkeypatch.setattr(evaluator, "make_world", lambda cfg: SimpleNamespace(close=lambda: None))
@@ -184,7 +185,7 @@ def test_episodes_run_on_eval_threads(tmp_path: Path, monkeypatch: pytest.Monkey
     try:
         runner = evaluator.EpisodeRunner(compose_config(["eval.threads=3"]), tmp_path)
         records = [runner.run(seed) for seed in (5, 6)]
-        assert [record["seed"] for record in records] == [5, 6] and seen == [3, 3]
+        assert [record.seed for record in records] == [5, 6] and seen == [3, 3]
     finally:
         torch.set_num_threads(before)
 
@@ -193,32 +194,80 @@ def test_resume_runs_only_missing_seeds(tmp_path: Path) -> None:
     first = _run(tmp_path, "run", "eval.episodes=2", "eval.workers=1")
     assert len(first) == 2
     records = _run(tmp_path, "run", "eval.episodes=3", "eval.workers=1")
-    seeds = [record["seed"] for record in records]
+    seeds = [record.seed for record in records]
     assert len(seeds) == 3 and len(set(seeds)) == 3
     assert timing_free(records[0]) == timing_free(first[0])
 
 
 def test_a_partial_last_line_is_dropped_before_appending(tmp_path: Path) -> None:
     path = tmp_path / "episodes.jsonl"
-    path.write_text(json.dumps({"seed": 1}) + "\n" + '{"seed": 2, "succ')
+    path.write_text(json.dumps(_record(1, 1, True, ["grasp"]).to_dict()) + "\n" + '{"seed": 2, "succ')
     with RecordWriter(path) as writer:
-        writer.write({"seed": 3})
-    assert [record["seed"] for record in read_records(path)] == [1, 3]
+        writer.write(_record(3, 1, False, []))
+    assert [record.seed for record in read_records(path)] == [1, 3]
 
 
-def _record(seed: int, setup: int, success: bool, actions: list[str]) -> dict:
-    return {
-        "setup": setup,
-        "heap": 10,
-        "seed": seed,
-        "success": success,
-        "n_actions": len(actions),
-        "stop": "success" if success else "no_action",
-        "actions": [
-            {"type": kind, "planning_ms": 10.0 * (i + 1), "grasp_planning_ms": 10.0 * (i + 1), "push_planning_ms": 2.0}
-            for i, kind in enumerate(actions)
-        ],
+def test_a_record_round_trips_and_a_foreign_one_is_named(tmp_path: Path) -> None:
+    record = _record(7, 2, True, ["push", "grasp"])
+    line = record.to_dict()
+    assert line["schema"] == SCHEMA and "video" not in line  # unset stamps are left out of the line
+    assert EpisodeRecord.from_dict(json.loads(json.dumps(line))) == record
+    old = {key: value for key, value in line.items() if key not in ("schema", "split", "rebuilds")}
+    old["actions"] = [{k: v for k, v in a.items() if k not in ("at_rest", "moved_m")} for a in line["actions"]]
+    legacy = EpisodeRecord.from_dict(old)  # a record written before the schema field: version 0
+    assert legacy.schema == 0 and legacy.split is None and legacy.actions[0].moved_m is None
+    for bad, fragment in [({**line, "schema": SCHEMA + 1}, "upgrade"), ({**line, "colour": 1}, "colour")]:
+        path = tmp_path / "episodes.jsonl"
+        path.write_text(json.dumps(bad) + "\n")
+        with pytest.raises(ConfigError, match=fragment) as error:
+            read_records(path)
+        assert "episodes.jsonl:1" in str(error.value)
+
+
+def _action(kind: str, index: int = 0, **fields: object) -> ActionRecord:
+    """An executed action of a hand-made record; planning times 10, 20, ... ms by its index."""
+    values = {
+        "type": kind,
+        "object": "sugar_box",
+        "is_target": False,
+        "quality": 0.5,
+        "q_grasp": 0.5,
+        "q_push": 0.5,
+        "planning_ms": 10.0 * (index + 1),
+        "grasp_planning_ms": 10.0 * (index + 1),
+        "push_planning_ms": 2.0,
+        "asp_ms": 0.1,
+        "execution_s": 0.5,
+        "lifted": False,
+        "delivered": False,
+        "bin_collision": False,
+        "sim_steps": 100,
+        "at_rest": True,
+        "moved_m": 0.01,
     }
+    return ActionRecord(**{**values, **fields})
+
+
+def _record(seed: int, setup: int, success: bool, actions: list[str]) -> EpisodeRecord:
+    return EpisodeRecord(
+        success=success,
+        stop="success" if success else "no_action",
+        n_actions=len(actions),
+        n_decisions=len(actions),
+        n_refused=0,
+        n_blocked=0,
+        actions=[_action(kind, i) for i, kind in enumerate(actions)],
+        faults=[],
+        setup=setup,
+        heap=10,
+        seed=seed,
+        target="mug",
+        outside_bin_at_start=[],
+        sim_steps=100 * len(actions),
+        wall_s=1.0,
+        split="train",
+        rebuilds=0,
+    )
 
 
 FIXTURE = [
@@ -286,14 +335,14 @@ def test_a_recorded_episode_has_one_frame_per_decision(world: World, cfg, tmp_pa
         [(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0)), (KINDS["sugar_box"], [0.6, 0.1, 0.12], _yaw(0.5))]
     )
     result = play(world, make_policy(cfg), max_actions=3, min_target_pixels=50, keep_steps=True)
-    assert len(result.steps) == result.record["n_decisions"] > 0
+    assert len(result.steps) == result.n_decisions > 0
     video, sheet = write_episode(result.steps, tmp_path, seed=0)
     reader = imageio.get_reader(video)
-    assert sum(1 for _ in reader) == result.record["n_decisions"]
+    assert sum(1 for _ in reader) == result.n_decisions
     assert sheet.stat().st_size > 0
 
 
 def test_a_listed_seed_replays_its_episode(tmp_path: Path) -> None:
     original = _run(tmp_path, "all", "eval.episodes=2", "eval.workers=1")
-    replay = _run(tmp_path, "replay", f"eval.seeds=[{original[1]['seed']}]", "eval.workers=1")
+    replay = _run(tmp_path, "replay", f"eval.seeds=[{original[1].seed}]", "eval.workers=1")
     assert len(replay) == 1 and timing_free(replay[0]) == timing_free(original[1])

@@ -17,14 +17,14 @@ def test_the_ledger_counts_every_step_of_an_episode_under_its_phase() -> None:
     try:
         record = run_episode(world, make_policy(cfg), 10_000, 10, 1, 6, 50).record
         ledger = world.ledger
-        assert sum(ledger.steps.values()) == record["sim_steps"] > 0
+        assert sum(ledger.steps.values()) == record.sim_steps > 0
         assert ledger.steps["settle"] > 0 and "idle" not in ledger.steps
-        kinds = {action["type"] for action in record["actions"]}
+        kinds = {action.type for action in record.actions}
         phases = {phase.split(".")[0] for phase in ledger.steps if phase != "settle"}
         assert kinds <= phases
         assert all(seconds > 0 for seconds in ledger.seconds.values())
-        for action in record["actions"]:
-            assert action["moved_m"] >= 0
+        for action in record.actions:
+            assert action.moved_m is not None and action.moved_m >= 0
     finally:
         world.close()
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
@@ -13,24 +14,24 @@ from mssearch.config import ConfigError
 from mssearch.eval.evaluator import check_folder
 from mssearch.eval.merged import build_report, collect, merge
 from mssearch.eval.provenance import comparable_config, config_id, differing_keys, write_provenance
-from mssearch.eval.records import RECORDS
-from tests.test_eval import _record
+from mssearch.eval.records import RECORDS, ActionRecord, EpisodeRecord
+from tests.test_eval import _action, _record
 
 CONFIG = {"sim.time_step": 0.004, "fsp.distance": 0.1, "setup.id": 1, "heap": 10, "asp.grasp_threshold": 0.25}
 
 
-def _folder(root: Path, name: str, records: list[dict], config: dict | None = None) -> Path:
+def _folder(root: Path, name: str, records: list[EpisodeRecord], config: dict | None = None) -> Path:
     folder = root / name
     folder.mkdir(parents=True)
-    (folder / RECORDS).write_text("".join(json.dumps(record) + "\n" for record in records))
+    (folder / RECORDS).write_text("".join(json.dumps(record.to_dict()) + "\n" for record in records))
     if config is not None:
         stamp = {"config_id": config_id(config), "git_commit": "abc", "config": config, "checkpoints": {}}
         write_provenance(folder, stamp)
     return folder
 
 
-def _heap(record: dict, heap: int) -> dict:
-    return {**record, "heap": heap}
+def _heap(record: EpisodeRecord, heap: int) -> EpisodeRecord:
+    return replace(record, heap=heap)
 
 
 SETUP1 = [
@@ -123,7 +124,7 @@ def test_report_command_errors_exit_2(tmp_path: Path, capsys: pytest.CaptureFixt
 
 def test_the_commits_come_from_the_records_when_they_carry_them(tmp_path: Path) -> None:
     # A resumed run rewrites provenance.json with its commit ("abc"); its records keep the ones that wrote them.
-    records = [{**SETUP1[0], "git_commit": "1111"}, {**SETUP1[1], "git_commit": "2222"}, SETUP1[2]]
+    records = [replace(SETUP1[0], git_commit="1111"), replace(SETUP1[1], git_commit="2222"), SETUP1[2]]
     _folder(tmp_path / "sweep", "setup1_heap10_0", records, CONFIG)
     report = build_report([tmp_path / "sweep"], tmp_path / "out").read_text()
     assert "git commit(s): 1111, 2222, abc." in report
@@ -133,11 +134,11 @@ def test_the_commits_come_from_the_records_when_they_carry_them(tmp_path: Path) 
 
 def test_records_of_a_dirty_tree_are_marked_with_their_diff(tmp_path: Path) -> None:
     dirty = "f" * 40 + "-dirty-0123456789ab"
-    records = [{**SETUP1[0], "git_commit": dirty}, {**SETUP1[1], "git_commit": "1111"}, SETUP1[2]]
+    records = [replace(SETUP1[0], git_commit=dirty), replace(SETUP1[1], git_commit="1111"), SETUP1[2]]
     _folder(tmp_path / "sweep", "setup1_heap10_0", records, CONFIG)
     report = build_report([tmp_path / "sweep"], tmp_path / "out").read_text()
     assert "**Uncommitted changes: 1 of the 3 records" in report and "ffffffffffff-dirty-0123456789ab" in report
-    clean = [{**record, "git_commit": "1111"} for record in SETUP1]
+    clean = [replace(record, git_commit="1111") for record in SETUP1]
     _folder(tmp_path / "clean", "setup1_heap10_0", clean, CONFIG)
     assert "Uncommitted" not in build_report([tmp_path / "clean"], tmp_path / "out2").read_text()
 
@@ -212,11 +213,11 @@ def test_success_by_target_kind_and_the_kinds_never_retrieved(tmp_path: Path) ->
     """Per kind: episodes, success within 17 over all setups, per setup successes/episodes; a success after 18
     actions does not count; a kind no episode retrieved is named with its share of the episodes."""
     records = [
-        {**_record(1, 1, True, ["grasp"]), "target": "apple"},
-        {**_record(2, 1, True, ["grasp"] * 18), "target": "apple"},
-        {**_record(3, 1, False, ["push"]), "target": "tuna_fish_can"},
-        {**_record(1, 2, True, ["push", "grasp"]), "target": "apple"},
-        {**_record(2, 2, False, ["push"] * 25), "target": "tuna_fish_can"},
+        replace(_record(1, 1, True, ["grasp"]), target="apple"),
+        replace(_record(2, 1, True, ["grasp"] * 18), target="apple"),
+        replace(_record(3, 1, False, ["push"]), target="tuna_fish_can"),
+        replace(_record(1, 2, True, ["push", "grasp"]), target="apple"),
+        replace(_record(2, 2, False, ["push"] * 25), target="tuna_fish_can"),
     ]
     _folder(tmp_path / "sweep", "setup1_heap10_0", records[:3], {**CONFIG})
     _folder(tmp_path / "sweep", "setup2_heap10_1", records[3:], {**CONFIG, "setup.id": 2})
@@ -263,11 +264,11 @@ def test_the_detectable_difference_shrinks_with_the_square_root_of_the_heaps() -
 def test_the_destinations_table_counts_what_ended_beside_them() -> None:
     from mssearch.eval.merged import destinations
 
-    def grasp(is_target: bool, delivered: bool, lifted: bool = True) -> dict:
-        return {"type": "grasp", "is_target": is_target, "lifted": lifted, "delivered": delivered}
+    def grasp(is_target: bool, delivered: bool, lifted: bool = True) -> ActionRecord:
+        return _action("grasp", is_target=is_target, lifted=lifted, delivered=delivered)
 
     record = _record(1, 1, False, [])
-    record["actions"] = [grasp(False, True), grasp(False, False), grasp(False, False, lifted=False), grasp(True, False)]
+    record.actions = [grasp(False, True), grasp(False, False), grasp(False, False, lifted=False), grasp(True, False)]
     row = destinations([record]).to_dict("records")[0]
     assert (row["occluders lifted"], row["beside the secondary bin"]) == (2, 1)
     assert (row["targets lifted"], row["outside the drop region"]) == (1, 1)

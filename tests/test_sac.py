@@ -10,6 +10,7 @@ import torch
 
 from mssearch.cli import compose_config, main
 from mssearch.config import ConfigError
+from mssearch.eval.records import read_records
 from tests.conftest import assert_stop_is_consistent
 
 
@@ -103,7 +104,6 @@ def test_smoke_run_writes_checkpoint_metrics_and_an_exported_policy(smoke_run: P
 
 
 def test_the_plug_in_runs_a_setup_2_episode(smoke_run: Path, tmp_path: Path) -> None:
-    import json
 
     assert (
         main(
@@ -122,8 +122,8 @@ def test_the_plug_in_runs_a_setup_2_episode(smoke_run: Path, tmp_path: Path) -> 
         )
         == 0
     )
-    record = json.loads((tmp_path / "episodes.jsonl").read_text().splitlines()[0])
-    assert record["setup"] == 2 and record["actions"] and record["actions"][0]["push_planning_ms"] > 0
+    record = read_records(tmp_path / "episodes.jsonl")[0]
+    assert record.setup == 2 and record.actions and record.actions[0].push_planning_ms > 0
     assert_stop_is_consistent(record, 25)
 
 

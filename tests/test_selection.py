@@ -13,7 +13,7 @@ import torch
 from mssearch.cli import compose_config, main
 from mssearch.config import ConfigError
 from mssearch.eval.observations import SelectionRecorder, find_parts, pair_index
-from mssearch.eval.rollout import play, timing_free
+from mssearch.eval.rollout import run_episode, timing_free
 from mssearch.policies.hierarchy import PairSelectionPolicy
 from mssearch.policies.learned.checkpoints import SELECTION_KIND
 from mssearch.policies.learned.selection import LearnedSelection, selection_network
@@ -87,26 +87,24 @@ def test_the_recorder_stores_every_object_and_the_heuristic_choice_without_chang
     cfg = compose_config(["heap=8", "setup.grasp=analytic"])
     world = make_world(cfg)
     try:
-        world.new_trial(4321, 8)
-        plain = play(world, heuristic_policy(cfg), max_actions=3, min_target_pixels=50).record
-        world.new_trial(4321, 8)
+        plain = run_episode(world, heuristic_policy(cfg), 4321, 8, 1, 3, 50).record
         recorder = SelectionRecorder(heuristic_asp(cfg))
-        recorded = play(world, heuristic_policy(cfg), max_actions=3, min_target_pixels=50, recorder=recorder).record
+        recorded = run_episode(world, heuristic_policy(cfg), 4321, 8, 1, 3, 50, recorder=recorder).record
     finally:
         world.close()
     assert timing_free(recorded) == timing_free(plain)
     arrays = recorder.arrays()
     executed = arrays["chosen"] >= 0
-    assert int(executed.sum()) == recorded["n_actions"] > 0
+    assert int(executed.sum()) == recorded.n_actions > 0
     # the heuristic played: the pair it executed is the one the recorder names as the heuristic's
     assert np.array_equal(arrays["chosen"][executed], arrays["heuristic"][executed])
     assert arrays["image"].shape[1:] == (arrays["present"].shape[1], 2, 40, 40)
     feasible = arrays["feasible"].reshape(len(arrays["chosen"]), -1)
     assert all(feasible[row, pair] for row, pair in enumerate(arrays["chosen"]) if pair >= 0)
     assert np.all(arrays["feasible"] <= arrays["present"][..., None])
-    first = recorded["actions"][0]
+    first = recorded.actions[0]
     q = arrays["scalars"][0, arrays["chosen"][0] // 2]
-    assert np.isclose(q[2], first["q_grasp"]) and np.isclose(q[3], first["q_push"])
+    assert np.isclose(q[2], first.q_grasp) and np.isclose(q[3], first.q_push)
 
 
 def test_exploration_acts_on_a_drawn_feasible_pair_first() -> None:

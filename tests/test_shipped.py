@@ -53,5 +53,5 @@ def test_one_episode_of_each_setup_with_the_shipped_policies(setup: str) -> None
     finally:
         world.close()
     record = result.record
-    assert record["setup"] == int(setup)
+    assert record.setup == int(setup)
     assert_stop_is_consistent(record, 5)

@@ -88,7 +88,7 @@ def bench_policies(cfg: Config) -> list[Row]:
             seconds = time.perf_counter() - start
             per_hour[workers] = 3600.0 * cfg.bench.episodes / seconds
             records = read_records(Path(folder) / f"workers{workers}" / "episodes.jsonl")
-            actions = [action for record in records for action in record["actions"]]
+            actions = [action for record in records for action in record.actions]
             rows.append(
                 Row(
                     f"setup-1 episodes per hour, 20 objects, {workers} worker(s)",
@@ -98,7 +98,7 @@ def bench_policies(cfg: Config) -> list[Row]:
                 )
             )
             if workers == 1 and actions:
-                wall = sum(record["wall_s"] for record in records)
+                wall = sum(record.wall_s for record in records)
                 rows.append(
                     Row(
                         "setup-1 wall s per executed action, 20 objects",

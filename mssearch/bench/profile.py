@@ -98,15 +98,15 @@ def profile_setup(cfg: Config, setup: int, heaps: int) -> list[Row]:
         finally:
             runner.close()
     stats = pstats.Stats(profiler)
-    actions = sum(record["n_actions"] for record in profiled)
+    actions = sum(record.n_actions for record in profiled)
     per = max(1, actions)
     label = f"setup {setup}"
-    grasps = sum(action["type"] == "grasp" for record in profiled for action in record["actions"])
+    grasps = sum(action.type == "grasp" for record in profiled for action in record.actions)
     kinds = f"{grasps} grasps, {actions - grasps} pushes"
     rows = [
         Row(
             f"{label}: wall s per executed action (unprofiled)",
-            sum(r["wall_s"] for r in records) / max(1, sum(r["n_actions"] for r in records)),
+            sum(r.wall_s for r in records) / max(1, sum(r.n_actions for r in records)),
             "s",
             f"{len(seeds)} heap(s) of 20, {actions} actions ({kinds})",
         ),

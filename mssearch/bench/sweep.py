@@ -57,14 +57,14 @@ def bench_sweep(cfg: Config) -> list[Row]:
     ]
     for setup in (1, 2, 3, 4):
         for heap in (10, 20):
-            mine = [r for r in records if r["setup"] == setup and r["heap"] == heap]
+            mine = [r for r in records if r.setup == setup and r.heap == heap]
             if mine:
                 rows.append(
                     Row(
                         f"setup {setup}, heap {heap}: wall s per episode",
-                        float(np.mean([r["wall_s"] for r in mine])),
+                        float(np.mean([r.wall_s for r in mine])),
                         "s",
-                        f"{sum(r['success'] for r in mine)}/{len(mine)} succeeded",
+                        f"{sum(r.success for r in mine)}/{len(mine)} succeeded",
                     )
                 )
     return rows

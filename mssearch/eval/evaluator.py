@@ -35,7 +35,7 @@ from mssearch.eval.provenance import (
 )
 from mssearch.eval.provenance import config_id as provenance_id
 from mssearch.eval.recording import write_episode
-from mssearch.eval.records import RECORDS, RecordWriter, finished_seeds, read_records
+from mssearch.eval.records import RECORDS, EpisodeRecord, RecordWriter, finished_seeds, read_records
 from mssearch.eval.report import write_reports
 from mssearch.eval.rollout import run_episode
 from mssearch.io import output_dir
@@ -74,7 +74,7 @@ class EpisodeRunner:
         self.config_id = provenance_id(comparable_config(cfg))
         self.commit = git_commit()
 
-    def run(self, seed: int) -> dict:
+    def run(self, seed: int) -> EpisodeRecord:
         cfg = self.cfg
         keep = seed in self.recorded
         recorder = SelectionRecorder(self.heuristic) if cfg.eval.observations else None
@@ -91,12 +91,12 @@ class EpisodeRunner:
         )
         if recorder is not None:
             write_part(self.folder / "observations" / f"{PREFIX}seed{seed}.npz", recorder, result.record)
-        result.record["config_id"] = self.config_id
-        result.record["git_commit"] = self.commit
+        result.record.config_id = self.config_id
+        result.record.git_commit = self.commit
         if keep:
             video, sheet = write_episode(result.steps, self.folder / "videos", seed)
-            result.record["video"] = str(video.relative_to(self.folder))
-            result.record["contact_sheet"] = str(sheet.relative_to(self.folder))
+            result.record.video = str(video.relative_to(self.folder))
+            result.record.contact_sheet = str(sheet.relative_to(self.folder))
         return result.record
 
     def close(self) -> None:
@@ -106,7 +106,7 @@ class EpisodeRunner:
 _RUNNER: EpisodeRunner | None = None  # a pool worker's own, built by its first task
 
 
-def _run_seed(config: dict, folder: str, seed: int) -> dict:
+def _run_seed(config: dict, folder: str, seed: int) -> EpisodeRecord:
     """A pool worker's task: the episode of ``seed``, in the worker's one world (built on its first task, so that
     a user's mistake found then, a URDF that does not load, reaches the parent as the task's ConfigError)."""
     global _RUNNER
@@ -145,12 +145,12 @@ def default_workers(cfg: Config) -> int:
     return int(cfg.eval.workers) or max(1, available_cores() // concurrent_jobs())
 
 
-def check_folder(folder: Path, stamp: dict, records: list[dict] | None = None) -> None:
+def check_folder(folder: Path, stamp: dict, records: list[EpisodeRecord] | None = None) -> None:
     """Refuse to add records of one configuration to a folder holding records (``records``, read when not
     given) of another."""
     previous = read_provenance(folder)
     records = read_records(folder / RECORDS) if records is None else records
-    ids = {record.get("config_id") for record in records}
+    ids = {record.config_id for record in records}
     if previous is not None and records and previous["config_id"] != stamp["config_id"]:
         keys = differing_keys([previous["config"], stamp["config"]], ignore=())
         raise ConfigError(
@@ -182,10 +182,10 @@ def evaluate(cfg: Config, folder: Path | None = None) -> Path:
     successes = 0
     with RecordWriter(path) as writer:
 
-        def write(record: dict) -> None:
+        def write(record: EpisodeRecord) -> None:
             nonlocal successes
             writer.write(record)
-            successes += record["success"]
+            successes += record.success
             progress.update()
             progress.set_postfix(success=f"{successes}/{progress.n}")
 
@@ -202,10 +202,10 @@ def evaluate(cfg: Config, folder: Path | None = None) -> Path:
             _run_pool(cfg, todo, workers, folder, write)
     progress.close()
     wanted = set(evaluation_seeds(cfg))
-    records = [record for record in read_records(path) if record["seed"] in wanted]
+    records = [record for record in read_records(path) if record.seed in wanted]
     if records:
         write_reports(records, folder)
-        total = sum(r["success"] for r in records)
+        total = sum(record.success for record in records)
         log.info(
             "setup %s heap %s: %d/%d succeeded; records and reports in %s",
             cfg.setup.id,
@@ -217,7 +217,7 @@ def evaluate(cfg: Config, folder: Path | None = None) -> Path:
     return folder
 
 
-def _run_pool(cfg: Config, todo: list[int], workers: int, folder: Path, write: Callable[[dict], None]) -> None:
+def _run_pool(cfg: Config, todo: list[int], workers: int, folder: Path, write: Callable[[EpisodeRecord], None]) -> None:
     """Run ``todo`` on ``workers`` spawned processes, one seed per task (a long episode does not hold up the
     seeds behind it), and ``write`` each record as it arrives; a worker's ConfigError is raised here again."""
     config = OmegaConf.to_container(cfg, resolve=True)

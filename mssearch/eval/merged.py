@@ -25,6 +25,7 @@ the settings that differ. A seed recorded twice for the same configuration, setu
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import string
 from dataclasses import dataclass
@@ -35,7 +36,7 @@ import pandas as pd
 
 from mssearch.config import ConfigError
 from mssearch.eval.provenance import differing_keys, read_provenance
-from mssearch.eval.records import RECORDS, read_records
+from mssearch.eval.records import RECORDS, EpisodeRecord, read_records
 from mssearch.eval.report import (
     actions_frame,
     drop_empty_config,
@@ -74,7 +75,7 @@ class RunRecords:
     """The records of one folder (of one configuration) and what produced them."""
 
     folder: Path
-    records: list[dict]
+    records: list[EpisodeRecord]
     provenance: dict | None
 
 
@@ -124,7 +125,7 @@ def label_configurations(runs: list[RunRecords]) -> tuple[list[str], dict[str, s
 
 def merge(
     runs: list[RunRecords], labelled: tuple[list[str], dict[str, str]] | None = None
-) -> tuple[list[dict], dict[str, str], int]:
+) -> tuple[list[EpisodeRecord], dict[str, str], int]:
     """The labelled records (one per config, setup, heap and seed), the labels, and how many duplicates went;
     ``labelled`` is :func:`label_configurations` of ``runs`` when the caller has it already."""
     labels, descriptions = labelled if labelled is not None else label_configurations(runs)
@@ -132,12 +133,12 @@ def merge(
     merged, duplicates = [], 0
     for run, label in zip(runs, labels):
         for record in run.records:
-            key = (label, record["setup"], record["heap"], record["seed"])
+            key = (label, record.setup, record.heap, record.seed)
             if key in seen:
                 duplicates += 1
                 continue
             seen.add(key)
-            merged.append({**record, "config": label})
+            merged.append(dataclasses.replace(record, label=label))
     return merged, descriptions, duplicates
 
 
@@ -166,12 +167,10 @@ def table1(table: pd.DataFrame) -> pd.DataFrame:
     return drop_empty_config(pd.DataFrame(rows))
 
 
-def table3(records: list[dict]) -> pd.DataFrame:
+def table3(records: list[EpisodeRecord]) -> pd.DataFrame:
     """Table III: executed grasps and pushes per (config, setup), both heaps pooled, and per heap."""
     actions = actions_frame(records)
-    asp_of = {
-        record["setup"]: "learned" if int(record["setup"]) in LEARNED_SELECTION else "heuristic" for record in records
-    }
+    asp_of = {record.setup: "learned" if record.setup in LEARNED_SELECTION else "heuristic" for record in records}
     rows = []
     for (config, setup), group in actions.groupby(["config", "setup"], sort=True):
         heaps = sorted(group["heap"].unique())
@@ -194,7 +193,7 @@ def table3(records: list[dict]) -> pd.DataFrame:
     return drop_empty_config(pd.DataFrame(rows))
 
 
-def destinations(records: list[dict]) -> pd.DataFrame:
+def destinations(records: list[EpisodeRecord]) -> pd.DataFrame:
     """Where lifted objects ended, per (config, setup, heap): occluders lifted and those that did not end in the
     secondary bin (beside it), targets lifted and those not at rest in the drop region."""
     actions = actions_frame(records)
@@ -218,7 +217,7 @@ def destinations(records: list[dict]) -> pd.DataFrame:
     return drop_empty_config(pd.DataFrame(rows))
 
 
-def planning_times(records: list[dict]) -> pd.DataFrame:
+def planning_times(records: list[EpisodeRecord]) -> pd.DataFrame:
     """Median and 95th percentile (ms) of push planning, grasp planning and action selection per setup, over the
     executed actions (records keep per-action timings)."""
     actions = actions_frame(records)
@@ -244,19 +243,18 @@ def planning_times(records: list[dict]) -> pd.DataFrame:
     return drop_empty_config(pd.DataFrame(rows))
 
 
-def targets_table(records: list[dict]) -> pd.DataFrame:
+def targets_table(records: list[EpisodeRecord]) -> pd.DataFrame:
     """Success within 17 actions by target kind: one row per (config, target) with its episodes, the share over
-    all setups and heaps, and per setup "successes/episodes" (heaps pooled); hardest kinds first. Empty when the
-    records name no targets."""
+    all setups and heaps, and per setup "successes/episodes" (heaps pooled); hardest kinds first. Empty for no
+    records."""
     rows = [
         {
-            "config": record.get("config", ""),
-            "target": record["target"],
-            "setup": int(record["setup"]),
-            "success": bool(record["success"]) and int(record["n_actions"]) <= 17,
+            "config": record.label,
+            "target": record.target,
+            "setup": record.setup,
+            "success": record.success and record.n_actions <= 17,
         }
         for record in records
-        if "target" in record
     ]
     if not rows:
         return pd.DataFrame(columns=["config", "target", "episodes", "success ≤ 17"])
@@ -287,7 +285,7 @@ def runs_frame(runs: list[RunRecords], labels: list[str]) -> pd.DataFrame:
     rows = []
     for run, label in zip(runs, labels):
         stamp = run.provenance or {}
-        pairs = sorted({(r["setup"], r["heap"]) for r in run.records})
+        pairs = sorted({(record.setup, record.heap) for record in run.records})
         checkpoints = stamp.get("checkpoints", {})
         objects = stamp.get("object_set", {})
         rows.append(
@@ -351,7 +349,7 @@ def build_report(paths: list[str | Path], folder: Path) -> Path:
 
 
 def _markdown(
-    records: list[dict],
+    records: list[EpisodeRecord],
     frames: dict[str, pd.DataFrame],
     wide: pd.DataFrame,
     plots: list[str],
@@ -449,9 +447,9 @@ def _markdown(
     return "\n".join(lines)
 
 
-def _split(record: dict) -> str:
+def _split(record: EpisodeRecord) -> str:
     """The seed split of a record's heap (records written before splits existed: from its seed)."""
-    split = record.get("split") or getattr(split_of(int(record["seed"])), "value", None)
+    split = record.split or getattr(split_of(record.seed), "value", None)
     return str(split or "none")
 
 
@@ -459,7 +457,7 @@ def _record_commits(run: RunRecords) -> list[str]:
     """The commit that wrote each of a folder's records: the record's own stamp, else (older records) the folder's
     provenance, which a resumed run rewrites with its own commit."""
     fallback = str((run.provenance or {}).get("git_commit", "unknown"))
-    return [_commit(str(record.get("git_commit", fallback))) for record in run.records]
+    return [_commit(str(record.git_commit or fallback)) for record in run.records]
 
 
 def _run_commits(run: RunRecords) -> list[str]:

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from mssearch.config import ConfigError
+from mssearch.eval.records import EpisodeRecord
 from mssearch.eval.rollout import Policy
 from mssearch.io import atomic_savez
 from mssearch.perception.scene import SceneObservation
@@ -116,11 +117,12 @@ class SelectionRecorder:
         }
 
 
-def write_part(path: Path, recorder: SelectionRecorder, record: dict) -> None:
-    """One episode's rows and record (its summary: no per-action list), atomically (a temporary file renamed)."""
+def write_part(path: Path, recorder: SelectionRecorder, record: EpisodeRecord) -> None:
+    """One episode's rows and record (its summary: the record's fields but the actions and faults), atomically (a
+    temporary file renamed)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    summary = {key: value for key, value in record.items() if key not in ("actions", "faults")}
-    summary["stop"] = recorder.stop or record.get("stop")
+    summary = {key: value for key, value in record.to_dict().items() if key not in ("actions", "faults")}
+    summary["stop"] = recorder.stop or record.stop
     atomic_savez(path, **recorder.arrays(), record=np.array(json.dumps(summary)))
 
 

@@ -12,12 +12,14 @@ configurations (empty for one configuration, and then left out of the tables).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import pandas as pd
 
+from mssearch.eval.records import EpisodeRecord
 from mssearch.io import atomic_write_text, save_figure
 
 MAX_K = 25
@@ -35,33 +37,33 @@ def wilson_interval(successes: int, total: int, z: float = Z_95) -> tuple[float,
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def episodes_frame(records: list[dict]) -> pd.DataFrame:
+def episodes_frame(records: list[EpisodeRecord]) -> pd.DataFrame:
     """One row per episode: config, setup, heap, seed, success, n_actions, stop."""
     columns = ["setup", "heap", "seed", "success", "n_actions", "stop"]
     return pd.DataFrame(
-        [{"config": record.get("config", ""), **{key: record[key] for key in columns}} for record in records],
+        [{"config": record.label, **{key: getattr(record, key) for key in columns}} for record in records],
         columns=["config", *columns],
     )
 
 
-def actions_frame(records: list[dict]) -> pd.DataFrame:
+def actions_frame(records: list[EpisodeRecord]) -> pd.DataFrame:
     """One row per executed action, with its episode's setup and heap."""
     rows = [
         {
-            "config": record.get("config", ""),
-            "setup": record["setup"],
-            "heap": record["heap"],
-            "seed": record["seed"],
-            **action,
+            "config": record.label,
+            "setup": record.setup,
+            "heap": record.heap,
+            "seed": record.seed,
+            **dataclasses.asdict(action),
         }
         for record in records
-        for action in record["actions"]
+        for action in record.actions
     ]
     columns = [*GROUP, "seed", "type", "planning_ms", "grasp_planning_ms", "push_planning_ms", "asp_ms"]
     return pd.DataFrame(rows) if rows else pd.DataFrame(columns=columns)
 
 
-def success_vs_actions(records: list[dict], max_k: int = MAX_K) -> pd.DataFrame:
+def success_vs_actions(records: list[EpisodeRecord], max_k: int = MAX_K) -> pd.DataFrame:
     """Columns config, setup, heap, k, episodes, success_rate (share succeeded within k actions)."""
     episodes = episodes_frame(records)
     rows = []
@@ -82,7 +84,7 @@ def success_vs_actions(records: list[dict], max_k: int = MAX_K) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=[*GROUP, "k", "episodes", "success_rate"])
 
 
-def summary(records: list[dict]) -> pd.DataFrame:
+def summary(records: list[EpisodeRecord]) -> pd.DataFrame:
     """One row per (config, setup, heap); see the module docstring."""
     episodes = episodes_frame(records)
     actions = actions_frame(records)
@@ -148,7 +150,7 @@ def detectable_difference(heaps: int, discordant: float, z_alpha: float = 1.9599
     return min(difference, discordant)
 
 
-def paired(records: list[dict], within: int = 17) -> pd.DataFrame:
+def paired(records: list[EpisodeRecord], within: int = 17) -> pd.DataFrame:
     """Every two (config, setup) groups at the same heap size, on the seeds both ran: successes within ``within``
     actions of each, ``up`` (episodes the second retrieved and the first did not), ``down`` (the reverse),
     McNemar's exact p of up against down, and the difference in points these heaps could detect
@@ -228,7 +230,7 @@ def success_table(curves: pd.DataFrame) -> pd.DataFrame:
     return wide
 
 
-def write_reports(records: list[dict], folder: Path) -> dict[str, Path]:
+def write_reports(records: list[EpisodeRecord], folder: Path) -> dict[str, Path]:
     """Write success_vs_actions.{csv,md,png} and summary.{csv,md} into ``folder``; return their paths."""
     folder = Path(folder)
     curves = success_vs_actions(records)

@@ -15,6 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from mssearch.eval.records import ActionRecord, EpisodeRecord
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.hierarchy import Decision, HierarchicalPolicy, PairSelectionPolicy
 from mssearch.seeds import split_of
@@ -36,8 +37,30 @@ class Step:
 
 
 @dataclass
+class Played:
+    """What :func:`play` did: why it stopped, the executed actions, how many decisions were tried, refused by a
+    primitive's pre-check and blocked by the repeat guard, the physics faults, and (``keep_steps``) every step."""
+
+    stop: str
+    actions: list[ActionRecord]
+    n_decisions: int
+    n_refused: int
+    n_blocked: int
+    faults: list[str]
+    steps: list[Step] = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return self.stop == "success"
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.actions)
+
+
+@dataclass
 class EpisodeResult:
-    record: dict
+    record: EpisodeRecord
     steps: list[Step] = field(default_factory=list)
 
 
@@ -56,21 +79,27 @@ def run_episode(
     clock = time.perf_counter()
     steps_before = world.sim_steps
     trial = world.new_trial(seed, heap)
-    result = play(world, policy, max_actions, min_target_pixels, keep_steps, recorder)
-    result.record.update(
-        {
-            "setup": setup,
-            "heap": heap,
-            "seed": seed,
-            "split": split.value if (split := split_of(seed)) is not None else None,
-            "target": trial.target_name,
-            "rebuilds": trial.rebuilds,
-            "outside_bin_at_start": trial.outside_bin,
-            "sim_steps": world.sim_steps - steps_before,
-            "wall_s": time.perf_counter() - clock,
-        }
+    played = play(world, policy, max_actions, min_target_pixels, keep_steps, recorder)
+    record = EpisodeRecord(
+        success=played.success,
+        stop=played.stop,
+        n_actions=len(played.actions),
+        n_decisions=played.n_decisions,
+        n_refused=played.n_refused,
+        n_blocked=played.n_blocked,
+        actions=played.actions,
+        faults=played.faults,
+        setup=setup,
+        heap=heap,
+        seed=seed,
+        split=split.value if (split := split_of(seed)) is not None else None,
+        target=trial.target_name,
+        rebuilds=trial.rebuilds,
+        outside_bin_at_start=trial.outside_bin,
+        sim_steps=world.sim_steps - steps_before,
+        wall_s=time.perf_counter() - clock,
     )
-    return result
+    return EpisodeResult(record, played.steps)
 
 
 class Recorder(Protocol):
@@ -93,10 +122,10 @@ def play(
     min_target_pixels: int,
     keep_steps: bool = False,
     recorder: Recorder | None = None,
-) -> EpisodeResult:
+) -> Played:
     """Run the hierarchy on the world as it is now until a stop criterion (the loop of the module docstring):
     each step, the policy's decisions for the observed scene are tried in order until one is executed."""
-    actions: list[dict] = []
+    actions: list[ActionRecord] = []
     decisions = refused = 0
     kept: list[Step] = []
     stop = None
@@ -138,17 +167,8 @@ def play(
             stop = _stop_reason(world, len(actions), max_actions) or "no_action"
     if recorder is not None:
         recorder.ended(world, stop)
-    record = {
-        "success": stop == "success",
-        "stop": stop,
-        "n_actions": len(actions),
-        "n_decisions": decisions,
-        "n_refused": refused,
-        "n_blocked": policy.repeat_guard.blocked if policy.repeat_guard is not None else 0,
-        "actions": actions,
-        "faults": world.faults(),
-    }
-    return EpisodeResult(record, kept)
+    blocked = policy.repeat_guard.blocked if policy.repeat_guard is not None else 0
+    return Played(stop, actions, decisions, refused, blocked, world.faults(), kept)
 
 
 def _stop_reason(world: World, executed: int, max_actions: int) -> str | None:
@@ -175,34 +195,36 @@ def execute_decision(world: World, decision: Decision) -> primitives.Outcome:
     return primitives.push(world, push.start, push.direction, push.yaw, push.distance)
 
 
-def _action_record(world: World, decision: Decision, outcome: primitives.Outcome, before: np.ndarray) -> dict:
+def _action_record(world: World, decision: Decision, outcome: primitives.Outcome, before: np.ndarray) -> ActionRecord:
     """What an executed action did; ``moved_m``: how far (m, in x and y) the object of interest moved, a pushed one
     in the bin or a lifted one to its destination."""
     quality = decision.q_grasp if decision.action == "grasp" else decision.q_push
     planning = decision.grasp_ms if decision.action == "grasp" else decision.push_ms
-    return {
-        "type": decision.action,
-        "object": world.objects[decision.ooi],
-        "is_target": decision.ooi == world.target,
-        "quality": quality,
-        "q_grasp": decision.q_grasp,
-        "q_push": decision.q_push,
-        "planning_ms": planning,
-        "grasp_planning_ms": decision.grasp_ms,
-        "push_planning_ms": decision.push_ms,
-        "asp_ms": decision.asp_ms,
-        "execution_s": outcome.wall_s,
-        "lifted": outcome.lifted,
-        "delivered": outcome.delivered,
-        "at_rest": outcome.at_rest,
-        "bin_collision": outcome.bin_collision,
-        "sim_steps": outcome.sim_steps,
-        "moved_m": round(float(np.linalg.norm(world.pose(decision.ooi)[0][:2] - before[:2])), 6),
-    }
+    return ActionRecord(
+        type=decision.action,
+        object=world.objects[decision.ooi],
+        is_target=decision.ooi == world.target,
+        quality=quality,
+        q_grasp=decision.q_grasp,
+        q_push=decision.q_push,
+        planning_ms=planning,
+        grasp_planning_ms=decision.grasp_ms,
+        push_planning_ms=decision.push_ms,
+        asp_ms=decision.asp_ms,
+        execution_s=outcome.wall_s,
+        lifted=outcome.lifted,
+        delivered=outcome.delivered,
+        at_rest=outcome.at_rest,
+        bin_collision=outcome.bin_collision,
+        sim_steps=outcome.sim_steps,
+        moved_m=round(float(np.linalg.norm(world.pose(decision.ooi)[0][:2] - before[:2])), 6),
+    )
 
 
-def timing_free(record: dict[str, Any]) -> dict[str, Any]:
-    """The record without its wall-clock fields: what must be identical across workers and reruns."""
+def timing_free(record: EpisodeRecord | dict[str, Any]) -> dict[str, Any]:
+    """The record (or its JSON line) without its wall-clock fields: what must be identical across workers and
+    reruns."""
+    record = record.to_dict() if isinstance(record, EpisodeRecord) else record
     timing = {"wall_s", "planning_ms", "grasp_planning_ms", "push_planning_ms", "asp_ms", "execution_s"}
     cleaned = {key: value for key, value in record.items() if key not in timing}
     cleaned["actions"] = [{k: v for k, v in action.items() if k not in timing} for action in record["actions"]]
