@@ -5,7 +5,6 @@ The sweep's merged report is kept in the bench run dir (``sweep/report``)."""
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 import time
@@ -14,6 +13,7 @@ import numpy as np
 
 from mssearch.bench.common import Row
 from mssearch.config import Config
+from mssearch.eval.records import RECORDS, read_records
 from mssearch.io import output_dir
 
 
@@ -41,7 +41,7 @@ def bench_sweep(cfg: Config) -> list[Row]:
     seconds = time.perf_counter() - start
     if result.returncode != 0:
         raise RuntimeError(f"the benchmark sweep failed:\n{result.stderr[-2000:]}")
-    records = [r for path in folder.glob("*/episodes.jsonl") for r in map(json.loads, path.read_text().splitlines())]
+    records = [record for path in folder.glob(f"*/{RECORDS}") for record in read_records(path)]
     per_hour = 3600.0 * len(records) / seconds
     jobs = len(list(folder.glob("*/episodes.jsonl")))
     detail = f"{jobs} jobs x {episodes} episodes, launcher {cfg.bench.sweep_launcher}, start-up included"
