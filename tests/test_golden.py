@@ -1,10 +1,10 @@
 """Golden records: two stored test episodes of each setup 1-5 rerun and compared field by field (timings aside).
 
 ``golden/records.jsonl`` holds the first two seeds (3,000,000 and 3,000,001) of each heap-20 cell of the report's
-test sweep (docs/results.md), as ``mssearch eval`` wrote them, without their wall-clock fields, configuration id and
-commit. Any change that moves an episode (a physics setting, a planner, a tie-break, a network) fails here, so a
-change that moves records cannot land unnoticed. A change meant to move them reruns the report cells and rewrites
-this file from them: ``python tests/test_golden.py SWEEP_DIR``.
+test sweep (``docs/results/test300/``, docs/results.md), as ``mssearch eval`` wrote them, without their wall-clock
+fields, configuration id, commit and layout version. Any change that moves an episode (a physics setting, a planner,
+a tie-break, a network) fails here, so a change that moves records cannot land unnoticed. A change meant to move
+them reruns the report cells and rewrites this file from them: ``python tests/test_golden.py SWEEP_DIR``.
 """
 
 from __future__ import annotations
