@@ -131,13 +131,14 @@ def _moved_hint(overrides: Sequence[str]) -> str:
     return ""
 
 
-def compose_config(overrides: Sequence[str]) -> Config:
-    """Compose the root config with ``overrides`` (no run dir, no logging); raise :class:`UsageError`."""
+def compose_config(overrides: Sequence[str], hydra: bool = False) -> Config:
+    """Compose the root config with ``overrides`` (no run dir, no logging; ``hydra``: with Hydra's own node, whose
+    run and sweep dirs are then resolvable); raise :class:`UsageError`."""
     register_configs()
     GlobalHydra.instance().clear()
     try:
         with initialize_config_module(config_module=CONFIG_MODULE, version_base="1.3"):
-            return compose(config_name="config", overrides=list(overrides))
+            return compose(config_name="config", overrides=list(overrides), return_hydra_config=hydra)
     except MissingConfigException as error:
         found = re.search(r"Could not find '([^']+)/([^'/]+)'", str(error))
         if found is None:
@@ -200,22 +201,16 @@ def _check_training_data(cfg: Config) -> None:
         require_data("dqn.demonstrations", cfg.dqn.demonstrations, episodes, "stored episodes")
 
 
-def check_output_dir(overrides: Sequence[str], multirun: bool) -> None:
-    """The run dir (``hydra.run.dir``), or a sweep's dir (``hydra.sweep.dir``), can be made and written: a UsageError
-    naming it otherwise, before any work is done."""
+def check_output_dir(cfg: Any, multirun: bool) -> None:
+    """The run dir (``hydra.run.dir``), or a sweep's dir (``hydra.sweep.dir``), of a config composed with Hydra's
+    node can be made and written: a UsageError naming it otherwise, before any work is done."""
     from mssearch.io import writable_folder
 
-    register_configs()
-    GlobalHydra.instance().clear()
     key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
     try:
-        with initialize_config_module(config_module=CONFIG_MODULE, version_base="1.3"):
-            cfg = compose(config_name="config", overrides=list(overrides), return_hydra_config=True)
-            folder = OmegaConf.select(cfg, key)
-    except (HydraException, OmegaConfBaseException, ValueError) as error:
+        folder = OmegaConf.select(cfg, key)
+    except OmegaConfBaseException as error:
         raise UsageError(_one_line(error)) from None
-    finally:
-        GlobalHydra.instance().clear()
     why = writable_folder(folder)
     if why is not None:
         raise UsageError(f"{key}={folder} cannot be written: {why}; valid: a folder path this user may write")
@@ -335,9 +330,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     overrides.append(f"command={name}")
     try:
         points = _expand(overrides) if args.multirun else [overrides]
-        for point in points:
-            check_config(compose_config(point))
-        check_output_dir(points[0], args.multirun)
+        for index, point in enumerate(points):
+            cfg = compose_config(point, hydra=index == 0)  # the first also names the run or sweep dir
+            check_config(cfg)
+            if index == 0:
+                check_output_dir(cfg, args.multirun)
     except UsageError as error:
         print(f"mssearch {args.command}: {error}", file=sys.stderr)
         return USAGE_ERROR

@@ -50,6 +50,12 @@ def split_of(seed: int) -> Split | None:
     return next((split for split, block in SPLITS.items() if seed in block), None)
 
 
+def split_name(seed: int, stamped: str | None = None) -> str | None:
+    """The split a record of ``seed`` belongs to: the one it was stamped with, else its seed's block (records
+    written before splits existed), else None."""
+    return stamped or getattr(split_of(seed), "value", None)
+
+
 def draw_train_seed(rng: np.random.Generator) -> int:
     """A uniformly random training seed from ``rng``."""
     block = SPLITS[Split.train]

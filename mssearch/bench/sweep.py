@@ -41,9 +41,10 @@ def bench_sweep(cfg: Config) -> list[Row]:
     seconds = time.perf_counter() - start
     if result.returncode != 0:
         raise RuntimeError(f"the benchmark sweep failed:\n{result.stderr[-2000:]}")
-    records = [record for path in folder.glob(f"*/{RECORDS}") for record in read_records(path)]
+    files = list(folder.glob(f"*/{RECORDS}"))
+    records = [record for path in files for record in read_records(path)]
     per_hour = 3600.0 * len(records) / seconds
-    jobs = len(list(folder.glob("*/episodes.jsonl")))
+    jobs = len(files)
     detail = f"{jobs} jobs x {episodes} episodes, launcher {cfg.bench.sweep_launcher}, start-up included"
     rows = [
         Row("sweep episodes per hour, setups 1-4 x heaps 10/20", per_hour, "episodes/h", detail),

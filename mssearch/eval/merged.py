@@ -47,7 +47,7 @@ from mssearch.eval.report import (
     summary,
 )
 from mssearch.io import atomic_write_text
-from mssearch.seeds import split_of
+from mssearch.seeds import split_name
 
 # The paper's numbers (§VII). Table I: mean and std of actions for successful retrievals; success within 17
 # actions as stated in the text (the other setups are only drawn in Fig. 3, not given as numbers).
@@ -449,8 +449,7 @@ def _markdown(
 
 def _split(record: EpisodeRecord) -> str:
     """The seed split of a record's heap (records written before splits existed: from its seed)."""
-    split = record.split or getattr(split_of(record.seed), "value", None)
-    return str(split or "none")
+    return str(split_name(record.seed, record.split) or "none")
 
 
 def _record_commits(run: RunRecords) -> list[str]:

@@ -28,7 +28,7 @@ from mssearch.io import atomic_savez
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.hierarchy import Decision, HeuristicAsp
 from mssearch.policies.learned.selection import PAIR_ACTIONS, observe_plans
-from mssearch.seeds import Split, split_of
+from mssearch.seeds import Split, split_name
 from mssearch.sim.world import World
 
 PREFIX = "selection_"
@@ -141,7 +141,7 @@ def load_episodes(folders: list[Path | str]) -> list[dict]:
             episode = {key: data[key] for key in data.files if key != "record"}
             episode["record"] = json.loads(str(data["record"]))
         seed = int(episode["record"]["seed"])
-        split = episode["record"].get("split") or getattr(split_of(seed), "value", None)
+        split = split_name(seed, episode["record"].get("split"))
         if split != Split.train.value:
             raise ConfigError(
                 f"{part} is an episode of the {split} split (seed {seed}); training learns from train-split "

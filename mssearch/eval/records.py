@@ -85,8 +85,8 @@ class EpisodeRecord:
 
     def to_dict(self) -> dict[str, Any]:
         """The record as its JSON line holds it."""
-        plain = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "label"}
-        plain["actions"] = [dataclasses.asdict(action) for action in self.actions]
+        plain = dataclasses.asdict(self)
+        del plain["label"]
         return {key: value for key, value in plain.items() if not (key in self.STAMPS and value is None)}
 
     @classmethod

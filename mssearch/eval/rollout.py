@@ -18,7 +18,7 @@ import numpy as np
 from mssearch.eval.records import ActionRecord, EpisodeRecord
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.hierarchy import Decision, HierarchicalPolicy, PairSelectionPolicy
-from mssearch.seeds import split_of
+from mssearch.seeds import split_name
 from mssearch.sim import primitives
 from mssearch.sim.camera import Frame
 from mssearch.sim.world import World
@@ -83,7 +83,7 @@ def run_episode(
     record = EpisodeRecord(
         success=played.success,
         stop=played.stop,
-        n_actions=len(played.actions),
+        n_actions=played.n_actions,
         n_decisions=played.n_decisions,
         n_refused=played.n_refused,
         n_blocked=played.n_blocked,
@@ -92,7 +92,7 @@ def run_episode(
         setup=setup,
         heap=heap,
         seed=seed,
-        split=split.value if (split := split_of(seed)) is not None else None,
+        split=split_name(seed),
         target=trial.target_name,
         rebuilds=trial.rebuilds,
         outside_bin_at_start=trial.outside_bin,

@@ -68,7 +68,7 @@ def build_state(world: World, cfg: Config, rng: np.random.Generator) -> tuple[in
     actions = int(rng.integers(0, cfg.grasp_data.max_actions + 1))
     world.new_trial(seed, heap)
     if actions:
-        actions = len(play(world, make_policy(cfg), actions, cfg.perception.min_target_pixels).actions)
+        actions = play(world, make_policy(cfg), actions, cfg.perception.min_target_pixels).n_actions
     state = world.save_state()
     scene = observe(world, world.render(), cfg.perception.min_target_pixels)
     return state, scene, {"seed": seed, "heap": heap, "actions": actions}
