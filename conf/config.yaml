@@ -6,6 +6,8 @@ defaults:
   - setup: "1"
   - sim: default
   - objects: builtin
+  # The command's own sections (conf/command/<command>.yaml); the command line chooses it.
+  - command: render
 
 
 hydra:

@@ -48,93 +48,28 @@ class GraspKind(str, Enum):
 
 @dataclass
 class CameraConfig:
-    """A RealSense D435-like depth camera looking straight down at the main bin (paper §VI-A).
-
-    ``fov_v_deg`` 63.9 with 640x480 gives fx = fy ~ 385 px, the D435 depth stream's intrinsics.
-    ``position`` is the optical centre in the world frame; ``target`` the point it looks at; ``up`` the world
-    direction that points to the top of the image.
-    """
+    """The depth camera's resolution (its pose and field of view: ``mssearch/sim/cell.py``)."""
 
     width: int = 640
     height: int = 480
-    fov_v_deg: float = 63.9
-    near: float = 0.1
-    far: float = 2.0
-    position: list[float] = field(default_factory=lambda: [0.5, 0.0, 0.62])
-    target: list[float] = field(default_factory=lambda: [0.5, 0.0, 0.0])
-    up: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
-
-
-@dataclass
-class BinConfig:
-    """An open box on the table: ``inner_size`` is the floor's free area (x, y); walls stand around it."""
-
-    center: list[float] = field(default_factory=lambda: [0.5, 0.0])
-    inner_size: list[float] = field(default_factory=lambda: [0.40, 0.50])
-    wall_height: float = 0.12
-    wall_thickness: float = 0.02
-    floor_thickness: float = 0.02
-
-
-@dataclass
-class RegionConfig:
-    """The target's drop region: a marked rectangle on the table (x, y centre and size), drawn in green, inside a
-    rim ``rim_height`` high and ``rim_thickness`` thick (a shallow tray, so that a released target that rolls stays
-    in it; 0: a flat marked region)."""
-
-    center: list[float] = field(default_factory=lambda: [0.35, 0.45])
-    size: list[float] = field(default_factory=lambda: [0.20, 0.20])
-    rim_height: float = 0.03
-    rim_thickness: float = 0.01
 
 
 @dataclass
 class SimConfig:
-    """The physics world and the motion primitives (``mssearch/sim/``); lengths in m, times in s.
-
-    Free-space transit and the carry after a proven lift may be kinematic (``kinematic_*``); every contact with the
-    heap is physics. ``early_end`` (with kinematic transit): a push's retreat and a lift that caught nothing stop
-    once no object touches the robot, and the heap settles until at rest instead of the motion's fixed tail. The
-    kinematic part of a descent comes within ``approach_clearance`` of the nearest body. Solver iterations:
-    ``settle_*`` while a heap settles, ``action_*`` during pushes, transit and from a grasp's release on,
-    ``grasp_*`` from a grasp's squeeze to its release. A delivered target is lowered until its lowest point is
-    ``release_clearance`` above the drop region before the fingers open; a released object is judged once at rest
-    (at most ``release_max_seconds`` later). ``docs/design.md`` says why each default is what it is.
-    """
+    """What a user sets of the physics world (``mssearch/sim/cell.py``'s :class:`WorkCell` holds the rest of the
+    work cell's constants and says what each means): the GUI, the time step, kinematic free-space transit and carry
+    (``sim=all_physics`` turns both off), early ends of retreats and empty lifts, the descent and push speeds (m/s),
+    the solver iterations from a grasp's squeeze to its release, and the camera's resolution."""
 
     gui: bool = False
     time_step: float = 1.0 / 240.0
-    settle_solver_iterations: int = 50
-    action_solver_iterations: int = 20
-    grasp_solver_iterations: int = 100
-    settle_max_seconds: float = 5.0
-    rest_speed: float = 0.01
-    spawn_margin: float = 0.06
-    spawn_height: float = 0.06
-    spawn_layer_height: float = 0.02
-    object_friction: float = 0.8
-    finger_friction: float = 1.0
-    finger_force: float = 20.0
     kinematic_transit: bool = True
     kinematic_carry: bool = True
     early_end: bool = True
-    transit_height: float = 0.32
-    push_speed: float = 0.1
-    push_height: float = 0.015
     descend_speed: float = 0.1
-    lift_speed: float = 0.4
-    lift_height: float = 0.15
-    release_clearance: float = 0.01
-    release_max_seconds: float = 3.0
-    transit_speed: float = 0.5
-    approach_clearance: float = 0.003
-    ik_every: int = 8
+    push_speed: float = 0.1
+    grasp_solver_iterations: int = 100
     camera: CameraConfig = field(default_factory=CameraConfig)
-    bin: BinConfig = field(default_factory=BinConfig)
-    secondary_bin: BinConfig = field(
-        default_factory=lambda: BinConfig(center=[0.45, -0.475], inner_size=[0.30, 0.30], wall_height=0.08)
-    )
-    drop_region: RegionConfig = field(default_factory=RegionConfig)
 
 
 @dataclass
@@ -178,8 +113,6 @@ class GraspConfig:
     centre_noise: float = 0.004
     angle_noise_deg: float = 8.0
     width_margin: float = 0.006
-    finger_width: float = 0.02
-    finger_thickness: float = 0.012
     clearance: float = -0.008
     max_depth: float = 0.03
     min_depth: float = 0.006
@@ -194,7 +127,6 @@ class FspConfig:
 
     distance: float = 0.10
     behind: float = 0.02
-    finger_width: float = 0.02
     clearance: float = 0.004
     expected_shift: float = 0.05
 
@@ -479,7 +411,14 @@ class ReportConfig:
 
 @dataclass
 class Config:
-    """The root config; ``seed`` picks the scene for ``render`` and seeds everything else."""
+    """The root config as Hydra composes it; ``seed`` picks the scene for ``render`` and seeds everything else.
+
+    The world's and the components' sections are always present. A command's own sections (``eval``; ``train``
+    with ``sac`` and ``push_env`` for ``train push``; ...) are None until the command's preset
+    (``conf/command/<command>.yaml``, chosen by the command line) fills them, so that each command offers only the
+    settings it reads (``COMMAND_SECTIONS``), and a setting of another command is an error. The command line
+    converts the composed root into an experiment spec (``mssearch/spec.py``) once; nothing below it sees the root.
+    """
 
     command: str = "render"
     seed: int = 0
@@ -494,18 +433,31 @@ class Config:
     fsp: FspConfig = field(default_factory=FspConfig)
     asp: AspConfig = field(default_factory=AspConfig)
     push: PushPolicyConfig = field(default_factory=PushPolicyConfig)
-    push_env: PushEnvConfig = field(default_factory=PushEnvConfig)
-    asp_env: AspEnvConfig = field(default_factory=AspEnvConfig)
-    train: TrainConfig = field(default_factory=TrainConfig)
-    sac: SacConfig = field(default_factory=SacConfig)
-    dqn: DqnConfig = field(default_factory=DqnConfig)
-    grasp_data: GraspDataConfig = field(default_factory=GraspDataConfig)
-    grasp_train: GraspTrainConfig = field(default_factory=GraspTrainConfig)
-    selection_data: SelectionDataConfig = field(default_factory=SelectionDataConfig)
-    selection_train: SelectionTrainConfig = field(default_factory=SelectionTrainConfig)
-    eval: EvalConfig = field(default_factory=EvalConfig)
-    bench: BenchConfig = field(default_factory=BenchConfig)
-    report: ReportConfig = field(default_factory=ReportConfig)
+    eval: EvalConfig | None = None
+    report: ReportConfig | None = None
+    bench: BenchConfig | None = None
+    train: TrainConfig | None = None
+    sac: SacConfig | None = None
+    push_env: PushEnvConfig | None = None
+    dqn: DqnConfig | None = None
+    asp_env: AspEnvConfig | None = None
+    grasp_data: GraspDataConfig | None = None
+    grasp_train: GraspTrainConfig | None = None
+    selection_data: SelectionDataConfig | None = None
+    selection_train: SelectionTrainConfig | None = None
+
+
+# The sections each command's preset fills (conf/command/<command>.yaml); the rest stay None.
+COMMAND_SECTIONS = {
+    "render": (),
+    "eval": ("eval",),
+    "report": ("report",),
+    "bench": ("bench", "eval"),
+    "train_push": ("train", "sac", "push_env"),
+    "train_asp": ("train", "dqn", "asp_env"),
+    "train_grasp": ("train", "grasp_data", "grasp_train"),
+    "train_selection": ("train", "selection_data", "selection_train"),
+}
 
 
 def register_configs() -> None:
@@ -517,78 +469,3 @@ def register_configs() -> None:
 BENCH_SUITES = ("sim", "policies", "push", "asp", "grasp", "selection", "sweep", "profile")
 SWEEP_LAUNCHERS = ("basic", "joblib", "submitit_local")
 SELECTION_BEHAVIOURS = ("heuristic", "setup")
-
-
-def validate(cfg: Config, object_count: int | None = None) -> None:
-    """Check values that the schema's types cannot; raise :class:`ConfigError` with a one-line message.
-
-    ``object_count`` is the size of the object set, when known, to check that a heap can be filled (heaps draw
-    objects without replacement, paper §VI-B).
-    """
-    if cfg.setup.id not in (1, 2, 3, 4, 5):
-        raise ConfigError(f"setup={cfg.setup.id} is not a setup; valid: 1, 2, 3, 4, 5")
-    if cfg.heap < 1:
-        raise ConfigError(f"heap={cfg.heap} must be a positive number of objects")
-    if object_count is not None and cfg.heap > object_count:
-        raise ConfigError(
-            f"heap={cfg.heap} needs {cfg.heap} distinct objects but the object set has {object_count}; "
-            f"valid: 1..{object_count}"
-        )
-    counts = {
-        "eval.episodes": cfg.eval.episodes,
-        "eval.workers": cfg.eval.workers,
-        "eval.record": cfg.eval.record,
-        "bench.repeats": cfg.bench.repeats,
-        "bench.episodes": cfg.bench.episodes,
-        "bench.sweep_episodes": cfg.bench.sweep_episodes,
-        "perception.min_target_pixels": cfg.perception.min_target_pixels,
-        "eval.max_actions": cfg.eval.max_actions,
-        "sac.episodes": cfg.sac.episodes,
-        "dqn.episodes": cfg.dqn.episodes,
-        "train.workers": cfg.train.workers,
-        "sac.batch_size": cfg.sac.batch_size,
-        "dqn.batch_size": cfg.dqn.batch_size,
-        "selection_data.episodes": cfg.selection_data.episodes,
-        "selection_train.updates": cfg.selection_train.updates,
-        "seed": cfg.seed,
-    }
-    for name, value in counts.items():
-        if value < 0:
-            raise ConfigError(f"{name}={value} must not be negative")
-    bad_seeds = [seed for seed in (cfg.eval.seeds or []) if seed < 0]
-    if bad_seeds:
-        raise ConfigError(
-            f"eval.seeds={list(cfg.eval.seeds)}: {bad_seeds[0]} is not a seed; valid: integers >= 0 (the splits: "
-            "train from 0, validation from 2,000,000, test from 3,000,000)"
-        )
-    if cfg.eval.threads < 1:
-        raise ConfigError(f"eval.threads={cfg.eval.threads} must be at least 1 (torch threads per worker)")
-    if cfg.bench.sweep_launcher not in SWEEP_LAUNCHERS:
-        raise ConfigError(
-            f"bench.sweep_launcher={cfg.bench.sweep_launcher} is not a launcher; valid: {', '.join(SWEEP_LAUNCHERS)}"
-        )
-    if cfg.bench.suite not in BENCH_SUITES:
-        raise ConfigError(f"bench.suite={cfg.bench.suite} is not a suite; valid: {', '.join(BENCH_SUITES)}")
-    if cfg.bench.profile_heaps < 1 or not set(cfg.bench.profile_setups) <= {1, 2, 3, 4, 5}:
-        raise ConfigError(
-            f"bench.profile_setups={list(cfg.bench.profile_setups)} bench.profile_heaps={cfg.bench.profile_heaps}: "
-            "valid: setups among 1-5, at least one heap"
-        )
-    if cfg.selection_data.behaviour not in SELECTION_BEHAVIOURS:
-        raise ConfigError(
-            f"selection_data.behaviour={cfg.selection_data.behaviour} is not a behaviour; "
-            f"valid: {', '.join(SELECTION_BEHAVIOURS)}"
-        )
-    if not 0.0 <= cfg.selection_data.epsilon <= 1.0:
-        raise ConfigError(f"selection_data.epsilon={cfg.selection_data.epsilon} is not a probability; valid: 0..1")
-    if cfg.selection_train.n_step < 1:
-        raise ConfigError(f"selection_train.n_step={cfg.selection_train.n_step} must be at least 1")
-    if cfg.objects.source == ObjectSource.urdf_dir and not cfg.objects.root:
-        raise ConfigError("objects=urdf_dir needs objects.root=PATH, a folder of subfolders holding *.urdf")
-    camera = cfg.sim.camera
-    if camera.width < 16 or camera.height < 16:
-        raise ConfigError(f"sim.camera.width/height={camera.width}x{camera.height} is too small; valid: >= 16")
-    if cfg.sim.time_step <= 0 or cfg.sim.time_step > 1.0 / 100.0:
-        raise ConfigError(f"sim.time_step={cfg.sim.time_step} is outside (0, 0.01]; 1/240 is the default")
-    if cfg.objects.scale <= 0:
-        raise ConfigError(f"objects.scale={cfg.objects.scale} must be positive")

@@ -10,10 +10,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from mssearch.config import Config
 from mssearch.io import atomic_write_text, output_dir
 from mssearch.sim.camera import Frame
 from mssearch.sim.factory import make_world
+from mssearch.spec import Experiment
 
 log = logging.getLogger(__name__)
 
@@ -47,12 +47,12 @@ def write_frame(frame: Frame, folder: Path) -> dict[str, str]:
     return {key: path.name for key, path in files.items()}
 
 
-def render(cfg: Config) -> Path:
+def render(spec: Experiment) -> Path:
     """Build the heap ``seed``/``heap``, write the images and ``scene.json`` into the run dir; return it."""
     folder = output_dir()
-    world = make_world(cfg)
+    world = make_world(spec.world)
     try:
-        trial = world.new_trial(cfg.seed, cfg.heap)
+        trial = world.new_trial(spec.seed, spec.heap)
         frame = world.render()
         files = write_frame(frame, folder)
         areas = world.visible_areas(frame)
@@ -75,7 +75,7 @@ def render(cfg: Config) -> Path:
             trial.settle_steps,
             folder,
         )
-        if cfg.sim.gui:
+        if spec.world.cell.gui:
             log.info("The PyBullet window shows the scene; close it to exit.")
             while world.physics.p.isConnected():
                 time.sleep(0.1)

@@ -10,16 +10,16 @@ from __future__ import annotations
 
 import argparse
 
-from mssearch.cli import compose_config
+from mssearch.cli import experiment_for
 from mssearch.eval.graspable import graspable
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--drops", type=int, default=10, help="drops per kind")
-    parser.add_argument("overrides", nargs="*", help="Hydra overrides of the root config")
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides (the world and the grasp planner)")
     args = parser.parse_args()
-    table = graspable(compose_config(args.overrides), args.drops)
+    table = graspable(experiment_for(args.overrides), args.drops)
     print(table.to_string(index=False))
     shares = table["delivered"] / table["drops"]
     print(f"kinds delivered in at least half of their drops: {int((shares >= 0.5).sum())} of {len(table)}")

@@ -12,8 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from mssearch.cli import compose_config
-from mssearch.policies.learned import checkpoints
+from mssearch.cli import experiment_for
 from mssearch.policies.learned.push import FALLBACK_SAMPLES, LearnedPushPolicy
 from mssearch.rl.push_env import make_push_env
 from mssearch.rl.push_eval import compare
@@ -22,14 +21,15 @@ from mssearch.rl.push_eval import compare
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--heaps", type=int, default=50, help="validation heaps")
-    parser.add_argument("overrides", nargs="*", help="Hydra overrides of the root config")
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides (push_env.*, the world, push.checkpoint)")
     args = parser.parse_args()
-    cfg = compose_config(args.overrides)
-    path = checkpoints.resolve(cfg.push.checkpoint, checkpoints.PUSH_FILE)
+    spec = experiment_for(["command=train_push", "setup='2'", *args.overrides])  # setup 2: the learned push
+    path = spec.setup.push.checkpoint
     if path is None:
         raise SystemExit("push_reward: give push.checkpoint=PATH (this installation ships no push policy)")
-    policy = LearnedPushPolicy(path, cfg.fsp.distance, cfg.sim.transit_height, FALLBACK_SAMPLES)
-    env = make_push_env(cfg)
+    distance = spec.setup.section("fsp").distance
+    policy = LearnedPushPolicy(path, distance, spec.world.cell.transit_height, FALLBACK_SAMPLES)
+    env = make_push_env(spec)
     try:
         table = compare(env, policy, args.heaps)
     finally:

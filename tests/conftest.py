@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from mssearch.cli import compose_config
+from mssearch.cli import experiment_for
 from mssearch.eval.records import EpisodeRecord
 from mssearch.sim.factory import make_world
 from mssearch.sim.world import World
@@ -30,11 +30,11 @@ def assert_stop_is_consistent(record: EpisodeRecord, max_actions: int) -> None:
 
 @pytest.fixture(scope="module")
 def cfg():
-    return compose_config(["command=render"])
+    return experiment_for(["command=render"])
 
 
 @pytest.fixture(scope="module")
 def world(cfg) -> Iterator[World]:
-    built = make_world(cfg)
+    built = make_world(cfg.world)
     yield built
     built.close()

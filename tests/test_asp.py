@@ -11,7 +11,7 @@ import torch
 from gymnasium.utils.env_checker import check_env
 
 import mssearch.rl  # noqa: F401  (registers the envs)
-from mssearch.cli import main
+from mssearch.cli import experiment_for, main
 from mssearch.eval.records import read_records
 from mssearch.rl.asp_env import INFEASIBLE_REWARD, SUCCESS_REWARD, ActionSelectionEnv, make_asp_env
 from mssearch.sim.objects import builtin_kinds
@@ -21,7 +21,7 @@ KINDS = {kind.name: kind for kind in builtin_kinds()}
 
 @pytest.fixture(scope="module")
 def env():
-    built = make_asp_env(**{"asp_env.heap": 10})
+    built = make_asp_env(experiment_for(["command=train_asp", "asp_env.heap=10"]))
     yield built
     built.close()
 
@@ -30,14 +30,18 @@ def test_specs_pass(env: ActionSelectionEnv) -> None:
     from torchrl.envs import GymWrapper, check_env_specs
 
     check_env(env, skip_render_check=True)
-    wrapped = GymWrapper(make_asp_env(**{"asp_env.heap": 5}))
+    wrapped = GymWrapper(make_asp_env(experiment_for(["command=train_asp", "asp_env.heap=5"])))
     check_env_specs(wrapped)
     wrapped.close()
 
 
 def test_the_training_env_does_not_load_the_setups_asp(tmp_path: Path) -> None:
     # Training an ASP for setup 4 must not need a trained ASP file (the agent is the ASP).
-    built = make_asp_env(**{"asp_env.heap": 5, "setup.asp": "learned", "asp.checkpoint": str(tmp_path / "none.pt")})
+    built = make_asp_env(
+        experiment_for(
+            ["command=train_asp", "asp_env.heap=5", "setup.asp=learned", f"asp.checkpoint={tmp_path}/none.pt"]
+        )
+    )
     observation, _ = built.reset(seed=0)
     assert observation["scalars"].shape == (5,)
     built.close()

@@ -13,7 +13,7 @@ import torch
 from torchrl.data import OneHot
 from torchrl.objectives import SoftUpdate
 
-from mssearch.cli import compose_config, main
+from mssearch.cli import experiment_for, main
 from mssearch.eval.observations import PREFIX
 from mssearch.policies.learned.asp import LearnedAsp
 from mssearch.policies.setups import heuristic_asp
@@ -60,7 +60,7 @@ def test_an_episode_is_the_asp_chain_of_skips_then_the_executed_action() -> None
 
 
 def test_n_step_returns_bootstrap_n_steps_on_and_infeasible_choices_are_exact_counterfactuals() -> None:
-    cfg = compose_config(["dqn.n_step=2", "dqn.gamma=0.5"])
+    cfg = experiment_for(["command=train_asp", "dqn.n_step=2", "dqn.gamma=0.5"])
     items = episode_transitions(_episode([3, 0], [False, True], "success"), cfg.dqn, max_steps=25)
     chain = [item for item in items if item["reward"] > -5]
     first, second, last = chain
@@ -99,8 +99,8 @@ def _graspable_target_episodes(count: int) -> list[dict]:
 def test_pretraining_learns_the_returns_over_the_heuristic_margin(tmp_path: Path) -> None:
     _write(tmp_path / "data", _graspable_target_episodes(40))
     overrides = ["dqn.pretrain_updates=150", "dqn.batch_size=16", "dqn.lr=2e-3", "dqn.pretrain_log_every=50"]
-    cfg = compose_config(["asp.grasp_threshold=0.5", *overrides])
-    data = Demonstrations([tmp_path / "data"], cfg.dqn, heuristic_asp(cfg), cfg.asp_env.max_steps)
+    cfg = experiment_for(["command=train_asp", "asp.grasp_threshold=0.5", *overrides])
+    data = Demonstrations([tmp_path / "data"], cfg.dqn, heuristic_asp(cfg.setup.heuristic), cfg.asp_env.max_steps)
     assert data.held_out is not None and len(data.held_out) == 8  # seeds 0, 5, ..., 35: one grasp each
     assert bool((data.train["expert"] == GRASP).all())
 

@@ -87,12 +87,12 @@ def test_mistakes_found_while_running_are_one_line_and_exit_2(argv: list[str], f
 def test_an_evaluation_worker_reports_a_mistake_as_one_line(tmp_path: Path) -> None:
     """A pool worker's ConfigError (a URDF of the folder that does not load) reaches the parent as itself, one
     line, which the CLI prints and exits 2 with."""
-    from mssearch.cli import compose_config
+    from mssearch.cli import experiment_for
     from mssearch.config import ConfigError
     from mssearch.eval.evaluator import _run_pool
 
     root = _broken_urdf_folder(tmp_path / "objects")
-    cfg = compose_config(["command=eval", "heap=3", "objects=urdf_dir", f"objects.root={root}"])
+    cfg = experiment_for(["command=eval", "heap=3", "objects=urdf_dir", f"objects.root={root}"])
     written: list[dict] = []
     with pytest.raises(ConfigError) as error:
         _run_pool(cfg, [1, 2], 2, tmp_path, written.append)

@@ -6,7 +6,8 @@ import pytest
 from omegaconf import OmegaConf
 
 from mssearch.cli import UsageError, compose_config, quote_setup
-from mssearch.config import AspKind, ConfigError, ObjectSource, PushKind, validate
+from mssearch.cli.experiment import user_leaves, validate
+from mssearch.config import COMMAND_SECTIONS, AspKind, ConfigError, ObjectSource, PushKind
 from tests.conftest import REPO
 
 
@@ -42,7 +43,7 @@ def test_presets_change_what_they_say() -> None:
     physics = compose_config(["sim=all_physics"])
     assert physics.sim.kinematic_transit is False and physics.sim.kinematic_carry is False
     assert physics.sim.camera.width == 640
-    smoke = compose_config(["+experiment=smoke"])
+    smoke = compose_config(["command=eval", "+experiment=smoke"])
     assert smoke.eval.episodes == 2
     urdf = compose_config(["objects=urdf_dir", "objects.root=/data"])
     assert urdf.objects.source == ObjectSource.urdf_dir and urdf.objects.root == "/data"
@@ -70,16 +71,16 @@ def test_bad_overrides_fail_while_composing(override: str, fragment: str) -> Non
     [
         ("heap=0", "heap=0"),
         ("heap=30", "heap=30"),
-        ("eval.episodes=-1", "eval.episodes=-1"),
-        ("eval.workers=-2", "eval.workers=-2"),
+        ("command=eval eval.episodes=-1", "eval.episodes=-1"),
+        ("command=eval eval.workers=-2", "eval.workers=-2"),
         ("sim.time_step=0.5", "sim.time_step"),
-        ("bench.suite=fast", "fast"),
-        ("sac.episodes=-1", "sac.episodes=-1"),
-        ("dqn.batch_size=-4", "dqn.batch_size=-4"),
+        ("command=bench bench.suite=fast", "fast"),
+        ("command=train_push sac.episodes=-1", "sac.episodes=-1"),
+        ("command=train_asp dqn.batch_size=-4", "dqn.batch_size=-4"),
     ],
 )
 def test_validation_rejects_bad_values(override: str, fragment: str) -> None:
-    cfg = compose_config([override])
+    cfg = compose_config(override.split())
     with pytest.raises(ConfigError) as error:
         validate(cfg, object_count=29)
     assert fragment in str(error.value) and "\n" not in str(error.value)
@@ -96,26 +97,59 @@ def test_quote_setup_quotes_single_values_and_sweeps() -> None:
 
 
 def test_each_trainer_has_its_own_schema_with_the_papers_budget() -> None:
-    cfg = compose_config([])
-    assert cfg.asp_env.heap == 20 and cfg.dqn.episodes == 300  # paper §VI-C: the ASP trains on heaps of 20
-    assert cfg.push_env.heap == 10 and cfg.sac.episodes == 12000 and cfg.push_env.pushes == 5
-    assert compose_config(["asp_env.heap=15"]).asp_env.heap == 15 and cfg.heap == 10
+    asp, push = compose_config(["command=train_asp"]), compose_config(["command=train_push"])
+    assert asp.asp_env.heap == 20 and asp.dqn.episodes == 300  # paper §VI-C: the ASP trains on heaps of 20
+    assert push.push_env.heap == 10 and push.sac.episodes == 12000 and push.push_env.pushes == 5
+    assert compose_config(["command=train_asp", "asp_env.heap=15"]).asp_env.heap == 15 and asp.heap == 10
     # A SAC setting is not a DQN setting: the schemas are separate, and a typo fails while composing.
-    assert "alpha_init" in cfg.sac and "alpha_init" not in cfg.dqn and "eps_steps" not in cfg.sac
+    assert "alpha_init" in push.sac and "alpha_init" not in asp.dqn and "eps_steps" not in push.sac
+    assert asp.sac is None and push.dqn is None  # each command holds its own sections only
     with pytest.raises(UsageError):
-        compose_config(["dqn.alpha_init=0.1"])
+        compose_config(["command=train_asp", "dqn.alpha_init=0.1"])
+
+
+@pytest.mark.parametrize(
+    "overrides, section",
+    [
+        (["sac.lr=0.1"], "sac"),
+        (["command=train_asp", "sac.lr=0.1"], "sac"),
+        (["command=train_push", "eval.episodes=3"], "eval"),
+    ],
+)
+def test_a_setting_of_another_command_is_one_line_naming_the_commands_own(overrides: list, section: str) -> None:
+    with pytest.raises(UsageError) as error:
+        compose_config(overrides)
+    message = str(error.value)
+    assert f"has no {section} section" in message and "its own:" in message and "\n" not in message
+
+
+def test_every_command_offers_at_most_80_settings() -> None:
+    """The leaves a user can override, per command: the world's, the setup's components' and the command's own."""
+    for command, sections in COMMAND_SECTIONS.items():
+        leaves = user_leaves(compose_config([f"command={command}"]))
+        assert len(leaves) <= 80, f"{command}: {len(leaves)} settings"
+        assert {leaf.split(".")[0] for leaf in leaves} >= set(sections)
+        others = {name for names in COMMAND_SECTIONS.values() for name in names} - set(sections)
+        assert not {leaf.split(".")[0] for leaf in leaves} & others, command
 
 
 def test_the_presets_repeat_no_schema_default() -> None:
     """One source of defaults: every value a preset in conf/ sets differs from the schema's default there. (The
     options of the ``setup`` and ``objects`` groups name their components in full: setup 1 says heuristic + FSP.)"""
+    from dataclasses import fields
     from pathlib import Path
 
     from omegaconf import OmegaConf
 
+    import mssearch.config as schemas
     from mssearch.config import Config
 
-    schema = OmegaConf.structured(Config)
+    full = Config()  # every command's sections filled, so that a preset's value of any of them is checked
+    for field in fields(Config):
+        if getattr(full, field.name) is None:
+            kind = str(field.type).split(" |")[0]
+            setattr(full, field.name, getattr(schemas, kind)())
+    schema = OmegaConf.structured(full)
     conf = Path(__file__).resolve().parents[1] / "conf"
     for path in sorted(conf.rglob("*.yaml")):
         if path.parent.name in ("setup", "objects"):
@@ -125,7 +159,7 @@ def test_the_presets_repeat_no_schema_default() -> None:
         package_global = "@package _global_" in path.read_text() or group in (".", "cluster", "experiment")
         root = values if package_global else OmegaConf.create({group: values})
         for key in [k for k in _leaves(OmegaConf.to_container(root)) if not k.startswith(("defaults", "hydra"))]:
-            if OmegaConf.select(schema, key) is not None and key != "setup.id":
+            if OmegaConf.select(schema, key) is not None and key not in ("setup.id", "command"):
                 default, given = OmegaConf.select(schema, key), OmegaConf.select(root, key)
                 assert str(getattr(default, "value", default)) != str(given), (
                     f"{path.name}: {key}={given} is the default"
@@ -141,11 +175,11 @@ def _leaves(node: dict, prefix: str = "") -> list[str]:
 
 def test_a_trainer_setting_under_train_says_where_it_moved() -> None:
     with pytest.raises(UsageError) as error:
-        compose_config(["train.episodes=5"])
+        compose_config(["command=train_push", "train.episodes=5"])
     assert str(error.value).endswith("use sac.episodes or dqn.episodes") and "\n" not in str(error.value)
     with pytest.raises(UsageError) as error:
-        compose_config(["train.alpha_init=0.2"])
+        compose_config(["command=train_push", "train.alpha_init=0.2"])
     assert str(error.value).endswith("use sac.alpha_init")
     with pytest.raises(UsageError) as error:  # a plain typo gets no hint
-        compose_config(["train.wrokers=2"])
+        compose_config(["command=train_push", "train.wrokers=2"])
     assert "moved" not in str(error.value)

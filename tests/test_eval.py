@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mssearch.cli import compose_config
+from mssearch.cli import experiment_for
 from mssearch.config import ConfigError
 from mssearch.eval.evaluator import evaluate, evaluation_seeds
 from mssearch.eval.records import SCHEMA, ActionRecord, EpisodeRecord, RecordWriter, read_records
@@ -45,7 +45,7 @@ def test_success_when_the_target_reaches_the_drop_region(world: World, cfg) -> N
     world.arrange(
         [(KINDS["sugar_box"], [0.5, 0.05, 0.12], _yaw(0.3)), (KINDS["tennis_ball"], [0.38, -0.15, 0.05], _yaw(0))]
     )
-    record = play(world, make_policy(cfg), max_actions=25, min_target_pixels=50)
+    record = play(world, make_policy(cfg.setup), max_actions=25, min_target_pixels=50)
     assert record.stop == "success" and record.success
     assert record.n_actions == 1 and record.actions[0].type == "grasp" and record.actions[0].is_target
     assert world.target_in_drop_region()
@@ -53,7 +53,7 @@ def test_success_when_the_target_reaches_the_drop_region(world: World, cfg) -> N
 
 def test_no_action_when_every_object_is_skipped(world: World, cfg) -> None:
     world.arrange([(KINDS["sugar_box"], [0.5, 0.05, 0.12], _yaw(0.3))])
-    policy = make_policy(cfg)
+    policy = make_policy(cfg.setup)
     policy.asp = _Never()
     record = play(world, policy, max_actions=25, min_target_pixels=50)
     assert record.stop == "no_action" and record.n_actions == 0 and record.n_decisions == 1
@@ -61,7 +61,7 @@ def test_no_action_when_every_object_is_skipped(world: World, cfg) -> None:
 
 def test_max_actions_counts_executed_actions_only(world: World, cfg) -> None:
     world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0))])
-    policy = make_policy(cfg)
+    policy = make_policy(cfg.setup)
     policy.asp = _AlwaysPush()
     record = play(world, policy, max_actions=2, min_target_pixels=50)
     assert record.stop == "max_actions" and record.n_actions == 2
@@ -78,7 +78,7 @@ class _PushBeside:
 @pytest.mark.parametrize("guarded", [False, True])
 def test_an_action_that_moved_nothing_is_not_repeated(world: World, guarded: bool) -> None:
     world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0))])
-    policy = make_policy(compose_config([]))
+    policy = make_policy(experiment_for([]).setup)
     assert policy.repeat_guard is not None  # every setup's hierarchy has it
     if not guarded:
         policy.repeat_guard = None
@@ -113,24 +113,27 @@ def test_the_repeat_guard_blocks_a_futile_push_until_the_object_moved() -> None:
 
 def test_target_that_left_the_bin_ends_the_episode(world: World, cfg) -> None:
     world.arrange([(KINDS["tomato_soup_can"], [0.2, -0.5, 0.06], _yaw(0.0))])
-    record = play(world, make_policy(cfg), max_actions=25, min_target_pixels=50)
+    record = play(world, make_policy(cfg.setup), max_actions=25, min_target_pixels=50)
     assert record.stop == "target_left_bin" and not record.success and record.n_actions == 0
 
 
 def test_evaluation_seeds_come_from_the_chosen_split() -> None:
-    seeds = evaluation_seeds(compose_config(["eval.episodes=5"]))
+    seeds = evaluation_seeds(experiment_for(["command=eval", "eval.episodes=5"]))
     assert seeds == list(range(3_000_000, 3_000_005)) and {split_of(seed) for seed in seeds} == {Split.test}
-    validation = evaluation_seeds(compose_config(["eval.episodes=300", "eval.split=validation"]))
+    validation = evaluation_seeds(experiment_for(["command=eval", "eval.episodes=300", "eval.split=validation"]))
     assert len(set(validation)) == 300 and {split_of(seed) for seed in validation} == {Split.validation}
-    assert evaluation_seeds(compose_config(["eval.episodes=2", "eval.split=legacy"])) == [1_000_000, 1_000_001]
-    assert evaluation_seeds(compose_config(["eval.seeds=[7,3]"])) == [7, 3]
+    assert evaluation_seeds(experiment_for(["command=eval", "eval.episodes=2", "eval.split=legacy"])) == [
+        1_000_000,
+        1_000_001,
+    ]
+    assert evaluation_seeds(experiment_for(["command=eval", "eval.seeds=[7,3]"])) == [7, 3]
 
 
 def _run(tmp_path: Path, name: str, *overrides: str) -> list[dict]:
     """``evaluate`` outside Hydra writes into ./outputs of the working dir."""
     folder = tmp_path / name
     folder.mkdir(exist_ok=True)
-    cfg = compose_config(
+    cfg = experiment_for(
         ["command=eval", "heap=5", "eval.progress=false", "sim.camera.width=320", "sim.camera.height=240", *overrides]
     )
     with pytest.MonkeyPatch.context() as patch:
@@ -183,7 +186,7 @@ def test_episodes_run_on_eval_threads(tmp_path: Path, monkeypatch: pytest.Monkey
     before = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
-        runner = evaluator.EpisodeRunner(compose_config(["eval.threads=3"]), tmp_path)
+        runner = evaluator.EpisodeRunner(experiment_for(["command=eval", "eval.threads=3"]), tmp_path)
         records = [runner.run(seed) for seed in (5, 6)]
         assert [record.seed for record in records] == [5, 6] and seen == [3, 3]
     finally:
@@ -322,7 +325,7 @@ def test_setups_without_their_checkpoints_fail_in_one_line(
 
 
 def test_policy_composition_follows_the_setup() -> None:
-    policy = make_policy(compose_config(["setup='1'"]))
+    policy = make_policy(experiment_for(["setup='1'"]).setup)
     assert isinstance(policy, HierarchicalPolicy) and isinstance(policy.asp, HeuristicAsp)
 
 
@@ -334,7 +337,7 @@ def test_a_recorded_episode_has_one_frame_per_decision(world: World, cfg, tmp_pa
     world.arrange(
         [(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0)), (KINDS["sugar_box"], [0.6, 0.1, 0.12], _yaw(0.5))]
     )
-    result = play(world, make_policy(cfg), max_actions=3, min_target_pixels=50, keep_steps=True)
+    result = play(world, make_policy(cfg.setup), max_actions=3, min_target_pixels=50, keep_steps=True)
     assert len(result.steps) == result.n_decisions > 0
     video, sheet = write_episode(result.steps, tmp_path, seed=0)
     reader = imageio.get_reader(video)

@@ -46,12 +46,12 @@ def differences(expected: object, found: object, at: str = "") -> list[str]:
 @pytest.mark.slow
 @pytest.mark.parametrize("setup", [1, 2, 3, 4, 5])
 def test_stored_test_episodes_rerun_to_the_same_record(setup: int, tmp_path: Path) -> None:
-    from mssearch.cli import compose_config
+    from mssearch.cli import experiment_for
     from mssearch.eval.evaluator import EpisodeRunner
 
     stored = golden(setup)
     assert [row["seed"] for row in stored] == list(SEEDS), f"golden records of setup {setup} are missing"
-    runner = EpisodeRunner(compose_config(["command=eval", f"setup='{setup}'", f"heap={HEAP}"]), tmp_path)
+    runner = EpisodeRunner(experiment_for(["command=eval", f"setup='{setup}'", f"heap={HEAP}"]), tmp_path)
     try:
         for row in stored:
             found = differences(row, comparable(runner.run(row["seed"])))

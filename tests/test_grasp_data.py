@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mssearch.cli import compose_config
+from mssearch.cli import experiment_for
 from mssearch.perception.scene import observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.learned.grasp_candidates import planned_candidates, sample_candidates
@@ -20,20 +20,20 @@ from mssearch.rl.grasp_data import (
 )
 from mssearch.sim.factory import make_world
 
-SMALL = ["grasp_data.candidates=2", "grasp_data.heaps=[6]", "grasp_data.max_actions=1", "heap=6"]
+SMALL = ["command=train_grasp", "grasp_data.candidates=2", "grasp_data.heaps=[6]", "grasp_data.max_actions=1", "heap=6"]
 
 
 def test_a_candidate_reexecuted_from_the_same_saved_state_gets_the_same_label() -> None:
-    cfg = compose_config(["heap=10"])
-    world = make_world(cfg)
+    cfg = experiment_for(["heap=10"])
+    world = make_world(cfg.world)
     try:
         world.new_trial(1234, 10)
         state = world.save_state()
-        scene = observe(world, world.render(), cfg.perception.min_target_pixels)
-        planner = AntipodalGraspPlanner(cfg.grasp)
+        scene = observe(world, world.render(), cfg.world.min_target_pixels)
+        planner = AntipodalGraspPlanner(cfg.setup.section("grasp"))
         rng = np.random.default_rng(0)
         candidates = [c for ooi in sorted(scene.masks) for c in planned_candidates(scene, ooi, planner, rng, 0)]
-        candidates += sample_candidates(scene, sorted(scene.masks)[0], rng, 3, cfg.grasp)
+        candidates += sample_candidates(scene, sorted(scene.masks)[0], rng, 3, cfg.setup.section("grasp"))
         assert candidates
         poses = [world.pose(body)[0] for body in world.objects]
         first = [label(world, state, scene, candidate) for candidate in candidates]
@@ -47,18 +47,18 @@ def test_a_candidate_reexecuted_from_the_same_saved_state_gets_the_same_label() 
 
 
 def test_candidates_span_the_mask_and_the_analytic_checks_reject_some() -> None:
-    cfg = compose_config(["heap=10"])
-    world = make_world(cfg)
+    cfg = experiment_for(["heap=10"])
+    world = make_world(cfg.world)
     try:
         world.new_trial(1234, 10)
-        scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+        scene = observe(world, world.render(), cfg.world.min_target_pixels)
         ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
-        candidates = sample_candidates(scene, ooi, np.random.default_rng(0), 40, cfg.grasp)
+        candidates = sample_candidates(scene, ooi, np.random.default_rng(0), 40, cfg.setup.section("grasp"))
         mask = scene.masks[ooi]
         assert len(candidates) == 40
         assert all(mask[int(round(c.centre_uv[1])), int(round(c.centre_uv[0]))] for c in candidates)
         assert all(0.0 < c.opening <= 0.0778 and c.pad_height < c.top for c in candidates)
-        qualities = AntipodalGraspPlanner(cfg.grasp).qualities_at(
+        qualities = AntipodalGraspPlanner(cfg.setup.section("grasp")).qualities_at(
             scene, ooi, [(c.centre_uv, c.angle) for c in candidates]
         )
         assert min(qualities) == -1.0 and all(-1.0 <= q <= 1.0 for q in qualities)
@@ -68,16 +68,16 @@ def test_candidates_span_the_mask_and_the_analytic_checks_reject_some() -> None:
 
 @pytest.mark.slow
 def test_a_shard_resumes_after_a_kill_without_loss_or_double_counting(tmp_path: Path) -> None:
-    one = collect_shard(compose_config([*SMALL, "grasp_data.states=1"]), tmp_path / "shard")
+    one = collect_shard(experiment_for([*SMALL, "grasp_data.states=1"]), tmp_path / "shard")
     first = (one / "part_000000.npz").read_bytes()
     # Killed after writing part 1 but before listing it: the part is written again, and listed once.
     (one / "part_000001.npz").write_bytes(b"half a file")
-    collect_shard(compose_config([*SMALL, "grasp_data.states=2"]), one)
+    collect_shard(experiment_for([*SMALL, "grasp_data.states=2"]), one)
     entries = listed_parts(one)
     assert [entry["part"] for entry in entries] == ["part_000000.npz", "part_000001.npz"]
     assert (one / "part_000000.npz").read_bytes() == first
     # The same shard elsewhere gives the same data; a cut last manifest line is ignored.
-    fresh = collect_shard(compose_config([*SMALL, "grasp_data.states=2"]), tmp_path / "fresh")
+    fresh = collect_shard(experiment_for([*SMALL, "grasp_data.states=2"]), tmp_path / "fresh")
     for name in ("part_000000.npz", "part_000001.npz"):
         ours, theirs = np.load(one / name), np.load(fresh / name)
         assert all(np.array_equal(ours[key], theirs[key]) for key in ours.files)
@@ -85,13 +85,13 @@ def test_a_shard_resumes_after_a_kill_without_loss_or_double_counting(tmp_path: 
     with open(one / MANIFEST, "a") as manifest:
         manifest.write('{"part": "part_0000')
     assert len(listed_parts(one)) == 2
-    collect_shard(compose_config([*SMALL, "grasp_data.states=3"]), one)  # resumes after the cut line
+    collect_shard(experiment_for([*SMALL, "grasp_data.states=3"]), one)  # resumes after the cut line
     assert [entry["part"] for entry in listed_parts(one)] == [f"part_{n:06d}.npz" for n in range(3)]
 
 
 @pytest.mark.slow
 def test_a_share_of_the_heaps_comes_from_pybullets_random_urdfs(tmp_path: Path) -> None:
-    cfg = compose_config([*SMALL, "grasp_data.states=2", "grasp_data.urdf_share=1.0"])
+    cfg = experiment_for([*SMALL, "grasp_data.states=2", "grasp_data.urdf_share=1.0"])
     entries = listed_parts(collect_shard(cfg, tmp_path))
     assert [entry["objects"] for entry in entries] == ["urdf", "urdf"]
     names = np.load(tmp_path / entries[0]["part"])["object"]

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from mssearch.cli import compose_config, main
+from mssearch.cli import experiment_for, main
 from mssearch.config import Config, ConfigError, GraspTrainConfig
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
@@ -97,11 +97,11 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def heap77() -> tuple[Config, SceneObservation]:
     """The observed heap of 10 on seed 77 (planning needs the scene, not the world)."""
-    cfg = compose_config(["heap=10"])
-    world = make_world(cfg)
+    cfg = experiment_for(["heap=10"])
+    world = make_world(cfg.world)
     try:
         world.new_trial(77, 10)
-        return cfg, observe(world, world.render(), cfg.perception.min_target_pixels)
+        return cfg, observe(world, world.render(), cfg.world.min_target_pixels)
     finally:
         world.close()
 
@@ -123,8 +123,8 @@ def fake_network(
 def test_the_float32_screen_picks_what_scoring_every_candidate_in_float64_picks(exported: Path) -> None:
     """The plug-in's pick (and its logit) with the screen in front equals the argmax over float64 logits of all
     candidates, the first of ties included, on random inputs and slightly perturbed weights."""
-    cfg = compose_config([])
-    policy = LearnedGraspPolicy(exported, cfg.grasp, samples=8)
+    cfg = experiment_for([])
+    policy = LearnedGraspPolicy(exported, cfg.setup.section("grasp"), samples=8)
     rng = np.random.default_rng(3)
     for trial in range(20):
         torch.manual_seed(trial)
@@ -160,7 +160,7 @@ def test_sampled_candidates_span_the_mask_run_through_their_centre(heap77: tuple
     pixel = scene.metres_per_pixel(scene.camera_height - scene.floor_height)
     for ooi in sorted(scene.masks)[:4]:
         mask = scene.masks[ooi]
-        for candidate in sample_candidates(scene, ooi, np.random.default_rng(1), 16, cfg.grasp):
+        for candidate in sample_candidates(scene, ooi, np.random.default_rng(1), 16, cfg.setup.section("grasp")):
             centre = np.array(candidate.centre_uv)
             direction = np.array([np.cos(candidate.angle), np.sin(candidate.angle)])
 
@@ -176,7 +176,9 @@ def test_sampled_candidates_span_the_mask_run_through_their_centre(heap77: tuple
             while high < reach and mask[pixel_at(high + 1)]:
                 high += 1
             width = (high - low + 1) * pixel
-            assert candidate.opening == pytest.approx(min(PAD_GAP_OPEN, width + 2 * cfg.grasp.width_margin))
+            assert candidate.opening == pytest.approx(
+                min(PAD_GAP_OPEN, width + 2 * cfg.setup.section("grasp").width_margin)
+            )
             assert candidate.top == max(float(scene.heights[pixel_at(step)]) for step in range(low, high + 1))
 
 
@@ -185,8 +187,10 @@ def test_the_plug_in_returns_the_candidate_the_network_scores_highest(
 ) -> None:
     cfg, scene = heap77
     ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
-    policy = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
-    candidates = sample_candidates(scene, ooi, np.random.default_rng(cfg.grasp.seed), 12, cfg.grasp)
+    policy = LearnedGraspPolicy(exported, cfg.setup.section("grasp"), samples=12)
+    candidates = sample_candidates(
+        scene, ooi, np.random.default_rng(cfg.setup.section("grasp").seed), 12, cfg.setup.section("grasp")
+    )
     for best in (3, 9):
         chosen = np.full(12, -2.0)
         chosen[best] = 1.5
@@ -196,22 +200,22 @@ def test_the_plug_in_returns_the_candidate_the_network_scores_highest(
         assert plan.depth == pytest.approx(candidates[best].top - candidates[best].pad_height)
         assert plan.quality == pytest.approx(1.0 / (1.0 + np.exp(-1.5)), abs=1e-6)
     # With the analytic planner's grasp and two perturbations of it scored after the samples.
-    with_planned = LearnedGraspPolicy(exported, cfg.grasp, samples=12, planned=3)
-    planner = AntipodalGraspPlanner(cfg.grasp)
+    with_planned = LearnedGraspPolicy(exported, cfg.setup.section("grasp"), samples=12, planned=3)
+    planner = AntipodalGraspPlanner(cfg.setup.section("grasp"))
     planned_ooi = next(body for body in sorted(scene.masks) if planner.plan(scene, body) is not None)
     analytic = planner.plan(scene, planned_ooi)
     assert analytic is not None
     chosen = np.full(15, -2.0)
     chosen[12] = 1.0
-    rng = np.random.default_rng(cfg.grasp.seed)
-    scored = sample_candidates(scene, planned_ooi, rng, 12, cfg.grasp)
+    rng = np.random.default_rng(cfg.setup.section("grasp").seed)
+    scored = sample_candidates(scene, planned_ooi, rng, 12, cfg.setup.section("grasp"))
     scored += planned_candidates(scene, planned_ooi, planner, rng, 2)[:3]
     fake_network(with_planned, scene, planned_ooi, scored, chosen)
     plan = with_planned.plan(scene, planned_ooi)
     assert plan is not None and plan.width == analytic.width
     assert np.allclose(plan.centre, analytic.centre, atol=2e-3) and plan.depth == pytest.approx(analytic.depth)
     # With the network itself: deterministic, and the chosen candidate is the argmax of its scores.
-    fresh = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
+    fresh = LearnedGraspPolicy(exported, cfg.setup.section("grasp"), samples=12)
     assert fresh.plan(scene, ooi) == fresh.plan(scene, ooi)
 
 
@@ -222,10 +226,10 @@ def test_the_grasp_data_labels_the_candidates_the_proposing_network_ranks_first(
 
     cfg, scene = heap77
     ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
-    policy = LearnedGraspPolicy(exported, cfg.grasp, samples=12)
-    pool = sample_candidates(scene, ooi, np.random.default_rng(5), 16, cfg.grasp)
+    policy = LearnedGraspPolicy(exported, cfg.setup.section("grasp"), samples=12)
+    pool = sample_candidates(scene, ooi, np.random.default_rng(5), 16, cfg.setup.section("grasp"))
     scores = policy.score(scene, ooi, pool)
-    proposed = propose(scene, ooi, policy, np.random.default_rng(5), 16, 3, cfg.grasp)
+    proposed = propose(scene, ooi, policy, np.random.default_rng(5), 16, 3, cfg.setup.section("grasp"))
     assert len(proposed) == 3
     ranks = [next(i for i, c in enumerate(pool) if c == chosen) for chosen in proposed]
     assert [scores[i] for i in ranks] == sorted(scores, reverse=True)[:3]
@@ -237,7 +241,7 @@ def test_a_bad_grasp_checkpoint_is_a_one_line_error(
 ) -> None:
     from mssearch.policies.learned import checkpoints
 
-    cfg = compose_config([])
+    cfg = experiment_for([])
     (tmp_path / "corrupt.pt").write_bytes(b"not a checkpoint")
     torch.save({"kind": "mssearch-asp-policy"}, tmp_path / "asp.pt")
     torch.save({"kind": GRASP_KIND, "network": {"head.0.weight": torch.zeros(1)}}, tmp_path / "odd.pt")
@@ -247,7 +251,7 @@ def test_a_bad_grasp_checkpoint_is_a_one_line_error(
         ("odd.pt", "does not match"),
     ):
         with pytest.raises(ConfigError) as error:
-            LearnedGraspPolicy(tmp_path / name, cfg.grasp, samples=8)
+            LearnedGraspPolicy(tmp_path / name, cfg.setup.section("grasp"), samples=8)
         assert fragment in str(error.value) and "\n" not in str(error.value)
     assert main(["eval", "--setup", "1", "setup.grasp=learned", f"learned_grasp.checkpoint={tmp_path / 'asp.pt'}"]) == 2
     monkeypatch.setattr(checkpoints, "SHIPPED", tmp_path / "none")  # an installation that ships no grasp network

@@ -19,6 +19,7 @@ LAYERS = {
     "mssearch.io": 0,
     "mssearch.conf": 0,
     "mssearch.sim": 1,
+    "mssearch.spec": 1,
     "mssearch.perception": 2,
     "mssearch.policies": 3,
     "mssearch.eval": 4,
@@ -128,12 +129,45 @@ def test_each_module_imports_alone_in_a_fresh_interpreter() -> None:
     assert result.returncode == 0, result.stderr[-2000:]
 
 
+HYDRA_HOOKS = {"mssearch.eval.sweep.on_multirun_end"}  # Hydra's Callback API hands over the composed root
+
+
+def test_no_function_below_the_command_line_takes_the_root_config() -> None:
+    """Outside ``mssearch.cli``, no function has a parameter of the root's type (``Config`` or a composed
+    ``DictConfig``) and no module imports ``Config``: commands take the experiment spec, components their own
+    sections (Hydra's callback hook aside, which reads only the command and the sweep dir)."""
+    found = []
+    for module, path in MODULES.items():
+        if module == "mssearch.cli" or module.startswith("mssearch.cli."):
+            continue
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module == "mssearch.config":
+                found += [f"{module} imports Config" for alias in node.names if alias.name == "Config"]
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                if f"{module}.{node.name}" in HYDRA_HOOKS:
+                    continue
+                for argument in [*node.args.args, *node.args.kwonlyargs]:
+                    annotation = ast.unparse(argument.annotation) if argument.annotation is not None else ""
+                    if {"Config", "DictConfig"} & set(annotation.replace("|", " ").split()):
+                        found.append(f"{module}.{node.name}({argument.arg}: {annotation})")
+    assert not found, "\n".join(found)
+
+
+def test_the_root_check_sees_a_function_that_takes_the_root(tmp_path: Path) -> None:
+    """The check above would pass vacuously if it missed an annotation."""
+    tree = ast.parse("def f(cfg: Config | None, x: int) -> None: ...\n")
+    (function,) = [node for node in ast.walk(tree) if isinstance(node, ast.FunctionDef)]
+    annotation = ast.unparse(function.args.args[0].annotation)
+    assert {"Config", "DictConfig"} & set(annotation.replace("|", " ").split())
+
+
 def test_no_component_takes_an_untyped_config() -> None:
     """Outside the CLI, a function that takes a config says which schema (a section, or the root ``Config`` for
     the factories and commands that unpack it), never ``Any``."""
     untyped = []
     for module, path in MODULES.items():
-        if module == "mssearch.cli":
+        if module == "mssearch.cli" or module.startswith("mssearch.cli."):
             continue
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):

@@ -34,7 +34,7 @@ def _scene(world: World) -> SceneObservation:
 
 def test_grasp_on_an_isolated_box_has_high_quality_and_lifts_it(world: World, cfg) -> None:
     world.arrange([(KINDS["sugar_box"], [0.5, 0.05, 0.12], _yaw(0.4))])
-    plan = AntipodalGraspPlanner(cfg.grasp).plan(_scene(world), world.target)
+    plan = AntipodalGraspPlanner(cfg.setup.section("grasp")).plan(_scene(world), world.target)
     assert plan is not None and 0.5 <= plan.quality <= 1.0
     # The planned width is the box's narrow side (38 mm lying, or 89 mm standing is too wide) plus margins.
     assert 0.03 < plan.width <= 0.0778
@@ -47,7 +47,7 @@ def test_a_thin_object_lying_flat_is_grasped(world: World, cfg) -> None:
     # floor), but the fingertips pass its mid-height, which is where it is widest.
     lying = [math.sin(math.pi / 4), 0.0, 0.0, math.cos(math.pi / 4)]
     world.arrange([(KINDS["large_marker"], [0.5, 0.0, 0.04], lying)])
-    plan = AntipodalGraspPlanner(cfg.grasp).plan(_scene(world), world.target)
+    plan = AntipodalGraspPlanner(cfg.setup.section("grasp")).plan(_scene(world), world.target)
     assert plan is not None and plan.quality > 0.0
     outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
     assert outcome.lifted and outcome.destination == "drop_region"
@@ -55,7 +55,7 @@ def test_a_thin_object_lying_flat_is_grasped(world: World, cfg) -> None:
 
 def test_object_wider_than_the_gripper_has_no_grasp(world: World, cfg) -> None:
     world.arrange([(KINDS["master_chef_can"], [0.5, 0.0, 0.1], _yaw(0.0))])  # 102 mm across, standing
-    assert AntipodalGraspPlanner(cfg.grasp).plan(_scene(world), world.target) is None
+    assert AntipodalGraspPlanner(cfg.setup.section("grasp")).plan(_scene(world), world.target) is None
 
 
 def test_a_box_lying_flat_that_leaves_3_mm_of_the_open_pads_is_grasped(
@@ -69,8 +69,8 @@ def test_a_box_lying_flat_that_leaves_3_mm_of_the_open_pads_is_grasped(
     scene = _scene(world)
     with monkeypatch.context() as patch:
         patch.setattr(grasp_module, "FIT_MARGIN", 0.006)
-        assert AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target) is None
-    plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)
+        assert AntipodalGraspPlanner(cfg.setup.section("grasp")).plan(scene, world.target) is None
+    plan = AntipodalGraspPlanner(cfg.setup.section("grasp")).plan(scene, world.target)
     assert plan is not None and plan.width == pytest.approx(0.0778)
     outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
     assert outcome.lifted and outcome.delivered
@@ -84,8 +84,8 @@ def test_a_standing_mug_is_grasped_by_its_handle(world: World, cfg, monkeypatch:
     with monkeypatch.context() as patch:  # the deep centres alone, no rim pass
         patch.setattr(grasp_module, "THIN_CENTRES", 0)
         patch.setattr(grasp_module, "RIM_DEPTH", math.inf)
-        assert AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target) is None
-    plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)
+        assert AntipodalGraspPlanner(cfg.setup.section("grasp")).plan(scene, world.target) is None
+    plan = AntipodalGraspPlanner(cfg.setup.section("grasp")).plan(scene, world.target)
     assert plan is not None
     position, _ = world.pose(world.target)
     assert math.dist(plan.centre[:2], position[:2]) > 0.045  # beyond the body's 40 mm radius: on the handle
@@ -104,8 +104,8 @@ def test_a_standing_bowl_is_grasped_by_its_rim_with_one_finger_inside(
     scene = _scene(world)
     with monkeypatch.context() as patch:  # outer contacts only: no cavity is that deep
         patch.setattr(grasp_module, "RIM_DEPTH", math.inf)
-        assert AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target) is None
-    plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)
+        assert AntipodalGraspPlanner(cfg.setup.section("grasp")).plan(scene, world.target) is None
+    plan = AntipodalGraspPlanner(cfg.setup.section("grasp")).plan(scene, world.target)
     assert plan is not None and plan.quality > 0.0
     position, _ = world.pose(world.target)
     assert 0.06 < math.dist(plan.centre[:2], position[:2]) < 0.08  # on the rim (its inner radius is 73.5 mm)
@@ -236,7 +236,7 @@ def test_candidates_evaluated_in_one_batch_are_those_evaluated_one_at_a_time(wor
     must not depend on the others in its batch (a padding or masking slip would make it so)."""
     world.new_trial(seed=21, heap=12)
     scene = _scene(world)
-    planner = AntipodalGraspPlanner(cfg.grasp)
+    planner = AntipodalGraspPlanner(cfg.setup.section("grasp"))
     rng = np.random.default_rng(0)
     found = []
     for mask in scene.masks.values():
@@ -244,8 +244,14 @@ def test_candidates_evaluated_in_one_batch_are_those_evaluated_one_at_a_time(wor
         picks = rng.integers(len(rows), size=80)
         centres = np.stack([cols[picks], rows[picks]], axis=1) + rng.uniform(-0.5, 0.5, (80, 2))
         angles, frictions = list(rng.uniform(0.0, math.pi, 80)), list(rng.uniform(0.4, 1.0, 80))
-        found += _evaluated_in_one_batch(planner, _Context(scene, mask, cfg.grasp), centres, angles, frictions)
-    low = [c for c in found if c.pad_height + grasp_module.HAND_ABOVE_TOOL < scene.wall_height + cfg.grasp.clearance]
+        found += _evaluated_in_one_batch(
+            planner, _Context(scene, mask, cfg.setup.section("grasp")), centres, angles, frictions
+        )
+    low = [
+        c
+        for c in found
+        if c.pad_height + grasp_module.HAND_ABOVE_TOOL < scene.wall_height + cfg.setup.section("grasp").clearance
+    ]
     assert len(found) >= 30 and low  # feasible candidates, some with the hand below the walls' top
     # A tilted box (the hand re-centres on the slice of its top that reaches the pads) beside a flat one.
     config = GraspConfig(friction=1.0)
@@ -260,7 +266,7 @@ def test_candidates_evaluated_in_one_batch_are_those_evaluated_one_at_a_time(wor
 def test_grasp_qualities_lie_in_range_on_a_heap(world: World, cfg) -> None:
     world.new_trial(seed=21, heap=12)
     scene = _scene(world)
-    planner = AntipodalGraspPlanner(cfg.grasp)
+    planner = AntipodalGraspPlanner(cfg.setup.section("grasp"))
     qualities = [plan.quality for ooi in scene.masks if (plan := planner.plan(scene, ooi)) is not None]
     assert qualities and all(0.0 <= q <= 1.0 for q in qualities)
 
@@ -272,7 +278,7 @@ def test_fsp_pushes_towards_the_free_side(world: World, cfg) -> None:
         for name, x in (("cracker_box", 0.40), ("sugar_box", 0.56), ("bleach_cleanser", 0.66))
     ]
     world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.08], _yaw(0.0)), *clutter])
-    plan = FreeSpacePushPolicy(cfg.fsp).plan(_scene(world), world.target)
+    plan = FreeSpacePushPolicy(cfg.setup.section("fsp")).plan(_scene(world), world.target)
     assert plan is not None and 0.0 <= plan.quality <= 1.0
     assert math.sin(plan.direction) < -0.7
     assert plan.start[1] > world.pose(world.target)[0][1]  # starts behind the OOI, on the clutter side
@@ -311,16 +317,21 @@ def test_heuristic_asp_at_its_thresholds(q_grasp: float, q_push: float, expected
 
 
 def test_the_default_heuristic_takes_every_feasible_grasp_and_never_an_infeasible_one() -> None:
-    from mssearch.cli import compose_config
+    from mssearch.cli import experiment_for
     from mssearch.policies.setups import heuristic_asp
 
-    asp = heuristic_asp(compose_config(["setup.grasp=analytic"]))
+    asp = heuristic_asp(experiment_for(["setup.grasp=analytic"]).setup.heuristic)
     assert asp.select(None, 0, 0.0, 0.9) == "grasp"  # a feasible grasp of quality 0 still lifts more often than not
     assert asp.select(None, 0, -1.0, 0.9) == "push"  # -1: no feasible grasp
     assert asp.select(None, 0, -1.0, -1.0) == "skip"
     # the learned grasp's quality is P(lift): its own threshold is 0.5 unless asp.grasp_threshold says otherwise
-    assert heuristic_asp(compose_config(["setup.grasp=learned"])).select(None, 0, 0.45, 0.9) == "push"
-    assert heuristic_asp(compose_config(["setup.grasp=learned", "asp.grasp_threshold=0.4"])).grasp_threshold == 0.4
+    assert heuristic_asp(experiment_for(["setup.grasp=learned"]).setup.heuristic).select(None, 0, 0.45, 0.9) == "push"
+    assert (
+        heuristic_asp(
+            experiment_for(["setup.grasp=learned", "asp.grasp_threshold=0.4"]).setup.heuristic
+        ).grasp_threshold
+        == 0.4
+    )
 
 
 class _Fixed:
@@ -378,7 +389,7 @@ def test_the_hand_body_is_left_to_physics_by_default(world: World, cfg) -> None:
     ]
     world.arrange([(KINDS["golf_ball"], [0.5, 0.0, 0.05], upright), *ring])
     scene = _scene(world)
-    plan = AntipodalGraspPlanner(cfg.grasp).plan(scene, world.target)  # the hand's body is not checked
+    plan = AntipodalGraspPlanner(cfg.setup.section("grasp")).plan(scene, world.target)  # the hand's body is not checked
     assert plan is not None
     outcome = primitives.grasp(world, plan.centre, plan.axis_angle, plan.width, plan.depth)
     assert outcome.lifted and outcome.delivered  # the hand pressed the cans aside and took the ball
@@ -424,28 +435,28 @@ def test_a_setup_without_a_shipped_checkpoint_names_the_setting_to_give(
 ) -> None:
     """Every learned component of the registry a setup uses: with no shipped file and none given, one line naming
     the key and the command that writes one; the components without a checkpoint still build."""
-    from mssearch.cli import compose_config
+    from mssearch.cli import experiment_for
     from mssearch.config import ConfigError
     from mssearch.policies import setups
     from mssearch.policies.learned import checkpoints
 
     monkeypatch.setattr(checkpoints, "SHIPPED", tmp_path)  # an installation that ships no checkpoint
-    cfg = compose_config(["command=eval", f"setup='{setup}'"])
-    learned = [part for part in setups.components(cfg).values() if part.shipped is not None]
-    assert setups.checkpoint_paths(cfg) == {}
+    spec = experiment_for(["command=eval", f"setup='{setup}'"]).setup
+    learned = [setups.entry(part) for part in spec.components if setups.entry(part).shipped is not None]
+    assert setups.checkpoint_paths(spec) == {}
     if not learned:
-        assert setups.check_checkpoints(cfg) == {}
+        assert setups.check_checkpoints(spec) == {}
         return
     with pytest.raises(ConfigError) as error:
-        setups.check_checkpoints(cfg)
+        setups.check_checkpoints(spec)
     first = learned[0]
     message = str(error.value)
     assert f"{first.checkpoint_key}=PATH" in message and first.trainer in message and "\n" not in message
-    assert all(hasattr(getattr(cfg, part.section), "checkpoint") for part in learned)
+    assert all(hasattr(setups.SECTION_SCHEMAS[part.sections[0]](), "checkpoint") for part in learned)
 
 
 def test_the_registry_names_what_each_setup_composes() -> None:
-    from mssearch.cli import compose_config
+    from mssearch.cli import experiment_for
     from mssearch.policies.hierarchy import PairSelectionPolicy
     from mssearch.policies.setups import episode_settings, make_policy
 
@@ -457,10 +468,10 @@ def test_the_registry_names_what_each_setup_composes() -> None:
         "5": ("learned", "learned", "selection"),
     }
     for setup, (grasp, push, asp) in expected.items():
-        settings = episode_settings(compose_config([f"setup='{setup}'"]))
+        settings = episode_settings(experiment_for([f"setup='{setup}'"]).setup)
         assert (settings["setup.grasp"], settings["setup.push"], settings["setup.asp"]) == (grasp, push, asp)
         assert ("asp.grasp_threshold" in settings) == (asp == "heuristic")
         assert ("selection.grasp_threshold" in settings) == (asp == "selection")
         assert ("learned_grasp.samples" in settings) == (grasp == "learned")
-    policy = make_policy(compose_config(["setup='5'"]))
+    policy = make_policy(experiment_for(["setup='5'"]).setup)
     assert isinstance(policy, PairSelectionPolicy)

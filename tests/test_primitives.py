@@ -3,19 +3,22 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from mssearch.cli import compose_config
+from mssearch.cli import experiment_for
 from mssearch.eval.graspable import drop_alone
 from mssearch.perception.scene import observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.sim import primitives
+from mssearch.sim.cell import DropRegion, WorkCell
 from mssearch.sim.factory import make_world
 from mssearch.sim.objects import builtin_kinds
 from mssearch.sim.oracle import ground_truth_grasp
 from mssearch.sim.world import World
+from mssearch.spec import WorldSpec
 
 KINDS = {kind.name: kind for kind in builtin_kinds()}
 
@@ -60,7 +63,7 @@ def test_ground_truth_grasps_lift_and_deliver_every_kind_that_fits(world: World)
 def test_grasp_holds_by_friction_only() -> None:
     """Everything in physics (sim=all_physics: no kinematic carry): the pads' friction lifts and carries the box to
     the drop region, with no constraint; with frictionless pads the same grasp lifts nothing."""
-    world = make_world(compose_config(["command=render", "sim=all_physics"]))
+    world = make_world(experiment_for(["command=render", "sim=all_physics"]).world)
     try:
         for friction, holds in ((1.0, True), (0.0, False)):
             world.arrange([(KINDS["sugar_box"], [0.5, 0.0, 0.12], _yaw(0.3))])
@@ -80,7 +83,7 @@ def test_a_flat_sponge_is_lifted_and_the_action_solver_iterations_restored(world
     """The 6 g sponge lying flat, planned from the depth image and grasped: with the actions' 20 solver iterations
     the 20 N squeeze spun it out of the pads in every one of these drops (docs/history.md); the grasp's squeeze,
     lift and carry run at ``sim.grasp_solver_iterations``, and the actions' setting is back afterwards."""
-    planner = AntipodalGraspPlanner(cfg.grasp)
+    planner = AntipodalGraspPlanner(cfg.setup.section("grasp"))
     p = world.physics.p
     for index in (0, 1, 3):  # drops that come to rest flat (scripts/graspable.py's drops)
         drop_alone(world, KINDS["sponge"], index)
@@ -135,7 +138,7 @@ def test_primitive_loops_are_bounded(world: World) -> None:
 def test_a_lift_until_decided_ends_early_only_when_nothing_can_come_up(world: World, cfg) -> None:
     """``lift(until_decided=True)``, what the grasp labels run: the same lifted object as the full lift, and a grasp
     that closes on nothing ends right after the squeeze, in fewer simulation steps than the full lift."""
-    planner = AntipodalGraspPlanner(cfg.grasp)
+    planner = AntipodalGraspPlanner(cfg.setup.section("grasp"))
     drop_alone(world, KINDS["sponge"], 0)
     state = world.save_state()
     plan = planner.plan(observe(world, world.render(), 0), world.target)
@@ -157,7 +160,9 @@ def test_a_lift_until_decided_ends_early_only_when_nothing_can_come_up(world: Wo
 
 
 def _early_and_fixed() -> dict[bool, World]:
-    return {early: make_world(compose_config(["command=render", f"sim.early_end={early}"])) for early in (True, False)}
+    return {
+        early: make_world(experiment_for(["command=render", f"sim.early_end={early}"]).world) for early in (True, False)
+    }
 
 
 def _poses(world: World) -> np.ndarray:
@@ -247,7 +252,8 @@ def test_a_released_ball_or_can_stays_in_the_drop_tray(kind: str) -> None:
     """A round target grasped and released over the drop region is judged at rest inside it; and the tray's rim is
     what holds one that rolls: rolled at 0.8 m/s towards the rim it stays in, without a rim it leaves the region."""
     worlds = {
-        rim: make_world(compose_config(["command=render", f"sim.drop_region.rim_height={rim}"])) for rim in (0.03, 0.0)
+        rim: make_world(WorldSpec(cell=replace(WorkCell(), drop_region=DropRegion(rim_height=rim))))
+        for rim in (0.03, 0.0)
     }
     try:
         world = worlds[0.03]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from mssearch.bench.profile import bench_profile
-from mssearch.cli import compose_config
+from mssearch.cli import experiment_for
 from mssearch.eval.rollout import run_episode
 from mssearch.policies.setups import make_policy
 from mssearch.sim.factory import make_world
@@ -12,10 +12,10 @@ from mssearch.sim.factory import make_world
 def test_the_ledger_counts_every_step_of_an_episode_under_its_phase() -> None:
     """The ledger's steps add up to the record's ``sim_steps`` (heap settling included), and an episode's pushes
     and grasps show up under their phases: nothing steps the world around the ledger."""
-    cfg = compose_config(["command=eval", "heap=10"])
-    world = make_world(cfg)
+    cfg = experiment_for(["command=eval", "heap=10"])
+    world = make_world(cfg.world)
     try:
-        record = run_episode(world, make_policy(cfg), 10_000, 10, 1, 6, 50).record
+        record = run_episode(world, make_policy(cfg.setup), 10_000, 10, 1, 6, 50).record
         ledger = world.ledger
         assert sum(ledger.steps.values()) == record.sim_steps > 0
         assert ledger.steps["settle"] > 0 and "idle" not in ledger.steps
@@ -30,7 +30,7 @@ def test_the_ledger_counts_every_step_of_an_episode_under_its_phase() -> None:
 
 
 def test_bench_profile_splits_a_setups_time_into_rows() -> None:
-    cfg = compose_config(["command=bench", "bench.suite=profile", "bench.profile_setups=[1]", "eval.max_actions=2"])
+    cfg = experiment_for(["command=bench", "bench.suite=profile", "bench.profile_setups=[1]", "eval.max_actions=2"])
     rows = {row.metric: row for row in bench_profile(cfg)}
     assert rows["setup 1: wall s per executed action (profiled)"].value > 0
     physics = [row for name, row in rows.items() if name.startswith("setup 1: physics ") and "steps" not in name]

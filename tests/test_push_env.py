@@ -10,6 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import mssearch.rl  # noqa: F401  (registers mssearch/Push-v0)
+from mssearch.cli import experiment_for
 from mssearch.perception.free_space import push_reward
 from mssearch.policies.learned.observations import decode_action
 from mssearch.rl.push_env import PushEnv, make_push_env
@@ -34,7 +35,7 @@ def test_gymnasium_checker_passes(env: PushEnv) -> None:
 def test_torchrl_specs_pass() -> None:
     from torchrl.envs import GymWrapper, check_env_specs
 
-    wrapped = GymWrapper(make_push_env())
+    wrapped = GymWrapper(make_push_env(experiment_for(["command=train_push"])))
     check_env_specs(wrapped)
     assert wrapped.action_spec.shape[-1] == 6
     wrapped.close()
@@ -143,7 +144,7 @@ def test_wall_projection_replaces_a_push_into_a_wall_by_a_clear_one_and_reports_
     from mssearch.policies.learned.observations import clear_push_from_action
     from mssearch.rl.push_env import WallProjection
 
-    projected = WallProjection(make_push_env())
+    projected = WallProjection(make_push_env(experiment_for(["command=train_push"])))
     env = projected.unwrapped
     try:
         projected.reset(seed=5)
@@ -174,7 +175,7 @@ def test_wall_projection_replaces_a_push_into_a_wall_by_a_clear_one_and_reports_
 def test_wall_projection_is_seeded_by_reset() -> None:
     from mssearch.rl.push_env import WallProjection
 
-    projected = WallProjection(make_push_env())
+    projected = WallProjection(make_push_env(experiment_for(["command=train_push"])))
     try:
         runs = []
         for _ in range(2):

@@ -10,6 +10,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from mssearch.cli import experiment_for
 from mssearch.config import ConfigError
 from mssearch.eval.evaluator import check_folder
 from mssearch.eval.merged import build_report, collect, merge
@@ -181,8 +182,8 @@ def test_report_command_writes_the_report(tmp_path: Path) -> None:
     assert "Table I" in (tmp_path / "out" / "report.md").read_text()
 
 
-def test_the_evaluator_refuses_records_of_another_configuration(tmp_path: Path, cfg) -> None:
-    comparable = comparable_config(cfg)
+def test_the_evaluator_refuses_records_of_another_configuration(tmp_path: Path) -> None:
+    comparable = comparable_config(experiment_for(["command=eval"]))
     stamp = {"config_id": config_id(comparable), "config": comparable}
     _folder(tmp_path, "run", SETUP1, {**comparable, "fsp.distance": 0.2})
     with pytest.raises(ConfigError, match="differs in: fsp.distance"):
@@ -190,23 +191,40 @@ def test_the_evaluator_refuses_records_of_another_configuration(tmp_path: Path, 
     check_folder(tmp_path / "fresh", stamp)  # an empty folder is fine
 
 
-def test_the_comparable_config_ignores_what_does_not_change_an_episode(cfg) -> None:
-    from omegaconf import OmegaConf
+def test_the_comparable_config_ignores_what_does_not_change_an_episode() -> None:
+    base = ["command=eval"]
+    plain = comparable_config(experiment_for(base))
+    other = experiment_for([*base, "eval.episodes=7", "eval.workers=3", "eval.threads=2", "sim.gui=true"])
+    assert comparable_config(other) == plain
+    changed = experiment_for([*base, "eval.max_actions=17"])
+    assert config_id(comparable_config(changed)) != config_id(plain)
+    # The learned push (setup 2) reads fsp.distance, no other FSP setting; the FSP (setup 1) reads them all.
+    two = ["command=eval", "setup='2'"]
+    assert comparable_config(experiment_for([*two, "fsp.behind=0.05"])) == comparable_config(experiment_for(two))
+    assert comparable_config(experiment_for([*two, "fsp.distance=0.05"])) != comparable_config(experiment_for(two))
+    assert comparable_config(experiment_for([*base, "fsp.behind=0.05"])) != plain
 
-    other = OmegaConf.merge(
-        cfg, {"eval": {"episodes": 7, "workers": 3}, "sac": {"lr": 1.0}, "train": {"workers": 5}, "sim": {"gui": True}}
-    )
-    assert comparable_config(other) == comparable_config(cfg)
-    changed = OmegaConf.merge(cfg, {"eval": {"max_actions": 17}})
-    assert config_id(comparable_config(changed)) != config_id(comparable_config(cfg))
+
+def test_the_object_set_is_compared_by_its_content_not_its_path(tmp_path: Path) -> None:
+    """The same URDF objects in two folders (two machines' paths) give the same config id; other objects do not."""
+    import shutil
+
+    from mssearch.sim.client import DATA_PATH
+
+    def config_of(names: list[str], folder: str) -> str:
+        for name in names:
+            shutil.copytree(DATA_PATH / "random_urdfs" / name, tmp_path / folder / name)
+        overrides = ["command=eval", "heap=2", "objects=urdf_dir", f"objects.root={tmp_path / folder}"]
+        return config_id(comparable_config(experiment_for(overrides)))
+
+    here, there = config_of(["000", "001", "002"], "here"), config_of(["000", "001", "002"], "there")
+    assert here == there != config_of(["000", "001", "003"], "other")
 
 
-def test_a_learned_setups_configuration_holds_its_checkpoints_hash(cfg) -> None:
-    from omegaconf import OmegaConf
-
-    learned = OmegaConf.merge(cfg, {"setup": {"id": 2, "push": "learned"}})
+def test_a_learned_setups_configuration_holds_its_checkpoints_hash() -> None:
+    learned = experiment_for(["command=eval", "setup='2'"])
     assert "push.checkpoint.sha256" in comparable_config(learned)
-    assert "push.checkpoint.sha256" not in comparable_config(cfg)  # setup 1 uses the FSP
+    assert "push.checkpoint.sha256" not in comparable_config(experiment_for(["command=eval"]))  # setup 1: the FSP
 
 
 def test_success_by_target_kind_and_the_kinds_never_retrieved(tmp_path: Path) -> None:

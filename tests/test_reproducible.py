@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from mssearch.cli import compose_config
+from mssearch.cli import experiment_for
 from mssearch.eval.rollout import run_episode, timing_free
 from mssearch.policies.learned import checkpoints as shipped
 from mssearch.policies.learned.numerics import ACTION_GRID, on_grid
@@ -44,9 +44,9 @@ def _perturbed(name: str, sections: tuple[str, ...], folder: Path) -> Path:
 
 
 def _records(overrides: list[str], seeds: list[int]) -> list[dict]:
-    cfg = compose_config(["command=eval", "heap=10", *overrides])
-    world = make_world(cfg)
-    policy = make_policy(cfg)
+    cfg = experiment_for(["command=eval", "heap=10", *overrides])
+    world = make_world(cfg.world)
+    policy = make_policy(cfg.setup)
     try:
         return [timing_free(run_episode(world, policy, seed, cfg.heap, cfg.setup.id, 6, 50).record) for seed in seeds]
     finally:

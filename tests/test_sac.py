@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from mssearch.cli import compose_config, main
+from mssearch.cli import experiment_for, main
 from mssearch.config import ConfigError
 from mssearch.eval.records import read_records
 from tests.conftest import assert_stop_is_consistent
@@ -32,7 +32,7 @@ def test_encoder_gets_gradients_from_the_critic_loss_only_path() -> None:
 
     from mssearch.rl.sac import encode_batch, make_loss, make_modules, random_transitions
 
-    cfg = compose_config(["command=train_push"])
+    cfg = experiment_for(["command=train_push"])
     modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
     loss = make_loss(modules, cfg.sac)
     batch = random_transitions(8)
@@ -56,7 +56,7 @@ def test_td_targets_use_a_target_encoder_that_follows_the_encoder_by_tau() -> No
 
     from mssearch.rl.sac import encode_batch, make_loss, make_modules, random_transitions, update
 
-    cfg = compose_config(["command=train_push"])
+    cfg = experiment_for(["command=train_push"])
     modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
     loss = make_loss(modules, cfg.sac)
     target, online = modules["target_encoder"], modules["encoder"].module
@@ -354,7 +354,7 @@ def test_push_comparison_puts_every_policy_on_the_same_heaps(smoke_run: Path) ->
     from mssearch.rl.push_env import make_push_env
     from mssearch.rl.push_eval import compare
 
-    env = make_push_env({"push_env": {"heap": 4}})
+    env = make_push_env(experiment_for(["command=train_push", "push_env.heap=4"]))
     try:
         table = compare(env, LearnedPushPolicy(smoke_run / "push_policy.pt", 0.1, 0.32, samples=16), 1)
     finally:
@@ -384,7 +384,7 @@ def test_the_critic_planner_picks_the_clear_draw_it_values_most(smoke_run: Path)
     _, values = policy.candidates(observation)
     assert np.allclose(policy.values(observation, policy.draws.numpy()), values[1:], atol=1e-5)
 
-    env = make_push_env({"push_env": {"heap": 6}})
+    env = make_push_env(experiment_for(["command=train_push", "push_env.heap=6"]))
     height, distance = env.world.config.transit_height, env.fsp.distance
 
     class NearFirst:
@@ -417,10 +417,8 @@ def test_with_the_wall_projection_the_executed_action_is_stored() -> None:
 
     from mssearch.rl.sac import EXECUTED, make_env, store_executed
 
-    cfg = compose_config(["command=train_push", "sac.wall_projection=true", "push_env.heap=4"])
-    from omegaconf import OmegaConf
-
-    env = make_env(OmegaConf.to_container(cfg, resolve=True), seed=3)
+    cfg = experiment_for(["command=train_push", "sac.wall_projection=true", "push_env.heap=4"])
+    env = make_env(cfg, seed=3)
     try:
         check_env_specs(env)
         rollout = env.rollout(3, break_when_any_done=False)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from mssearch.cli import compose_config, main
+from mssearch.cli import experiment_for, main
 from mssearch.config import ConfigError
 from mssearch.eval.observations import SelectionRecorder, find_parts, pair_index
 from mssearch.eval.rollout import run_episode, timing_free
@@ -84,12 +84,12 @@ def test_the_pair_policy_offers_only_grasps_at_or_above_its_threshold() -> None:
 
 
 def test_the_recorder_stores_every_object_and_the_heuristic_choice_without_changing_the_episode() -> None:
-    cfg = compose_config(["heap=8", "setup.grasp=analytic"])
-    world = make_world(cfg)
+    cfg = experiment_for(["heap=8", "setup.grasp=analytic"])
+    world = make_world(cfg.world)
     try:
-        plain = run_episode(world, heuristic_policy(cfg), 4321, 8, 1, 3, 50).record
-        recorder = SelectionRecorder(heuristic_asp(cfg))
-        recorded = run_episode(world, heuristic_policy(cfg), 4321, 8, 1, 3, 50, recorder=recorder).record
+        plain = run_episode(world, heuristic_policy(cfg.setup), 4321, 8, 1, 3, 50).record
+        recorder = SelectionRecorder(heuristic_asp(cfg.setup.heuristic))
+        recorded = run_episode(world, heuristic_policy(cfg.setup), 4321, 8, 1, 3, 50, recorder=recorder).record
     finally:
         world.close()
     assert timing_free(recorded) == timing_free(plain)
@@ -179,8 +179,9 @@ def _synthetic(count: int, seed: int) -> list[dict]:
 
 
 def test_the_pair_network_learns_the_returns_over_the_demonstrator_margin(tmp_path: Path) -> None:
-    cfg = compose_config(
+    cfg = experiment_for(
         [
+            "command=train_selection",
             "selection_train.updates=400",
             "selection_train.batch_size=16",
             "selection_train.lr=3e-3",
@@ -242,12 +243,18 @@ def test_the_scorer_values_every_object_at_once_on_a_grid(tmp_path: Path) -> Non
 
 @pytest.mark.slow
 def test_a_selection_shard_resumes_and_the_same_shard_gives_the_same_data(tmp_path: Path) -> None:
-    small = ["heap=5", "selection_data.heaps=[5]", "selection_data.max_actions=3", "setup.grasp=analytic"]
-    one = collect_shard(compose_config([*small, "selection_data.episodes=1"]), tmp_path / "one")
+    small = [
+        "command=train_selection",
+        "heap=5",
+        "selection_data.heaps=[5]",
+        "selection_data.max_actions=3",
+        "setup.grasp=analytic",
+    ]
+    one = collect_shard(experiment_for([*small, "selection_data.episodes=1"]), tmp_path / "one")
     first = find_parts([one])
     assert len(first) == 1
-    collect_shard(compose_config([*small, "selection_data.episodes=2"]), one)
-    fresh = collect_shard(compose_config([*small, "selection_data.episodes=2"]), tmp_path / "fresh")
+    collect_shard(experiment_for([*small, "selection_data.episodes=2"]), one)
+    fresh = collect_shard(experiment_for([*small, "selection_data.episodes=2"]), tmp_path / "fresh")
     parts, again = find_parts([one]), find_parts([fresh])
     assert [p.name for p in parts] == [p.name for p in again] and len(parts) == 2
     for left, right in zip(parts, again):

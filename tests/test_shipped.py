@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from mssearch.cli import compose_config
+from mssearch.cli import experiment_for
 from mssearch.eval.rollout import run_episode
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.hierarchy import PairSelectionPolicy
@@ -30,26 +30,26 @@ def test_every_shipped_checkpoint_matches_its_manifest_and_has_a_card() -> None:
 
 
 def test_shipped_policies_load_and_are_the_defaults() -> None:
-    policy = make_policy(compose_config(["setup='4'"]))
+    policy = make_policy(experiment_for(["setup='4'"]).setup)
     assert isinstance(policy.push_policy, LearnedPushPolicy) and isinstance(policy.asp, LearnedAsp)
-    assert make_policy(compose_config(["setup='2'"])).push_policy.meta["frames"] > 0
+    assert make_policy(experiment_for(["setup='2'"]).setup).push_policy.meta["frames"] > 0
     # The grasp network ships but is not the default (it ties with the analytic planner on validation); asked for,
     # the shipped file is the one loaded.
-    assert isinstance(make_policy(compose_config(["setup='2'"])).grasp_policy, AntipodalGraspPlanner)
-    learned = make_policy(compose_config(["setup='2'", "setup.grasp=learned"])).grasp_policy
+    assert isinstance(make_policy(experiment_for(["setup='2'"]).setup).grasp_policy, AntipodalGraspPlanner)
+    learned = make_policy(experiment_for(["setup='2'", "setup.grasp=learned"]).setup).grasp_policy
     assert isinstance(learned, LearnedGraspPolicy) and learned.meta["candidates"] > 10_000 and learned.planned == 3
     # Setup 5: the learned selection over all objects, with the learned grasp and push.
-    five = make_policy(compose_config(["setup='5'"]))
+    five = make_policy(experiment_for(["setup='5'"]).setup)
     assert isinstance(five, PairSelectionPolicy) and isinstance(five.scorer, LearnedSelection)
     assert isinstance(five.grasp_policy, LearnedGraspPolicy) and isinstance(five.push_policy, LearnedPushPolicy)
 
 
 @pytest.mark.parametrize("setup", ["1", "2", "3", "4", "5"])
 def test_one_episode_of_each_setup_with_the_shipped_policies(setup: str) -> None:
-    cfg = compose_config([f"setup='{setup}'", "heap=5", "command=eval"])
-    world = make_world(cfg)
+    cfg = experiment_for([f"setup='{setup}'", "heap=5", "command=eval"])
+    world = make_world(cfg.world)
     try:
-        result = run_episode(world, make_policy(cfg), 1_000_000, 5, int(setup), 5, cfg.perception.min_target_pixels)
+        result = run_episode(world, make_policy(cfg.setup), 1_000_000, 5, int(setup), 5, cfg.world.min_target_pixels)
     finally:
         world.close()
     record = result.record

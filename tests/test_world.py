@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -10,9 +11,9 @@ import pybullet_data
 import pytest
 
 from mssearch.bench.sim import _push_from_behind
-from mssearch.cli import compose_config
-from mssearch.config import SimConfig
+from mssearch.cli import experiment_for
 from mssearch.sim import primitives
+from mssearch.sim.cell import BinGeometry, WorkCell
 from mssearch.sim.factory import make_world, object_set_for
 from mssearch.sim.graspability import fits_open_hand, narrowest_grip, resting_directions
 from mssearch.sim.gripper import PAD_GAP_OPEN
@@ -27,6 +28,7 @@ from mssearch.sim.objects import (
 )
 from mssearch.sim.panda import top_down
 from mssearch.sim.world import World
+from mssearch.spec import WorldSpec
 
 KINDS = {kind.name: kind for kind in builtin_kinds()}
 RANDOM_URDFS = Path(pybullet_data.getDataPath()) / "random_urdfs"
@@ -67,7 +69,7 @@ NOT_TARGETS = {"wood_block", "master_chef_can"}
 
 
 def test_the_kinds_that_may_be_targets_follow_from_their_shapes() -> None:
-    graspable = object_set_for(compose_config([]))
+    graspable = object_set_for(experiment_for([]).world)
     assert graspable.targets == frozenset(KINDS) - NOT_TARGETS
     width, depth = PAD_GAP_OPEN - 0.003, 0.03
     # 85 mm across whichever face it lies on; 102 mm across upright, 90 mm at 30 mm below the top lying down.
@@ -87,8 +89,8 @@ def test_the_kinds_that_may_be_targets_follow_from_their_shapes() -> None:
 
 
 def test_targets_are_uniform_over_the_graspable_kinds_and_other_draws_keep_their_heap() -> None:
-    graspable = object_set_for(compose_config([]))
-    everything = object_set_for(compose_config(["objects.targets=[all]"]))
+    graspable = object_set_for(experiment_for([]).world)
+    everything = object_set_for(experiment_for(["objects.targets=[all]"]).world)
     assert everything.targets is None and graspable.targets == frozenset(KINDS) - NOT_TARGETS
     counts: dict[str, int] = {}
     moved = 0
@@ -163,7 +165,7 @@ def test_projection_inverts_deprojection(world: World) -> None:
 def test_same_seed_same_heap_other_seed_other_heap(world: World, cfg) -> None:
     first = world.new_trial(seed=5, heap=10)
     again = world.new_trial(seed=5, heap=10)
-    fresh = World(cfg.sim, object_set_for(cfg))
+    fresh = World(cfg.world.cell, object_set_for(cfg.world))
     try:
         elsewhere = fresh.new_trial(seed=5, heap=10)
     finally:
@@ -254,7 +256,7 @@ def test_urdf_folder_loader_builds_heaps_from_random_urdfs() -> None:
     kinds = urdf_kinds(RANDOM_URDFS)
     assert len(kinds) == 1000 and kinds[0].name == "000"
     subset = ObjectSet(kinds[:30])
-    world = World(SimConfig(), subset)
+    world = World(WorkCell(), subset)
     try:
         world.check_objects()
         trial = world.new_trial(seed=1, heap=12)
@@ -274,7 +276,7 @@ def test_urdf_loader_errors_name_the_folder_and_the_file(tmp_path: Path) -> None
         "<robot name='x'><link name='a'><visual><geometry>"
         "<mesh filename='nowhere.obj'/></geometry></visual></link><oops></robot>"
     )
-    world = World(SimConfig(), ObjectSet(urdf_kinds(tmp_path)))
+    world = World(WorkCell(), ObjectSet(urdf_kinds(tmp_path)))
     try:
         with pytest.raises(ObjectSetError, match="broken.urdf"):
             world.check_objects()
@@ -292,8 +294,8 @@ def testrandom_quaternions_are_unit() -> None:
 
 def test_a_heap_whose_target_settles_outside_the_bin_is_built_again_from_the_same_seed() -> None:
     # Walls 15 mm high and objects dropped from 25 cm: in heap 1 of 8 the target rolls out of the bin.
-    cfg = compose_config(["command=render", "sim.bin.wall_height=0.015", "sim.spawn_height=0.25"])
-    world = make_world(cfg)
+    cell = replace(WorkCell(), bin=BinGeometry(wall_height=0.015), spawn_height=0.25)
+    world = make_world(WorldSpec(cell=cell))
     try:
         trial = world.new_trial(seed=1, heap=8)
         assert trial.rebuilds == 1 and world.in_bin(world.target)

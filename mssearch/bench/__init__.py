@@ -22,12 +22,12 @@ from mssearch.bench.profile import bench_profile
 from mssearch.bench.sim import bench_sim
 from mssearch.bench.sweep import bench_sweep
 from mssearch.bench.training import bench_asp, bench_grasp, bench_push, bench_selection
-from mssearch.config import Config
 from mssearch.io import atomic_write_text, output_dir
+from mssearch.spec import Experiment
 
 log = logging.getLogger(__name__)
 
-SUITES: dict[str, Callable[[Config], list[Row]]] = {
+SUITES: dict[str, Callable[[Experiment], list[Row]]] = {
     "sim": bench_sim,
     "policies": bench_policies,
     "push": bench_push,
@@ -39,13 +39,13 @@ SUITES: dict[str, Callable[[Config], list[Row]]] = {
 }
 
 
-def bench(cfg: Config) -> Path:
+def bench(spec: Experiment) -> Path:
     """Run the suite ``bench.suite``, print a table and write ``bench.output`` (JSON) into the run dir."""
-    rows = SUITES[cfg.bench.suite](cfg)
+    rows = SUITES[spec.bench.suite](spec)
     table = pd.DataFrame([row.__dict__ for row in rows])
     with pd.option_context("display.max_colwidth", 80, "display.width", 200):
         print(table.to_string(index=False, float_format=lambda value: f"{value:.4g}"))
-    path = output_dir() / cfg.bench.output
+    path = output_dir() / spec.bench.output
     atomic_write_text(path, json.dumps([row.__dict__ for row in rows], indent=2))
     log.info("wrote %s", path)
     return path

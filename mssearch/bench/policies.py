@@ -4,16 +4,16 @@ workers (the same ``bench.episodes`` seeds; 0: no rollouts)."""
 
 from __future__ import annotations
 
-import copy
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from mssearch.bench.common import BENCH_SEED, Row
-from mssearch.config import Config
+from mssearch.config import FspConfig, GraspConfig, LearnedGraspConfig
 from mssearch.eval.evaluator import evaluate
 from mssearch.eval.records import read_records
 from mssearch.perception.scene import observe
@@ -23,13 +23,18 @@ from mssearch.policies.learned.checkpoints import GRASP_FILE, GRASP_KIND, shippe
 from mssearch.policies.learned.grasp import LearnedGraspPolicy
 from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.sim.factory import make_world
+from mssearch.spec import Experiment
 
 
-def bench_policies(cfg: Config) -> list[Row]:
-    """The ``policies`` suite; see the module docstring."""
+def bench_policies(spec: Experiment) -> list[Row]:
+    """The ``policies`` suite; see the module docstring. The planners at the setup's settings where it has them,
+    else at their defaults."""
     rows: list[Row] = []
-    world = make_world(cfg)
-    grasp_planner, push_policy = AntipodalGraspPlanner(cfg.grasp), FreeSpacePushPolicy(cfg.fsp)
+    world = make_world(spec.world)
+    sections = {name: part for component in spec.setup.components for name, part in component.sections.items()}
+    grasp = sections.get("grasp", GraspConfig())
+    samples = sections.get("learned_grasp", LearnedGraspConfig())
+    grasp_planner, push_policy = AntipodalGraspPlanner(grasp), FreeSpacePushPolicy(sections.get("fsp", FspConfig()))
     timings: dict[str, list[float]] = {"grasp": [], "learned_grasp": [], "fsp": []}
     feasible = {"grasp": 0, "learned_grasp": 0, "fsp": 0}
     # The learned grasp plug-in with the shipped network (its cost depends on the weights: the float32 screen
@@ -39,13 +44,13 @@ def bench_policies(cfg: Config) -> list[Row]:
     path = shipped(GRASP_FILE) or Path(folder.name) / "grasp_policy.pt"
     if not path.is_file():
         torch.save({"kind": GRASP_KIND, "network": GraspQualityNetwork().state_dict()}, path)
-    learned = LearnedGraspPolicy(path, cfg.grasp, cfg.learned_grasp.samples, cfg.learned_grasp.planned)
+    learned = LearnedGraspPolicy(path, grasp, samples.samples, samples.planned)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        for index in range(cfg.bench.repeats):
+        for index in range(spec.bench.repeats):
             world.new_trial(BENCH_SEED + index, 20)
-            scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+            scene = observe(world, world.render(), spec.world.min_target_pixels)
             for ooi in scene.masks:
                 for name, policy in (("grasp", grasp_planner), ("learned_grasp", learned), ("fsp", push_policy)):
                     start = time.perf_counter()
@@ -60,8 +65,7 @@ def bench_policies(cfg: Config) -> list[Row]:
         ("grasp", "grasp planning"),
         (
             "learned_grasp",
-            f"learned grasp planning ({cfg.learned_grasp.samples} samples + {cfg.learned_grasp.planned} planned, "
-            "1 thread)",
+            f"learned grasp planning ({samples.samples} samples + {samples.planned} planned, 1 thread)",
         ),
         ("fsp", "FSP planning"),
     )
@@ -75,18 +79,17 @@ def bench_policies(cfg: Config) -> list[Row]:
                 f"p95 {np.percentile(values, 95):.1f} ms, n={len(values)}, feasible {feasible[name]}",
             )
         )
-    if cfg.bench.episodes == 0:  # planning rows only (an empty eval.seeds would mean the split's first heaps)
+    if spec.bench.episodes == 0:  # planning rows only (an empty eval.seeds would mean the split's first heaps)
         return rows
     per_hour = {}
     with tempfile.TemporaryDirectory() as folder:
         for workers in (1, 2):
-            run = copy.deepcopy(cfg)
-            run.heap, run.eval.workers, run.eval.progress = 20, workers, False
-            run.eval.seeds = [BENCH_SEED + index for index in range(cfg.bench.episodes)]
+            seeds = tuple(BENCH_SEED + index for index in range(spec.bench.episodes))
+            run = replace(spec, heap=20, seeds=seeds, eval=replace(spec.eval, workers=workers, progress=False))
             start = time.perf_counter()
             evaluate(run, Path(folder) / f"workers{workers}")
             seconds = time.perf_counter() - start
-            per_hour[workers] = 3600.0 * cfg.bench.episodes / seconds
+            per_hour[workers] = 3600.0 * spec.bench.episodes / seconds
             records = read_records(Path(folder) / f"workers{workers}" / "episodes.jsonl")
             actions = [action for record in records for action in record.actions]
             rows.append(
@@ -94,7 +97,7 @@ def bench_policies(cfg: Config) -> list[Row]:
                     f"setup-1 episodes per hour, 20 objects, {workers} worker(s)",
                     per_hour[workers],
                     "episodes/h",
-                    f"{cfg.bench.episodes} episodes in {seconds:.1f} s, worker start included",
+                    f"{spec.bench.episodes} episodes in {seconds:.1f} s, worker start included",
                 )
             )
             if workers == 1 and actions:

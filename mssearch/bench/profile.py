@@ -13,19 +13,15 @@ run without it).
 
 from __future__ import annotations
 
-import copy
 import cProfile
-import importlib.resources
 import pstats
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
-from omegaconf import OmegaConf
-
 from mssearch.bench.common import BENCH_SEED, Row
-from mssearch.config import Config
 from mssearch.eval.evaluator import EpisodeRunner
 from mssearch.eval.records import RecordWriter
 from mssearch.perception.scene import observe
@@ -38,6 +34,7 @@ from mssearch.sim.camera import Camera
 from mssearch.sim.panda import Panda
 from mssearch.sim.primitives import Motion
 from mssearch.sim.world import World
+from mssearch.spec import Experiment
 
 # What the rows name, and the functions whose cumulative time they are (a function absent from a run counts 0).
 TIMED: dict[str, tuple[Callable, ...]] = {
@@ -67,18 +64,15 @@ def _cumulative(stats: pstats.Stats, function: Callable) -> tuple[int, float]:
     return (0, 0.0) if entry is None else (int(entry[1]), float(entry[3]))
 
 
-def setup_config(cfg: Config, setup: int) -> Config:
-    """``cfg`` with the setup preset ``conf/setup/<setup>.yaml`` (the same file ``setup=N`` composes)."""
-    preset = OmegaConf.load(str(importlib.resources.files("mssearch.conf") / "setup" / f"{setup}.yaml"))
-    run = copy.deepcopy(cfg)
-    run.setup = OmegaConf.merge(run.setup, preset)
-    run.heap = 20
-    return run
+def setup_experiment(spec: Experiment, setup: int) -> Experiment:
+    """``spec`` with the setup preset ``conf/setup/<setup>.yaml`` (the same file ``setup=N`` composes), heaps of
+    20."""
+    return replace(spec, setup=spec.setups[setup], heap=20)
 
 
-def profile_setup(cfg: Config, setup: int, heaps: int) -> list[Row]:
+def profile_setup(spec: Experiment, setup: int, heaps: int) -> list[Row]:
     """The rows of one setup: its episodes profiled, then run again without the profiler for the wall time."""
-    run = setup_config(cfg, setup)
+    run = setup_experiment(spec, setup)
     seeds = [BENCH_SEED + index for index in range(heaps)]
     with tempfile.TemporaryDirectory() as folder:
         runner = EpisodeRunner(run, Path(folder))
@@ -150,9 +144,9 @@ def profile_setup(cfg: Config, setup: int, heaps: int) -> list[Row]:
     return rows
 
 
-def bench_profile(cfg: Config) -> list[Row]:
+def bench_profile(spec: Experiment) -> list[Row]:
     """The ``profile`` suite; see the module docstring."""
     rows: list[Row] = []
-    for setup in cfg.bench.profile_setups:
-        rows += profile_setup(cfg, int(setup), cfg.bench.profile_heaps)
+    for setup in spec.bench.profile_setups:
+        rows += profile_setup(spec, int(setup), spec.bench.profile_heaps)
     return rows

@@ -5,20 +5,20 @@ primitives so that their outcomes can be compared."""
 
 from __future__ import annotations
 
-import copy
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
 
 from mssearch.bench.common import BENCH_SEED, Row, median_seconds
-from mssearch.config import Config
 from mssearch.sim import primitives
 from mssearch.sim.factory import make_world, object_set_for
 from mssearch.sim.objects import ObjectKind
 from mssearch.sim.oracle import ground_truth_grasp
 from mssearch.sim.world import World
+from mssearch.spec import Experiment
 
 
 def _push_from_behind(world: World, body: int) -> tuple[np.ndarray, float, float]:
@@ -101,11 +101,11 @@ def _summarise(name: str, records: list[dict]) -> list[Row]:
     return rows
 
 
-def bench_sim(cfg: Config) -> list[Row]:
+def bench_sim(spec: Experiment) -> list[Row]:
     """The ``sim`` suite; see the module docstring."""
     rows: list[Row] = []
-    object_set = object_set_for(cfg)
-    world = make_world(cfg, object_set)
+    object_set = object_set_for(spec.world)
+    world = make_world(spec.world, object_set)
     try:
         for heap in (10, 20):
             seconds = [world.new_trial(BENCH_SEED + seed, heap).build_seconds for seed in range(5)]
@@ -122,8 +122,7 @@ def bench_sim(cfg: Config) -> list[Row]:
     finally:
         world.close()
     for width, height in ((640, 480), (320, 240)):
-        sized = copy.deepcopy(cfg)
-        sized.sim.camera.width, sized.sim.camera.height = width, height
+        sized = replace(spec.world, cell=spec.world.cell.with_camera(width, height))
         world = make_world(sized, object_set)
         try:
             world.new_trial(BENCH_SEED, 20)
@@ -131,13 +130,11 @@ def bench_sim(cfg: Config) -> list[Row]:
         finally:
             world.close()
     for label, kinematic in (("", True), (" all-physics", False)):
-        sized = copy.deepcopy(cfg)
-        sized.sim.kinematic_transit = kinematic
-        sized.sim.kinematic_carry = kinematic
-        world = make_world(sized, object_set)
+        cell = replace(spec.world.cell, kinematic_transit=kinematic, kinematic_carry=kinematic)
+        world = make_world(replace(spec.world, cell=cell), object_set)
         try:
             for primitive in ("push", "grasp"):
-                records = _measure_primitives(world, primitive, 20, cfg.bench.repeats)
+                records = _measure_primitives(world, primitive, 20, spec.bench.repeats)
                 rows += _summarise(f"{primitive}{label}, 20 objects", records)
         finally:
             world.close()

@@ -12,16 +12,16 @@ import time
 import numpy as np
 
 from mssearch.bench.common import Row
-from mssearch.config import Config
 from mssearch.eval.records import RECORDS, read_records
 from mssearch.io import output_dir
+from mssearch.spec import Experiment
 
 
-def bench_sweep(cfg: Config) -> list[Row]:
+def bench_sweep(spec: Experiment) -> list[Row]:
     """The ``sweep`` suite; see the module docstring."""
     folder = output_dir() / "sweep"
-    episodes = cfg.bench.sweep_episodes
-    launcher = [] if cfg.bench.sweep_launcher == "basic" else [f"hydra/launcher={cfg.bench.sweep_launcher}"]
+    episodes = spec.bench.sweep_episodes
+    launcher = [] if spec.bench.sweep_launcher == "basic" else [f"hydra/launcher={spec.bench.sweep_launcher}"]
     command = [
         sys.executable,
         "-m",
@@ -45,7 +45,7 @@ def bench_sweep(cfg: Config) -> list[Row]:
     records = [record for path in files for record in read_records(path)]
     per_hour = 3600.0 * len(records) / seconds
     jobs = len(files)
-    detail = f"{jobs} jobs x {episodes} episodes, launcher {cfg.bench.sweep_launcher}, start-up included"
+    detail = f"{jobs} jobs x {episodes} episodes, launcher {spec.bench.sweep_launcher}, start-up included"
     rows = [
         Row("sweep episodes per hour, setups 1-4 x heaps 10/20", per_hour, "episodes/h", detail),
         Row("sweep wall time, measured", seconds / 60.0, "min", f"{len(records)} episodes"),

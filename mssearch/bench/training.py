@@ -6,21 +6,28 @@ from __future__ import annotations
 import functools
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torchrl.data import Bounded, OneHot
 from torchrl.envs import ParallelEnv
 from torchrl.objectives import SoftUpdate
 
 from mssearch.bench.common import BENCH_SEED, Row, median_seconds
-from mssearch.config import Config
+from mssearch.config import (
+    AspEnvConfig,
+    DqnConfig,
+    GraspDataConfig,
+    PushEnvConfig,
+    SacConfig,
+    SelectionDataConfig,
+    SelectionTrainConfig,
+)
 from mssearch.eval.observations import load_episodes
 from mssearch.perception.scene import observe
-from mssearch.policies.learned import checkpoints
 from mssearch.policies.learned.asp import LearnedAsp
 from mssearch.policies.learned.checkpoints import ASP_KIND, SELECTION_KIND
 from mssearch.policies.learned.observations import SCALARS
@@ -35,17 +42,20 @@ from mssearch.rl.selection_train import Dataset, Learner
 from mssearch.rl.symmetry import D4Augmentation, MirrorAugmentation
 from mssearch.rl.trainer import make_replay_buffer
 from mssearch.sim.factory import make_world
+from mssearch.spec import Experiment
 
 
-def bench_push(cfg: Config) -> list[Row]:
+def bench_push(spec: Experiment) -> list[Row]:
     """The ``push`` suite: push-env steps/s with 1 and 2 workers (random actions, TorchRL ParallelEnv for 2), SAC
-    update ms at batch 256, learned-push planning ms, and the paper's budget projected."""
+    update ms at batch 256, learned-push planning ms, and the paper's budget projected; ``train push``'s settings
+    at their defaults."""
     rows: list[Row] = []
-    config = OmegaConf.to_container(cfg, resolve=True)
-    steps = cfg.bench.repeats * 3
+    settings, env_settings = SacConfig(), PushEnvConfig()
+    run = replace(spec, sac=settings, push_env=env_settings)
+    steps = spec.bench.repeats * 3
     rates = {}
     for workers in (1, 2):
-        fns = [functools.partial(sac.make_env, config, BENCH_SEED + index) for index in range(workers)]
+        fns = [functools.partial(sac.make_env, run, BENCH_SEED + index) for index in range(workers)]
         env = fns[0]() if workers == 1 else ParallelEnv(workers, fns)
         try:
             env.rollout(2, break_when_any_done=False)
@@ -59,12 +69,12 @@ def bench_push(cfg: Config) -> list[Row]:
                 f"push env steps/s, {workers} worker(s)",
                 rates[workers],
                 "steps/s",
-                f"random actions{', wall-projected' if cfg.sac.wall_projection else ''}, heap {cfg.push_env.heap}, "
-                f"{cfg.push_env.width}x{cfg.push_env.height}",
+                f"random actions{', wall-projected' if settings.wall_projection else ''}, heap {env_settings.heap}, "
+                f"{env_settings.width}x{env_settings.height}",
             )
         )
     modules = sac.make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
-    loss = sac.make_loss(modules, cfg.sac)
+    loss = sac.make_loss(modules, settings)
     optimizer = torch.optim.Adam(list(modules["encoder"].parameters()) + list(loss.parameters()), lr=3e-4)
     updater = SoftUpdate(loss, tau=0.005)
     timings = {}
@@ -83,12 +93,12 @@ def bench_push(cfg: Config) -> list[Row]:
         path = Path(folder) / "push_policy.pt"
         # Trained as train push is configured (by default with the wall projection, whose pushes into a wall the
         # plug-in projects): the planning measured is that of such a policy.
-        sac.export_policy(modules, loss, path, {"config": {"sac": {"wall_projection": bool(cfg.sac.wall_projection)}}})
-        policy = LearnedPushPolicy(path, cfg.fsp.distance, cfg.sim.transit_height)
-        world = make_world(cfg)
+        sac.export_policy(modules, loss, path, {"config": {"sac": {"wall_projection": bool(settings.wall_projection)}}})
+        policy = LearnedPushPolicy(path, spec.setup.section("fsp").distance, spec.world.cell.transit_height)
+        world = make_world(spec.world)
         try:
             world.new_trial(BENCH_SEED, 20)
-            scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+            scene = observe(world, world.render(), spec.world.min_target_pixels)
             torch.set_num_threads(1)
             for ooi in scene.masks:  # warm-up: the first calls of a fresh process are slower
                 policy.plan(scene, ooi)
@@ -108,31 +118,33 @@ def bench_push(cfg: Config) -> list[Row]:
             f"p95 {np.percentile(times, 95):.2f} ms, n={len(times)}",
         )
     )
-    budget = cfg.sac.episodes * cfg.push_env.pushes
+    budget = settings.episodes * env_settings.pushes
     # The first sac.init_random_steps steps collect without updates; each later one runs updates_per_step.
-    updated = max(0, budget - cfg.sac.init_random_steps)
-    step_ms = augmented_ms if cfg.sac.symmetry else update_ms
-    seconds = budget / rates[2] + updated * cfg.sac.updates_per_step * step_ms / 1000.0
+    updated = max(0, budget - settings.init_random_steps)
+    step_ms = augmented_ms if settings.symmetry else update_ms
+    seconds = budget / rates[2] + updated * settings.updates_per_step * step_ms / 1000.0
     rows.append(
         Row(
             "paper budget (12k episodes x 5 pushes, 5 updates/step), 2 workers",
             seconds / 3600.0,
             "hours",
-            f"{budget} steps at 1/{rates[2]:.2f} s + {updated} x {cfg.sac.updates_per_step} x {step_ms:.0f} ms",
+            f"{budget} steps at 1/{rates[2]:.2f} s + {updated} x {settings.updates_per_step} x {step_ms:.0f} ms",
         )
     )
     return rows
 
 
-def bench_asp(cfg: Config) -> list[Row]:
+def bench_asp(spec: Experiment) -> list[Row]:
     """The ``asp`` suite: action-selection env steps/s (random choices, heaps of 20, planning and execution
-    included), DQN update ms at batch 128, and the learned ASP's decision ms."""
+    included), DQN update ms at batch 128, and the learned ASP's decision ms; ``train asp``'s settings at their
+    defaults."""
     rows: list[Row] = []
-    env = make_asp_env({"asp_env": {"heap": 20}})
+    settings = DqnConfig()
+    env = make_asp_env(replace(spec, asp_env=AspEnvConfig(heap=20)))
     rng = np.random.default_rng(0)
     steps, start = 0, time.perf_counter()
     try:
-        for episode in range(max(1, cfg.bench.repeats // 2)):
+        for episode in range(max(1, spec.bench.repeats // 2)):
             env.reset(seed=BENCH_SEED + episode)
             done = False
             while not done:
@@ -150,13 +162,13 @@ def bench_asp(cfg: Config) -> list[Row]:
         )
     finally:
         env.close()
-    modules = dqn.make_modules(OneHot(3), cfg.dqn)
-    loss = dqn.make_loss(modules, cfg.dqn)
+    modules = dqn.make_modules(OneHot(3), settings)
+    loss = dqn.make_loss(modules, settings)
     optimizer = torch.optim.Adam(loss.parameters(), lr=1e-4)
     updater = SoftUpdate(loss, tau=0.005)
     size = 1024
     # As train asp samples: the mirrors' cost is part of each update.
-    buffer = make_replay_buffer(size, 128, MirrorAugmentation() if cfg.dqn.symmetry else None)
+    buffer = make_replay_buffer(size, 128, MirrorAugmentation() if settings.symmetry else None)
     actions = torch.nn.functional.one_hot(torch.randint(0, 3, (size,)), 3)
     buffer.extend(
         TensorDict(
@@ -184,7 +196,7 @@ def bench_asp(cfg: Config) -> list[Row]:
     dqn_update()
     rows.append(
         Row(
-            "DQN update, batch 128" + (", mirrored samples" if cfg.dqn.symmetry else ""),
+            "DQN update, batch 128" + (", mirrored samples" if settings.symmetry else ""),
             1000 * median_seconds(dqn_update, 20),
             "ms",
             f"{torch.get_num_threads()} torch threads",
@@ -194,10 +206,10 @@ def bench_asp(cfg: Config) -> list[Row]:
         path = Path(folder) / "asp_policy.pt"
         torch.save({"kind": ASP_KIND, "network": modules["network"].state_dict()}, path)
         policy = LearnedAsp(path)
-    world = make_world(cfg)
+    world = make_world(spec.world)
     try:
         world.new_trial(BENCH_SEED, 20)
-        scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+        scene = observe(world, world.render(), spec.world.min_target_pixels)
         torch.set_num_threads(1)
         objects = list(scene.masks)
         decision_ms = 1000 * median_seconds(lambda: [policy.select(scene, ooi, 0.5, 0.6) for ooi in objects], 10)
@@ -214,11 +226,12 @@ def bench_asp(cfg: Config) -> list[Row]:
     return rows
 
 
-def bench_grasp(cfg: Config) -> list[Row]:
+def bench_grasp(spec: Experiment) -> list[Row]:
     """The ``grasp`` suite: grasp candidates labelled in physics per second by one worker (heaps built, played,
     saved; every candidate restored and executed; ``mssearch/rl/grasp_data.py``), with what the labels hold."""
-    states = max(1, cfg.bench.repeats // 2)
-    run = OmegaConf.merge(cfg, {"grasp_data": {"states": states, "seed": BENCH_SEED}})
+    states = max(1, spec.bench.repeats // 2)
+    data = GraspDataConfig(states=states, seed=BENCH_SEED)
+    run = replace(spec, grasp_data=data)
     with tempfile.TemporaryDirectory() as folder:
         start = time.perf_counter()
         collect_shard(run, Path(folder))
@@ -227,7 +240,7 @@ def bench_grasp(cfg: Config) -> list[Row]:
     lifted = np.concatenate([part["lifted"] for part in parts])
     executed = np.concatenate([part["executed"] for part in parts])
     accepted = np.concatenate([part["analytic"] >= 0 for part in parts])
-    detail = f"{states} states of heaps {list(cfg.grasp_data.heaps)}, {len(lifted)} candidates, state building included"
+    detail = f"{states} states of heaps {list(data.heaps)}, {len(lifted)} candidates, state building included"
     return [
         Row("labelled grasps per second, 1 worker", len(lifted) / seconds, "grasps/s", detail),
         Row("labelled grasps: executed", float(executed.mean()), "share", "the rest refused by reach or bin walls"),
@@ -236,23 +249,25 @@ def bench_grasp(cfg: Config) -> list[Row]:
     ]
 
 
-def bench_selection(cfg: Config) -> list[Row]:
+def bench_selection(spec: Experiment) -> list[Row]:
     """The ``selection`` suite (setup 5): a decision's ms on heaps of ``heap`` (every visible object's grasp and push
     planned, all pairs scored in one batch) beside the heuristic's on the same scenes; episodes stored per second by
-    one worker (``mssearch/rl/selection_data.py``); pair-DQN updates per second at ``selection_train.batch_size``."""
-    setup = OmegaConf.merge(cfg, {"setup": {"asp": "selection", "push": "learned", "grasp": "learned"}})
+    one worker (``mssearch/rl/selection_data.py``); pair-DQN updates per second at ``selection_train.batch_size``
+    (``train selection``'s settings at their defaults)."""
+    setup = spec.setups[5]
+    train = SelectionTrainConfig()
     with tempfile.TemporaryDirectory() as folder:
-        if checkpoints.resolve(cfg.selection.checkpoint, checkpoints.SELECTION_FILE) is None:
+        if setup.asp.checkpoint is None:  # none ships: an untrained network costs the same
             torch.save({"kind": SELECTION_KIND, "network": selection_network().state_dict()}, f"{folder}/net.pt")
-            setup = OmegaConf.merge(setup, {"selection": {"checkpoint": f"{folder}/net.pt"}})
-        world = make_world(setup)
+            setup = replace(setup, asp=replace(setup.asp, checkpoint=f"{folder}/net.pt"))
+        world = make_world(spec.world)
         try:
             learned, heuristic = make_policy(setup), heuristic_policy(setup)
             times: dict[str, list[float]] = {"pairs": [], "scoring": [], "heuristic": []}
             objects = []
-            for index in range(max(1, cfg.bench.repeats // 2)):
-                world.new_trial(BENCH_SEED + index, cfg.heap)
-                scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+            for index in range(max(1, spec.bench.repeats // 2)):
+                world.new_trial(BENCH_SEED + index, spec.heap)
+                scene = observe(world, world.render(), spec.world.min_target_pixels)
                 objects.append(len(scene.masks))
                 for name, policy in (("pairs", learned), ("heuristic", heuristic)):
                     policy.begin_episode()
@@ -263,21 +278,20 @@ def bench_selection(cfg: Config) -> list[Row]:
                         times["scoring"].append(first.asp_ms)
         finally:
             world.close()
-        data_run = OmegaConf.merge(
-            setup,
-            {"selection_data": {"episodes": max(1, cfg.bench.repeats // 5), "seed": BENCH_SEED, "heaps": [cfg.heap]}},
+        data_settings = SelectionDataConfig(
+            episodes=max(1, spec.bench.repeats // 5), seed=BENCH_SEED, heaps=[spec.heap]
         )
         start = time.perf_counter()
-        collect_selection(data_run, Path(folder) / "data")
+        collect_selection(replace(spec, setup=setup, selection_data=data_settings), Path(folder) / "data")
         seconds = time.perf_counter() - start
         episodes = load_episodes([Path(folder) / "data"])
     rows = int(sum(np.count_nonzero(e["chosen"] >= 0) for e in episodes))
-    data = Dataset(episodes, cfg.selection_train, cfg.selection_data.max_actions)
-    learner = Learner(cfg.selection_train)
-    batch = cfg.selection_train.batch_size
+    data = Dataset(episodes, train, data_settings.max_actions)
+    learner = Learner(train)
+    batch = train.batch_size
     picks = torch.randint(len(data.train), (batch,))
-    update_seconds = median_seconds(lambda: learner.update(data.states(data.train[picks].clone())), cfg.bench.repeats)
-    scene_detail = f"heap {cfg.heap}, {np.mean(objects):.1f} visible objects, learned grasp and push"
+    update_seconds = median_seconds(lambda: learner.update(data.states(data.train[picks].clone())), spec.bench.repeats)
+    scene_detail = f"heap {spec.heap}, {np.mean(objects):.1f} visible objects, learned grasp and push"
     return [
         Row(
             "setup 5 decision ms per step",
@@ -293,7 +307,7 @@ def bench_selection(cfg: Config) -> list[Row]:
             "selection data: executed actions stored per second, 1 worker",
             rows / seconds,
             "steps/s",
-            f"{len(episodes)} episodes of heap {cfg.heap}, heuristic with epsilon {cfg.selection_data.epsilon}",
+            f"{len(episodes)} episodes of heap {spec.heap}, heuristic with epsilon {data_settings.epsilon}",
         ),
         Row("selection data: episodes per hour, 1 worker", 3600 * len(episodes) / seconds, "episodes/h"),
         Row(

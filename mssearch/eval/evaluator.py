@@ -20,10 +20,9 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
 from tqdm import tqdm
 
-from mssearch.config import Config, ConfigError
+from mssearch.config import ConfigError
 from mssearch.eval.observations import PREFIX, SelectionRecorder, write_part
 from mssearch.eval.provenance import (
     comparable_config,
@@ -40,52 +39,51 @@ from mssearch.eval.report import write_reports
 from mssearch.eval.rollout import run_episode
 from mssearch.io import output_dir
 from mssearch.policies.setups import check_checkpoints, heuristic_asp, make_policy
-from mssearch.seeds import split_seeds
 from mssearch.sim.factory import make_world
+from mssearch.spec import Experiment
 
 log = logging.getLogger(__name__)
 
 
-def evaluation_seeds(cfg: Config) -> list[int]:
-    """``eval.seeds`` when given, else the first ``eval.episodes`` seeds of the split ``eval.split``."""
-    if cfg.eval.seeds:
-        return [int(seed) for seed in cfg.eval.seeds]
-    return split_seeds(cfg.eval.split, cfg.eval.episodes)
+def evaluation_seeds(spec: Experiment) -> list[int]:
+    """The experiment's heaps: ``eval.seeds`` when given, else the first ``eval.episodes`` seeds of the split
+    ``eval.split`` (resolved by the command line into ``spec.seeds``)."""
+    return list(spec.seeds)
 
 
-def recorded_seeds(cfg: Config) -> set[int]:
+def recorded_seeds(spec: Experiment) -> set[int]:
     """The first ``eval.record`` evaluation seeds: their episodes get a video and a contact sheet."""
-    return set(evaluation_seeds(cfg)[: cfg.eval.record])
+    return set(spec.seeds[: spec.eval.record])
 
 
 class EpisodeRunner:
-    """One world and one hierarchical policy that run episodes of ``cfg`` by seed, stamped with the config's id
-    and the git commit (on every record: ``provenance.json`` holds the commit of the latest, resumed run only)."""
+    """One world and one hierarchical policy that run episodes of an experiment by seed, stamped with its config
+    id and the git commit (on every record: ``provenance.json`` holds the commit of the latest, resumed run only)."""
 
-    def __init__(self, cfg: Config, folder: Path) -> None:
-        self.cfg, self.folder = cfg, folder
+    def __init__(self, spec: Experiment, folder: Path) -> None:
+        self.spec, self.folder = spec, folder
         # eval.threads torch threads per worker (one core each by default: eval.workers counts cores). The records
         # do not depend on it: what a network hands to the physics is rounded to a grid (policies/learned/numerics).
-        torch.set_num_threads(cfg.eval.threads)
-        self.world = make_world(cfg)
-        self.policy = make_policy(cfg)
-        self.recorded = recorded_seeds(cfg)
-        self.heuristic = heuristic_asp(cfg)
-        self.config_id = provenance_id(comparable_config(cfg))
+        torch.set_num_threads(spec.eval.threads)
+        self.world = make_world(spec.world)
+        self.policy = make_policy(spec.setup)
+        self.recorded = recorded_seeds(spec)
+        self.heuristic = heuristic_asp(spec.setup.heuristic)
+        self.config_id = provenance_id(comparable_config(spec))
         self.commit = git_commit()
 
     def run(self, seed: int) -> EpisodeRecord:
-        cfg = self.cfg
+        spec = self.spec
         keep = seed in self.recorded
-        recorder = SelectionRecorder(self.heuristic) if cfg.eval.observations else None
+        recorder = SelectionRecorder(self.heuristic) if spec.eval.observations else None
         result = run_episode(
             self.world,
             self.policy,
             seed,
-            cfg.heap,
-            cfg.setup.id,
-            cfg.eval.max_actions,
-            cfg.perception.min_target_pixels,
+            spec.heap,
+            spec.setup.id,
+            spec.eval.max_actions,
+            spec.world.min_target_pixels,
             keep_steps=keep,
             recorder=recorder,
         )
@@ -106,12 +104,12 @@ class EpisodeRunner:
 _RUNNER: EpisodeRunner | None = None  # a pool worker's own, built by its first task
 
 
-def _run_seed(config: dict, folder: str, seed: int) -> EpisodeRecord:
+def _run_seed(spec: Experiment, folder: str, seed: int) -> EpisodeRecord:
     """A pool worker's task: the episode of ``seed``, in the worker's one world (built on its first task, so that
     a user's mistake found then, a URDF that does not load, reaches the parent as the task's ConfigError)."""
     global _RUNNER
     if _RUNNER is None:
-        _RUNNER = EpisodeRunner(OmegaConf.merge(OmegaConf.structured(Config), config), Path(folder))
+        _RUNNER = EpisodeRunner(spec, Path(folder))
     return _RUNNER.run(seed)
 
 
@@ -140,9 +138,9 @@ def concurrent_jobs() -> int:
     return 1
 
 
-def default_workers(cfg: Config) -> int:
+def default_workers(spec: Experiment) -> int:
     """``eval.workers``, or (0) this job's share of the cores."""
-    return int(cfg.eval.workers) or max(1, available_cores() // concurrent_jobs())
+    return int(spec.eval.workers) or max(1, available_cores() // concurrent_jobs())
 
 
 def check_folder(folder: Path, stamp: dict, records: list[EpisodeRecord] | None = None) -> None:
@@ -163,21 +161,21 @@ def check_folder(folder: Path, stamp: dict, records: list[EpisodeRecord] | None 
         )
 
 
-def evaluate(cfg: Config, folder: Path | None = None) -> Path:
-    """Run the missing episodes of ``cfg`` into ``folder`` (default: the run dir), then write the reports."""
-    check_checkpoints(cfg)  # fail now, in one line, if a checkpoint the setup needs is missing or wrong
+def evaluate(spec: Experiment, folder: Path | None = None) -> Path:
+    """Run the missing episodes of ``spec`` into ``folder`` (default: the run dir), then write the reports."""
+    check_checkpoints(spec.setup)  # fail now, in one line, if a checkpoint the setup needs is missing or wrong
     folder = Path(folder) if folder is not None else output_dir()
     folder.mkdir(parents=True, exist_ok=True)
-    stamp = provenance(cfg)
+    stamp = provenance(spec)
     path = folder / RECORDS
     existing = read_records(path)
     check_folder(folder, stamp, existing)
     write_provenance(folder, stamp)
     done = finished_seeds(existing)
-    todo = [seed for seed in evaluation_seeds(cfg) if seed not in done]
-    workers = min(default_workers(cfg), max(1, len(todo)))
+    todo = [seed for seed in evaluation_seeds(spec) if seed not in done]
+    workers = min(default_workers(spec), max(1, len(todo)))
     progress = tqdm(
-        total=len(todo), desc=f"setup {cfg.setup.id} heap {cfg.heap}", disable=not cfg.eval.progress, unit="episode"
+        total=len(todo), desc=f"setup {spec.setup.id} heap {spec.heap}", disable=not spec.eval.progress, unit="episode"
     )
     successes = 0
     with RecordWriter(path) as writer:
@@ -191,7 +189,7 @@ def evaluate(cfg: Config, folder: Path | None = None) -> Path:
 
         if workers <= 1 and todo:
             threads = torch.get_num_threads()
-            runner = EpisodeRunner(cfg, folder)
+            runner = EpisodeRunner(spec, folder)
             try:
                 for seed in todo:
                     write(runner.run(seed))
@@ -199,17 +197,17 @@ def evaluate(cfg: Config, folder: Path | None = None) -> Path:
                 runner.close()
                 torch.set_num_threads(threads)
         elif todo:
-            _run_pool(cfg, todo, workers, folder, write)
+            _run_pool(spec, todo, workers, folder, write)
     progress.close()
-    wanted = set(evaluation_seeds(cfg))
+    wanted = set(evaluation_seeds(spec))
     records = [record for record in read_records(path) if record.seed in wanted]
     if records:
         write_reports(records, folder)
         total = sum(record.success for record in records)
         log.info(
             "setup %s heap %s: %d/%d succeeded; records and reports in %s",
-            cfg.setup.id,
-            cfg.heap,
+            spec.setup.id,
+            spec.heap,
             total,
             len(records),
             folder,
@@ -217,13 +215,14 @@ def evaluate(cfg: Config, folder: Path | None = None) -> Path:
     return folder
 
 
-def _run_pool(cfg: Config, todo: list[int], workers: int, folder: Path, write: Callable[[EpisodeRecord], None]) -> None:
+def _run_pool(
+    spec: Experiment, todo: list[int], workers: int, folder: Path, write: Callable[[EpisodeRecord], None]
+) -> None:
     """Run ``todo`` on ``workers`` spawned processes, one seed per task (a long episode does not hold up the
     seeds behind it), and ``write`` each record as it arrives; a worker's ConfigError is raised here again."""
-    config = OmegaConf.to_container(cfg, resolve=True)
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(workers, context) as pool:
-        pending = {pool.submit(_run_seed, config, str(folder), seed) for seed in todo}
+        pending = {pool.submit(_run_seed, spec, str(folder), seed) for seed in todo}
         try:
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)

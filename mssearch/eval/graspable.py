@@ -9,13 +9,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from mssearch.config import Config
 from mssearch.perception.scene import observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.sim import primitives
 from mssearch.sim.factory import make_world
 from mssearch.sim.objects import ObjectKind, UrdfKind
 from mssearch.sim.world import World, random_quaternion
+from mssearch.spec import Experiment
 
 GRASPABLE_SEED = 10_000  # in the train split
 
@@ -30,18 +30,18 @@ def drop_alone(world: World, kind: ObjectKind | UrdfKind, index: int) -> None:
     world.arrange([(kind, drop, random_quaternion(rng))])
 
 
-def graspable(cfg: Config, drops: int) -> pd.DataFrame:
-    """One row per kind: ``planned``, ``lifted`` and ``delivered`` counts of ``drops`` drops, and whether the kind
-    may be the target."""
-    world = make_world(cfg)
-    planner = AntipodalGraspPlanner(cfg.grasp)
+def graspable(spec: Experiment, drops: int) -> pd.DataFrame:
+    """One row per kind: ``planned``, ``lifted`` and ``delivered`` counts of ``drops`` drops by the analytic
+    planner (at the setup's ``grasp`` settings), and whether the kind may be the target."""
+    world = make_world(spec.world)
+    planner = AntipodalGraspPlanner(spec.setup.section("grasp"))
     rows = []
     try:
         for kind in world.object_set.kinds:
             planned = lifted = delivered = 0
             for index in range(drops):
                 drop_alone(world, kind, index)
-                plan = planner.plan(observe(world, world.render(), cfg.perception.min_target_pixels), world.target)
+                plan = planner.plan(observe(world, world.render(), spec.world.min_target_pixels), world.target)
                 if plan is None:
                     continue
                 planned += 1

@@ -1,14 +1,19 @@
 """What produced a folder of episode records: ``provenance.json`` beside ``episodes.jsonl``.
 
-It holds the git commit and package version, the object set, the hashes of the checkpoints the setup uses, and
-the *comparable configuration*: every setting that changes an episode (simulation, objects, perception, the
-planners, the setup's policies, the action budget), flattened to dotted keys, with checkpoints replaced by
-their SHA-256. Its hash, ``config_id``, is stamped on every record, so that records of differing configurations
-are never mixed silently: the evaluator refuses to resume into a folder of another configuration, and
-``mssearch report`` keeps differing configurations apart and says which settings differ. The git commit is
-stamped on every record as well: a resumed run rewrites ``provenance.json`` with its own commit. ``platform``
-names the machine (CPU model, thread count, versions of Python, torch, numpy and pybullet): records are meant to
-be the same on any machine, and this is what to compare when two are not.
+It holds the git commit and package version, the object set, the hashes of the checkpoints the setup uses, the
+whole experiment spec (``experiment``: ``dataclasses.asdict`` of it) and the *comparable configuration*: the
+settings that change an episode, flattened to dotted keys. Those are the work cell (``sim.*``, every physical
+constant of ``mssearch/sim/cell.py`` with the user's settings, the GUI aside), the object set by content (its
+kinds' and targets' names hashed, not the folder's path, so that the same objects on two machines compare equal),
+its scale and mass, perception, the keys of each of the setup's components that its registry entry names
+(``episode_keys`` in ``mssearch/policies/setups.py``: the learned push's ``fsp.distance`` but no other FSP key)
+with the SHA-256 of each checkpoint, the heap size and the action budget. Its hash, ``config_id``, is stamped on
+every record, so that records of differing configurations are never mixed silently: the evaluator refuses to
+resume into a folder of another configuration, and ``mssearch report`` keeps differing configurations apart and
+says which settings differ. A refactor that changes no episode keeps it. The git commit is stamped on every
+record as well: a resumed run rewrites ``provenance.json`` with its own commit. ``platform`` names the machine
+(CPU model, thread count, versions of Python, torch, numpy and pybullet): records are meant to be the same on any
+machine, and this is what to compare when two are not.
 
 Settings that do not change an episode are left out: how many episodes and workers, progress bars, videos,
 training and benchmark settings. ``setup`` and ``heap`` are part of the comparable config but are what a sweep
@@ -20,20 +25,18 @@ from __future__ import annotations
 import hashlib
 import json
 import subprocess
+from dataclasses import asdict
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from omegaconf import OmegaConf
-
-from mssearch.config import Config
 from mssearch.io import atomic_write_text
-from mssearch.policies.learned import checkpoints as shipped
 from mssearch.policies.setups import checkpoint_paths, episode_settings
 from mssearch.sim.factory import object_set_for
+from mssearch.sim.objects import ObjectSet
+from mssearch.spec import Experiment, plain_data
 
 PROVENANCE = "provenance.json"
-EPISODE_SECTIONS = ("sim", "objects", "perception", "grasp", "fsp")
 SWEPT = ("setup.id", "setup.asp", "setup.push", "heap")
 DIRTY = "-dirty-"  # between a commit and the hash of the uncommitted diff it ran with (git_commit)
 
@@ -46,18 +49,38 @@ def _flatten(prefix: str, value: Any, into: dict[str, Any]) -> None:
         into[prefix] = value
 
 
-def comparable_config(cfg: Config) -> dict[str, Any]:
+def _names_hash(names: list[str]) -> str:
+    return hashlib.sha256("\n".join(sorted(names)).encode()).hexdigest()[:12]
+
+
+def object_identity(object_set: ObjectSet) -> dict[str, Any]:
+    """The object set by content: how many kinds and targets, and their names hashed."""
+    names = sorted(kind.name for kind in object_set.kinds)
+    targets = sorted(object_set.targets) if object_set.targets is not None else names
+    return {
+        "count": len(names),
+        "names_sha256": _names_hash(names),
+        "targets": len(targets),
+        "targets_sha256": _names_hash(targets),
+    }
+
+
+def comparable_config(spec: Experiment, object_set: ObjectSet | None = None) -> dict[str, Any]:
     """The settings that change an episode, as dotted keys (see the module docstring)."""
-    plain = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
+    world = spec.world
     flat: dict[str, Any] = {}
-    for section in EPISODE_SECTIONS:
-        _flatten(section, plain.get(section, {}), flat)
+    _flatten("sim", plain_data(asdict(world.cell)), flat)
     flat.pop("sim.gui", None)  # a window does not change the physics
-    flat.update(episode_settings(cfg))  # the setup's components and their own settings (setups.REGISTRY)
-    flat["heap"] = int(cfg.heap)
-    flat["eval.max_actions"] = int(cfg.eval.max_actions)
-    for key, path in checkpoint_paths(cfg).items():
-        flat[f"{key}.sha256"] = shipped.sha256(path)
+    objects = world.objects
+    identity = object_identity(object_set if object_set is not None else object_set_for(world))
+    flat["objects.source"] = str(getattr(objects.source, "value", objects.source))
+    flat["objects.scale"] = float(objects.scale)
+    flat["objects.mass"] = objects.mass
+    flat.update({f"objects.{key}": value for key, value in identity.items()})
+    _flatten("perception", asdict(world.perception), flat)
+    flat.update(plain_data(episode_settings(spec.setup)))  # the setup's components and their keys (setups.REGISTRY)
+    flat["heap"] = int(spec.heap)
+    flat["eval.max_actions"] = int(spec.eval.max_actions)
     return dict(sorted(flat.items()))
 
 
@@ -134,36 +157,34 @@ def machine(threads: int) -> dict[str, Any]:
     }
 
 
-def provenance(cfg: Config) -> dict[str, Any]:
-    """The provenance record of an evaluation of ``cfg``."""
+def provenance(spec: Experiment) -> dict[str, Any]:
+    """The provenance record of an evaluation of ``spec``."""
     from importlib.metadata import PackageNotFoundError, version
 
-    comparable = comparable_config(cfg)
+    object_set = object_set_for(spec.world)
+    comparable = comparable_config(spec, object_set)
     try:
         package = version("mssearch")
     except PackageNotFoundError:
         package = "unknown"
-    object_set = object_set_for(cfg)
-    names = sorted(kind.name for kind in object_set.kinds)
-    targets = sorted(object_set.targets) if object_set.targets is not None else names
+    setup = spec.setup
     return {
         "config_id": config_id(comparable),
         "git_commit": git_commit(),
         "mssearch_version": package,
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
-        "platform": machine(cfg.eval.threads),
+        "platform": machine(spec.eval.threads),
         "object_set": {
             "source": comparable["objects.source"],
-            "root": comparable.get("objects.root"),
-            "count": len(names),
-            "names_sha256": hashlib.sha256("\n".join(names).encode()).hexdigest()[:12],
-            "targets": len(targets),
-            "targets_sha256": hashlib.sha256("\n".join(targets).encode()).hexdigest()[:12],
+            "root": spec.world.objects.root,
+            **object_identity(object_set),
         },
         "checkpoints": {
-            key: {"path": path, "sha256": shipped.sha256(path)} for key, path in checkpoint_paths(cfg).items()
+            key: {"path": path, "sha256": next(c.sha256 for c in setup.components if c.checkpoint == path)}
+            for key, path in checkpoint_paths(setup).items()
         },
         "config": comparable,
+        "experiment": spec.as_dict(),
     }
 
 

@@ -15,16 +15,17 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
-from mssearch.config import Config, ConfigError
+from mssearch.config import ConfigError
 from mssearch.eval.merged import build_report
 from mssearch.io import output_dir
+from mssearch.spec import Experiment
 
 log = logging.getLogger(__name__)
 
 
-def report(cfg: Config) -> Path:
+def report(spec: Experiment) -> Path:
     """``mssearch report``: the report of ``report.paths`` in the run dir."""
-    path = build_report(list(cfg.report.paths), output_dir())
+    path = build_report(list(spec.report.paths), output_dir())
     log.info("report: %s", path)
     return path
 
@@ -33,6 +34,7 @@ class SweepReport(Callback):
     """Write the merged report of an ``eval`` sweep into its sweep dir."""
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        # Hydra's callback API hands over the composed root; only the command and the sweep dir are read.
         if config.get("command") != "eval":
             return
         folder = Path(config.hydra.sweep.dir)

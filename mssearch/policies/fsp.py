@@ -22,13 +22,13 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from omegaconf import OmegaConf
 
 from mssearch.config import FspConfig
 from mssearch.perception.crops import mask_centre
 from mssearch.perception.free_space import free_space_of
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.geometry import HAND_ABOVE_TOOL, HAND_HALF_SPAN, TIP_BELOW_TOOL, hand_clear_of_bin
+from mssearch.sim.gripper import PAD_WIDTH
 
 
 @dataclass
@@ -49,7 +49,7 @@ class FreeSpacePushPolicy:
     """See the module docstring."""
 
     def __init__(self, config: FspConfig) -> None:
-        self.config = config if isinstance(config, FspConfig) else OmegaConf.to_object(config)
+        self.config = config
 
     def plan(self, scene: SceneObservation, ooi: int) -> PlannedPush | None:
         config = self.config
@@ -77,7 +77,7 @@ class FreeSpacePushPolicy:
             back += 1.0
         start_uv = centre - (back + config.behind / pixel) * heading
         across = np.array([-heading[1], heading[0]])
-        finger = np.linspace(-config.finger_width / 2, config.finger_width / 2, 5) / pixel
+        finger = np.linspace(-PAD_WIDTH / 2, PAD_WIDTH / 2, 5) / pixel
         around_start = start_uv + finger[:, None] * across
         under_fingers = max(_height(heights, point, others | ~mask) for point in around_start)
         tool_height = max(scene.floor_height + 0.025, under_fingers + config.clearance + TIP_BELOW_TOOL)

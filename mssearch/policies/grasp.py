@@ -31,12 +31,19 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from omegaconf import OmegaConf
 
 from mssearch.config import GraspConfig
 from mssearch.perception.masks import box_and_pixels
 from mssearch.perception.scene import SceneObservation
-from mssearch.sim.gripper import FIT_MARGIN, HAND_ABOVE_TOOL, HAND_HALF_SPAN, PAD_GAP_OPEN, TIP_BELOW_TOOL
+from mssearch.sim.gripper import (
+    FIT_MARGIN,
+    HAND_ABOVE_TOOL,
+    HAND_HALF_SPAN,
+    PAD_GAP_OPEN,
+    PAD_THICKNESS,
+    PAD_WIDTH,
+    TIP_BELOW_TOOL,
+)
 
 # Design constants of the planner (docs/decisions.md says what each replaced and what it measured).
 THIN_CENTRES, THIN_SPACING = 8, 0.008  # extra centres on a mask's parts narrower than the open hand, 8 mm apart
@@ -74,8 +81,7 @@ class AntipodalGraspPlanner:
     """Plans top-down parallel-jaw grasps from a :class:`SceneObservation`; see the module docstring."""
 
     def __init__(self, config: GraspConfig) -> None:
-        # A plain dataclass, not an OmegaConf node: attribute access on DictConfig costs ~5 us in the hot loop.
-        self.config = config if isinstance(config, GraspConfig) else OmegaConf.to_object(config)
+        self.config = config
         self.max_width = PAD_GAP_OPEN - FIT_MARGIN
 
     def plan(self, scene: SceneObservation, ooi: int) -> PlannedGrasp | None:
@@ -92,7 +98,7 @@ class AntipodalGraspPlanner:
         context = _Context(scene, mask, config)
         best, quality = self._most_robust(context, rng, None, -1.0)
         if quality < 1.0:  # nothing is more robust than 1
-            rim = context.solid_part(RIM_DEPTH, config.finger_width * config.finger_thickness)
+            rim = context.solid_part(RIM_DEPTH, PAD_WIDTH * PAD_THICKNESS)
             if rim is not None:
                 best, quality = self._most_robust(_Context(scene, rim, config), rng, best, quality)
         return None if best is None else self._to_world(scene, best, quality)
@@ -284,7 +290,7 @@ class AntipodalGraspPlanner:
         config, pixel = self.config, context.metres_per_pixel
         if len(middle) == 0:
             return np.zeros(0)
-        outer = opening / 2.0 / pixel + config.finger_thickness / pixel
+        outer = opening / 2.0 / pixel + PAD_THICKNESS / pixel
         # Each open finger's path: from just beyond its contact (not the OOI's own edge) to its outer face, 1 px
         # apart (as np.arange(start, max(start, outer) + 1) counts them), the second finger's the other way.
         paths = []
@@ -372,7 +378,7 @@ class _Context:
         self.distance = distance[top:bottom, left:right]  # in the box: it is 0 off the mask
         # Sample offsets (px) across a finger, along and across the hand: fixed for this call's pixel size.
         pixel = self.metres_per_pixel
-        self.finger_spread = np.linspace(-config.finger_width / 2.0, config.finger_width / 2.0, 5) / pixel
+        self.finger_spread = np.linspace(-PAD_WIDTH / 2.0, PAD_WIDTH / 2.0, 5) / pixel
         self.hand_span = np.linspace(-HAND_HALF_SPAN, HAND_HALF_SPAN, 25) / pixel
 
     def solid_part(self, rim_depth: float, min_area: float) -> np.ndarray | None:

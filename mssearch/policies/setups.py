@@ -2,21 +2,32 @@
 
 A setup's config (``conf/setup/N.yaml``) names a component for each of three slots: ``setup.grasp``,
 ``setup.push`` and ``setup.asp``. :data:`REGISTRY` holds, for each component, everything the rest of the project
-needs to know about it: its config section, its checkpoint (the shipped file used when none is given, the loader
-that checks a file is of its kind, the command that trains one), how it is built, the settings outside the world's
-sections that change an episode (for ``provenance.comparable_config``), and, for an action selection, how the
-policy around it is assembled. :func:`make_policy`, :func:`check_checkpoints`, :func:`checkpoint_paths` and
-:func:`episode_settings` all read it. Adding a grasp policy is one entry here, its config section and its value of
-``setup.grasp``.
+needs to know about it: its config sections (its own first), its checkpoint (the shipped file used when none is
+given, the loader that checks a file is of its kind, the command that trains one), how it is built from its
+:class:`~mssearch.spec.ComponentSpec`, the keys of its sections that change an episode (what ``config_id``
+hashes, ``mssearch/eval/provenance.py``), and, for an action selection, how the policy around it is assembled.
+:func:`resolve_setup` (the command line's, once per command), :func:`make_policy`, :func:`check_checkpoints` and
+:func:`episode_settings` all read it. Adding a grasp policy is one entry here, its config section and its value
+of ``setup.grasp``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 from typing import Any
 
-from mssearch.config import Config, ConfigError
+from mssearch.config import (
+    AspConfig,
+    ConfigError,
+    FspConfig,
+    GraspConfig,
+    LearnedGraspConfig,
+    PushPolicyConfig,
+    SelectionConfig,
+    SetupConfig,
+)
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.hierarchy import (
@@ -33,119 +44,115 @@ from mssearch.policies.learned.asp import LearnedAsp, load_asp_policy
 from mssearch.policies.learned.grasp import LearnedGraspPolicy, load_grasp_policy
 from mssearch.policies.learned.push import LearnedPushPolicy, load_push_policy
 from mssearch.policies.learned.selection import LearnedSelection, load_selection_policy
+from mssearch.sim.cell import TRANSIT_HEIGHT
+from mssearch.spec import SLOTS, ComponentSpec, SetupSpec
 
-SLOTS = ("grasp", "push", "asp")  # the fields of SetupConfig that choose a component
-
-
-def component_name(value: object) -> str:
-    """A setup's component name, from its enum or its plain string (configs rebuilt in worker processes)."""
-    return str(getattr(value, "value", value))
+# The heuristic ASP's grasp threshold where ``asp.grasp_threshold`` is null, per grasp policy (AspConfig says why).
+GRASP_THRESHOLDS = {"analytic": 0.0, "learned": 0.5}
 
 
-def _hierarchy(cfg: Config, grasp: GraspPolicy, push: PushPolicy, asp: ActionSelection) -> HierarchicalPolicy:
+def _hierarchy(asp_spec: ComponentSpec, grasp: GraspPolicy, push: PushPolicy, asp: ActionSelection) -> Any:
     """The paper's hierarchy: the ranking, then the ASP on one object at a time (§III)."""
     return HierarchicalPolicy(grasp_policy=grasp, push_policy=push, asp=asp, repeat_guard=RepeatGuard())
 
 
-def _pair_selection(cfg: Config, grasp: GraspPolicy, push: PushPolicy, scorer: Any) -> PairSelectionPolicy:
+def _pair_selection(asp_spec: ComponentSpec, grasp: GraspPolicy, push: PushPolicy, scorer: Any) -> Any:
     """Setup 5: one learned choice of (object, action) over every visible object."""
     return PairSelectionPolicy(
         grasp_policy=grasp,
         push_policy=push,
         scorer=scorer,
         repeat_guard=RepeatGuard(),
-        grasp_threshold=selection_grasp_threshold(cfg),
+        grasp_threshold=float(asp_spec.section("selection").grasp_threshold),
     )
 
 
 @dataclass(frozen=True)
 class Component:
-    """One plug-in: ``slot`` and ``name`` are the setup's ``setup.<slot>=<name>`` that choose it; ``section`` its
-    config section; ``shipped`` the packaged checkpoint used when ``<section>.checkpoint`` is null (None: it takes
-    no checkpoint), ``load`` the function that checks a file is of its kind, ``trainer`` the command that writes
-    one; ``build(cfg, checkpoint path or None)`` makes it; ``settings(cfg)`` are the settings beyond the world's
-    sections that change its episodes; an action selection's ``assemble`` composes the policy around it."""
+    """One plug-in: ``slot`` and ``name`` are the setup's ``setup.<slot>=<name>`` that choose it; ``sections`` its
+    config sections, its own first (whose ``checkpoint`` names its file); ``shipped`` the packaged checkpoint used
+    when that is null (None: it takes no checkpoint), ``load`` the function that checks a file is of its kind,
+    ``trainer`` the command that writes one; ``build(spec)`` makes it from its ComponentSpec; ``episode_keys`` the
+    keys of its sections that change an episode (a section's name: all of its keys); an action selection's
+    ``assemble`` composes the policy around it."""
 
     slot: str
     name: str
-    section: str
-    build: Callable[[Config, str | None], Any]
+    sections: tuple[str, ...]
+    build: Callable[[ComponentSpec], Any]
+    episode_keys: tuple[str, ...] = ()
     description: str = ""
     shipped: str | None = None
     load: Callable[[str], Any] | None = None
     trainer: str = ""
-    settings: Callable[[Config], dict[str, Any]] = field(default=lambda cfg: {})
-    assemble: Callable[[Config, GraspPolicy, PushPolicy, Any], Any] = _hierarchy
+    assemble: Callable[[ComponentSpec, GraspPolicy, PushPolicy, Any], Any] = _hierarchy
 
     @property
     def checkpoint_key(self) -> str:
-        return f"{self.section}.checkpoint"
+        return f"{self.sections[0]}.checkpoint"
 
-    def checkpoint(self, cfg: Config) -> str | None:
-        """The checkpoint this component runs with: the given one, else the shipped one; None for a component
-        that takes none; a one-line ConfigError where neither exists."""
+    def resolve(self, section_of: Callable[[str], Any]) -> ComponentSpec:
+        """This component's spec: its sections (``section_of(name)``), its checkpoint (the given one, else the
+        shipped one; None where neither exists, which :meth:`checkpoint` reports) and the file's SHA-256."""
+        sections = {name: section_of(name) for name in self.sections}
+        path = None
+        if self.shipped is not None:
+            path = checkpoints.resolve(sections[self.sections[0]].checkpoint, self.shipped)
+        digest = checkpoints.sha256(path) if path is not None and Path(path).is_file() else None
+        return ComponentSpec(self.slot, self.name, sections, path, digest)
+
+    def checkpoint(self, spec: ComponentSpec, setup: int) -> str | None:
+        """The checkpoint this component runs with; None for a component that takes none; a one-line ConfigError
+        where neither a given nor a shipped one exists."""
         if self.shipped is None:
             return None
-        path = checkpoints.resolve(getattr(cfg, self.section).checkpoint, self.shipped)
-        if path is None:
+        if spec.checkpoint is None:
             raise ConfigError(
-                f"setup={cfg.setup.id} (setup.{self.slot}={self.name}) uses {self.description}: give "
+                f"setup={setup} (setup.{self.slot}={self.name}) uses {self.description}: give "
                 f"{self.checkpoint_key}=PATH (a {self.shipped} written by '{self.trainer}'; this installation "
                 "ships none)"
             )
-        return path
+        return spec.checkpoint
 
-    def make(self, cfg: Config) -> Any:
-        return self.build(cfg, self.checkpoint(cfg))
-
-
-# The heuristic ASP's grasp threshold where ``asp.grasp_threshold`` is null, per grasp policy (AspConfig says why).
-GRASP_THRESHOLDS = {"analytic": 0.0, "learned": 0.5}
+    def make(self, spec: ComponentSpec, setup: int) -> Any:
+        self.checkpoint(spec, setup)
+        return self.build(spec)
 
 
-def _or_grasp_policys_own(given: float | None, cfg: Config) -> float:
-    return float(given) if given is not None else GRASP_THRESHOLDS[component_name(cfg.setup.grasp)]
+def heuristic_asp(settings: AspConfig) -> HeuristicAsp:
+    """Mechanical Search's ASP at ``settings``' thresholds (resolved: see :func:`resolve_setup`)."""
+    return HeuristicAsp(float(settings.grasp_threshold), float(settings.push_threshold))
 
 
-def grasp_threshold(cfg: Config) -> float:
-    """``asp.grasp_threshold``, or the setup's grasp policy's own where it is null."""
-    return _or_grasp_policys_own(cfg.asp.grasp_threshold, cfg)
-
-
-def selection_grasp_threshold(cfg: Config) -> float:
-    """``selection.grasp_threshold``, or the setup's grasp policy's own where it is null."""
-    return _or_grasp_policys_own(cfg.selection.grasp_threshold, cfg)
-
-
-def heuristic_asp(cfg: Config) -> HeuristicAsp:
-    """Mechanical Search's ASP at the config's thresholds."""
-    return HeuristicAsp(grasp_threshold(cfg), cfg.asp.push_threshold)
+def _learned_grasp(spec: ComponentSpec) -> LearnedGraspPolicy:
+    own = spec.section("learned_grasp")
+    return LearnedGraspPolicy(spec.checkpoint, spec.section("grasp"), own.samples, own.planned)
 
 
 REGISTRY: dict[tuple[str, str], Component] = {
     (entry.slot, entry.name): entry
     for entry in (
-        Component("grasp", "analytic", "grasp", lambda cfg, _: AntipodalGraspPlanner(cfg.grasp)),
+        Component(
+            "grasp", "analytic", ("grasp",), lambda spec: AntipodalGraspPlanner(spec.section("grasp")), ("grasp",)
+        ),
         Component(
             "grasp",
             "learned",
-            "learned_grasp",
-            lambda cfg, path: LearnedGraspPolicy(path, cfg.grasp, cfg.learned_grasp.samples, cfg.learned_grasp.planned),
+            ("learned_grasp", "grasp"),  # the analytic planner's grasps are among its candidates
+            _learned_grasp,
+            ("grasp", "learned_grasp.samples", "learned_grasp.planned"),
             description="the learned grasp",
             shipped=checkpoints.GRASP_FILE,
             load=load_grasp_policy,
             trainer="mssearch train grasp",
-            settings=lambda cfg: {
-                "learned_grasp.samples": int(cfg.learned_grasp.samples),
-                "learned_grasp.planned": int(cfg.learned_grasp.planned),
-            },
         ),
-        Component("push", "fsp", "fsp", lambda cfg, _: FreeSpacePushPolicy(cfg.fsp)),
+        Component("push", "fsp", ("fsp",), lambda spec: FreeSpacePushPolicy(spec.section("fsp")), ("fsp",)),
         Component(
             "push",
             "learned",
-            "push",
-            lambda cfg, path: LearnedPushPolicy(path, cfg.fsp.distance, cfg.sim.transit_height),
+            ("push", "fsp"),  # fsp.distance: every push's length
+            lambda spec: LearnedPushPolicy(spec.checkpoint, spec.section("fsp").distance, TRANSIT_HEIGHT),
+            ("fsp.distance",),
             description="the learned push policy",
             shipped=checkpoints.PUSH_FILE,
             load=load_push_policy,
@@ -154,18 +161,15 @@ REGISTRY: dict[tuple[str, str], Component] = {
         Component(
             "asp",
             "heuristic",
-            "asp",
-            lambda cfg, _: heuristic_asp(cfg),
-            settings=lambda cfg: {
-                "asp.grasp_threshold": grasp_threshold(cfg),
-                "asp.push_threshold": float(cfg.asp.push_threshold),
-            },
+            ("asp",),
+            lambda spec: heuristic_asp(spec.section("asp")),
+            ("asp.grasp_threshold", "asp.push_threshold"),
         ),
         Component(
             "asp",
             "learned",
-            "asp",
-            lambda cfg, path: LearnedAsp(path),
+            ("asp",),
+            lambda spec: LearnedAsp(spec.checkpoint),
             description="the learned action selection policy",
             shipped=checkpoints.ASP_FILE,
             load=load_asp_policy,
@@ -174,66 +178,123 @@ REGISTRY: dict[tuple[str, str], Component] = {
         Component(
             "asp",
             "selection",
-            "selection",
-            lambda cfg, path: LearnedSelection(path),
+            ("selection",),
+            lambda spec: LearnedSelection(spec.checkpoint),
+            ("selection.grasp_threshold",),
             description="the learned selection",
             shipped=checkpoints.SELECTION_FILE,
             load=load_selection_policy,
             trainer="mssearch train selection",
-            settings=lambda cfg: {"selection.grasp_threshold": selection_grasp_threshold(cfg)},
             assemble=_pair_selection,
         ),
     )
 }
 
 
-def components(cfg: Config) -> dict[str, Component]:
-    """Slot -> the registry entry that ``cfg.setup`` names for it."""
-    return {slot: REGISTRY[slot, component_name(getattr(cfg.setup, slot))] for slot in SLOTS}
+def entry(spec: ComponentSpec) -> Component:
+    """The registry entry of a component spec."""
+    return REGISTRY[spec.slot, spec.name]
 
 
-def make_policy(cfg: Config, asp: ActionSelection | None = None) -> HierarchicalPolicy | PairSelectionPolicy:
-    """The policy that ``cfg.setup`` names (a ConfigError, one line, for a component whose checkpoint is missing),
-    assembled by its action selection's entry; ``asp`` replaces the setup's ASP inside the paper's hierarchy (the
-    ASP's training env, where the agent being trained chooses)."""
-    parts = components(cfg)
-    grasp, push = parts["grasp"].make(cfg), parts["push"].make(cfg)
+def _threshold(given: float | None, grasp: str) -> float:
+    return float(given) if given is not None else GRASP_THRESHOLDS[grasp]
+
+
+def resolve_setup(setup: SetupConfig, section_of: Callable[[str], Any]) -> SetupSpec:
+    """The spec of ``setup``: for each slot its registry entry resolved (``section_of(name)`` gives a config
+    section), the grasp thresholds that are null made the setup's grasp policy's own (``asp.grasp_threshold``,
+    ``selection.grasp_threshold``), and the heuristic ASP's resolved settings. The command line calls it once."""
+    names = {slot: str(getattr(getattr(setup, slot), "value", getattr(setup, slot))) for slot in SLOTS}
+    grasp = names["grasp"]
+
+    def resolved(name: str) -> Any:
+        section = section_of(name)
+        if name in ("asp", "selection"):
+            return replace(section, grasp_threshold=_threshold(section.grasp_threshold, grasp))
+        return section
+
+    parts = {}
+    for slot in SLOTS:
+        if (slot, names[slot]) not in REGISTRY:
+            valid = ", ".join(name for kind, name in REGISTRY if kind == slot)
+            raise ConfigError(f"setup.{slot}={names[slot]} is not a component; valid: {valid}")
+        parts[slot] = REGISTRY[slot, names[slot]].resolve(resolved)
+    return SetupSpec(int(setup.id), parts["grasp"], parts["push"], parts["asp"], heuristic=resolved("asp"))
+
+
+# The schema of each component section (the root config's fields of these names).
+SECTION_SCHEMAS = {
+    "grasp": GraspConfig,
+    "learned_grasp": LearnedGraspConfig,
+    "fsp": FspConfig,
+    "push": PushPolicyConfig,
+    "asp": AspConfig,
+    "selection": SelectionConfig,
+}
+
+
+def default_setup(setup: SetupConfig | None = None) -> SetupSpec:
+    """``setup`` (default: setup 1) with every component section at its schema's defaults: what the
+    Gymnasium registrations and scripts build without a composed config."""
+    return resolve_setup(setup or SetupConfig(), lambda name: SECTION_SCHEMAS[name]())
+
+
+def make_policy(setup: SetupSpec, asp: ActionSelection | None = None) -> HierarchicalPolicy | PairSelectionPolicy:
+    """The policy of ``setup`` (a ConfigError, one line, for a component whose checkpoint is missing), assembled
+    by its action selection's entry; ``asp`` replaces the setup's ASP inside the paper's hierarchy (the ASP's
+    training env, where the agent being trained chooses)."""
+    grasp = entry(setup.grasp).make(setup.grasp, setup.id)
+    push = entry(setup.push).make(setup.push, setup.id)
     if asp is not None:
-        return _hierarchy(cfg, grasp, push, asp)
-    return parts["asp"].assemble(cfg, grasp, push, parts["asp"].make(cfg))
+        return _hierarchy(setup.asp, grasp, push, asp)
+    chosen = entry(setup.asp)
+    return chosen.assemble(setup.asp, grasp, push, chosen.make(setup.asp, setup.id))
 
 
-def heuristic_policy(cfg: Config) -> HierarchicalPolicy:
+def heuristic_policy(setup: SetupSpec) -> HierarchicalPolicy:
     """The setup's grasp and push policies under the heuristic ranking and ASP (the selection's demonstrator)."""
-    return make_policy(cfg, asp=heuristic_asp(cfg))
+    return make_policy(setup, asp=heuristic_asp(setup.heuristic))
 
 
-def episode_settings(cfg: Config) -> dict[str, Any]:
-    """The setup's components and the settings of theirs, beyond the world's sections, that change an episode."""
-    settings: dict[str, Any] = {"setup.id": int(cfg.setup.id)}
-    for slot, component in components(cfg).items():
-        settings[f"setup.{slot}"] = component.name
-        settings.update(component.settings(cfg))
+def _flatten(prefix: str, value: Any, into: dict[str, Any]) -> None:
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _flatten(f"{prefix}.{key}", item, into)
+    else:
+        into[prefix] = value
+
+
+def episode_settings(setup: SetupSpec) -> dict[str, Any]:
+    """The setup's components, the keys of their sections that change an episode (each entry's
+    ``episode_keys``) and the SHA-256 of each checkpoint they run with, as dotted keys."""
+    settings: dict[str, Any] = {"setup.id": int(setup.id)}
+    for spec in setup.components:
+        component = entry(spec)
+        settings[f"setup.{spec.slot}"] = spec.name
+        flat: dict[str, Any] = {}
+        for name, section in spec.sections.items():
+            _flatten(name, asdict(section), flat)
+        for key in component.episode_keys:
+            settings.update(
+                {found: value for found, value in flat.items() if found == key or found.startswith(f"{key}.")}
+            )
+        if spec.sha256 is not None:
+            settings[f"{component.checkpoint_key}.sha256"] = spec.sha256
     return settings
 
 
-def checkpoint_paths(cfg: Config) -> dict[str, str]:
+def checkpoint_paths(setup: SetupSpec) -> dict[str, str]:
     """Setting -> path of each checkpoint the setup uses (the shipped one where none is given); a learned component
     with neither is left out (:func:`check_checkpoints` says so)."""
-    used = {}
-    for component in components(cfg).values():
-        if component.shipped is not None:
-            path = checkpoints.resolve(getattr(cfg, component.section).checkpoint, component.shipped)
-            if path:
-                used[component.checkpoint_key] = path
-    return used
+    return {entry(spec).checkpoint_key: spec.checkpoint for spec in setup.components if spec.checkpoint is not None}
 
 
-def check_checkpoints(cfg: Config) -> dict[str, str]:
+def check_checkpoints(setup: SetupSpec) -> dict[str, str]:
     """Each checkpoint the setup uses, loaded once to check that it is the right kind; a missing or wrong one is a
     one-line ConfigError. Cheap: no network is built (each worker builds its own)."""
-    for component in components(cfg).values():
-        path = component.checkpoint(cfg)
+    for spec in setup.components:
+        component = entry(spec)
+        path = component.checkpoint(spec, setup.id)
         if path is not None and component.load is not None:
             component.load(path)
-    return checkpoint_paths(cfg)
+    return checkpoint_paths(setup)

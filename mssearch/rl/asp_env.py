@@ -24,22 +24,20 @@ Two additions to the paper (``docs/training.md`` and ``docs/decisions.md`` say w
 
 from __future__ import annotations
 
-from typing import Any
-
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from mssearch.config import AspEnvConfig, Config
+from mssearch.config import AspEnvConfig
 from mssearch.eval.rollout import execute_decision
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.hierarchy import ACTIONS, Decision, HierarchicalPolicy
 from mssearch.policies.learned.observations import SCALARS, asp_observation
-from mssearch.policies.setups import heuristic_policy
-from mssearch.rl.files import env_config
+from mssearch.policies.setups import default_setup, heuristic_policy
 from mssearch.seeds import draw_train_seed
 from mssearch.sim.factory import make_world
 from mssearch.sim.world import World
+from mssearch.spec import Experiment, WorldSpec
 
 SUCCESS_REWARD, INFEASIBLE_REWARD, STEP_REWARD = 20.0, -10.0, -1.0
 
@@ -161,12 +159,12 @@ class ActionSelectionEnv(gymnasium.Env):
         return asp_observation(self._scene, decision.ooi, decision.q_grasp, decision.q_push)
 
 
-def make_asp_env(
-    config: Config | dict | None = None, render_mode: str | None = None, **overrides: Any
-) -> ActionSelectionEnv:
-    """The ASP env of a root ``config`` (schema defaults for the keys it lacks) and dotted ``overrides``
-    (``"asp_env.heap": 10``): its own world, and the hierarchy of ``setup`` with the heuristic ASP standing in for
-    the agent (a learned one would need a trained file)."""
-    cfg = env_config(config, overrides)
-    policy = heuristic_policy(cfg)
-    return ActionSelectionEnv(cfg.asp_env, make_world(cfg), policy, cfg.perception.min_target_pixels, render_mode)
+def make_asp_env(spec: Experiment | None = None, render_mode: str | None = None) -> ActionSelectionEnv:
+    """The ASP env of an experiment (none: every default, as ``gymnasium.make("mssearch/ActionSelection-v0")``
+    builds it): ``spec.asp_env`` (the schema's defaults where the command has none), its own world, and the
+    hierarchy of the setup with the heuristic ASP standing in for the agent (a learned one would need a trained
+    file)."""
+    settings = spec.asp_env if spec is not None and spec.asp_env is not None else AspEnvConfig()
+    world = spec.world if spec is not None else WorldSpec()
+    policy = heuristic_policy(spec.setup if spec is not None else default_setup())
+    return ActionSelectionEnv(settings, make_world(world), policy, world.min_target_pixels, render_mode)

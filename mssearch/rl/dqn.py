@@ -22,7 +22,7 @@ from torchrl.envs import EnvBase, GymWrapper
 from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, SoftUpdate
 
-from mssearch.config import Config, DqnConfig
+from mssearch.config import DqnConfig
 from mssearch.io import atomic_write_text
 from mssearch.policies.hierarchy import ACTIONS, HeuristicAsp
 from mssearch.policies.learned.checkpoints import ASP_KIND
@@ -47,14 +47,15 @@ from mssearch.rl.trainer import (
     train_loop,
 )
 from mssearch.seeds import Split, split_seeds
+from mssearch.spec import Experiment
 
 log = logging.getLogger(__name__)
 EXPORT = "asp_policy.pt"
 
 
-def make_env(config: dict, seed: int | None = None) -> EnvBase:
-    """The ASP env of a root ``config`` (a plain dict in a worker process) for TorchRL."""
-    return make_environment(GymWrapper(make_asp_env(config)), seed)
+def make_env(spec: Experiment, seed: int | None = None) -> EnvBase:
+    """The ASP env of an experiment (in a worker process) for TorchRL."""
+    return make_environment(GymWrapper(make_asp_env(spec)), seed)
 
 
 def make_modules(action_spec: Any, dqn: DqnConfig) -> dict[str, Any]:
@@ -81,17 +82,18 @@ class Dqn:
     epsilon, checkpoints and exports, and the periodic evaluation of the greedy policy against the heuristic ASP on
     the validation heaps."""
 
-    def __init__(self, cfg: Config, run: Run) -> None:
-        self.cfg, self.run = cfg, run
-        self.modules = make_modules(OneHot(3), cfg.dqn)
-        self.loss = make_loss(self.modules, cfg.dqn)
+    def __init__(self, spec: Experiment, run: Run) -> None:
+        self.spec, self.run = spec, run
+        settings = spec.dqn
+        self.modules = make_modules(OneHot(3), settings)
+        self.loss = make_loss(self.modules, settings)
         self.loss.to(run.device)
-        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.dqn.lr)
-        self.updater = SoftUpdate(self.loss, tau=cfg.dqn.tau)
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=settings.lr)
+        self.updater = SoftUpdate(self.loss, tau=settings.tau)
         self.buffer = make_replay_buffer(
-            cfg.dqn.buffer_size, cfg.dqn.batch_size, MirrorAugmentation() if cfg.dqn.symmetry else None
+            settings.buffer_size, settings.batch_size, MirrorAugmentation() if settings.symmetry else None
         )
-        self.eval_env = make_asp_env(run.config)
+        self.eval_env = make_asp_env(spec)
         self.reference: dict[str, float] = {}
 
     def resume(self, path: str, state: dict) -> None:
@@ -130,7 +132,7 @@ class Dqn:
         heaps = self.run.train.eval_episodes
         scores = evaluate_asp(self.eval_env, greedy_choice(self.modules["network"]), heaps)
         if not self.reference:
-            heuristic = evaluate_asp(self.eval_env, heuristic_choice(heuristic_asp(self.cfg)), heaps)
+            heuristic = evaluate_asp(self.eval_env, heuristic_choice(heuristic_asp(self.spec.setup.heuristic)), heaps)
             self.reference.update({f"heuristic_{key}": value for key, value in heuristic.items()})
         return {**{f"policy_{key}": value for key, value in scores.items()}, **self.reference}
 
@@ -138,39 +140,40 @@ class Dqn:
         self.eval_env.close()
 
 
-def train_asp(cfg: Config) -> Path:
+def train_asp(spec: Experiment) -> Path:
     """Run (or resume) DQN training; checkpoints, metrics and the exported Q-network go into the run dir. With
     ``dqn.demonstrations``, a fresh run first pretrains on them (``pretrain_metrics.csv``; a run resumed from a
     checkpoint has done so already); with ``dqn.episodes`` 0 that is all, and its weights are the export."""
-    run = start_run(cfg)
-    dqn = Dqn(cfg, run)
+    run = start_run(spec)
+    dqn = Dqn(spec, run)
+    settings, env = spec.dqn, spec.asp_env
     state: dict[str, Any] = {"frames": 0, "updates": 0, "episodes": 0}
     if run.train.resume:
         dqn.resume(run.train.resume, state)
-    if cfg.dqn.demonstrations and not run.train.resume:
-        data = Demonstrations(cfg.dqn.demonstrations, cfg.dqn, heuristic_asp(cfg), cfg.asp_env.max_steps)
+    if settings.demonstrations and not run.train.resume:
+        data = Demonstrations(settings.demonstrations, settings, heuristic_asp(spec.setup.heuristic), env.max_steps)
         log.info("pretraining on %d demonstration transitions of %d episodes", len(data.train), data.episodes)
-        history = pretrain(dqn, data, cfg.dqn)
+        history = pretrain(dqn, data, settings)
         atomic_write_text(run.folder / "pretrain_metrics.csv", history.to_csv(index=False))
         state["pretrained"] = {"episodes": data.episodes, "transitions": len(data.train)}
-        if cfg.dqn.episodes == 0:
+        if settings.episodes == 0:
             try:
                 _export(run.folder, dqn.modules, state, run.config)
             finally:
                 dqn.close()
             log.info("trained offline only (dqn.episodes=0): %s in %s", EXPORT, run.folder)
             return run.folder
-    dqn.reference = resumed_baselines(state, baseline_conditions(cfg))
-    total = cfg.dqn.episodes * cfg.asp_env.max_steps  # at most; episodes end early on the rollout's stops
-    collector = make_collector(run, make_env, dqn.modules["policy"], state["frames"], total, cfg.dqn.init_random_steps)
+    dqn.reference = resumed_baselines(state, baseline_conditions(spec))
+    total = settings.episodes * env.max_steps  # at most; episodes end early on the rollout's stops
+    collector = make_collector(run, make_env, dqn.modules["policy"], state["frames"], total, settings.init_random_steps)
     schedule = Schedule(
         total=total,
-        init_random_steps=cfg.dqn.init_random_steps,
-        updates_per_step=cfg.dqn.updates_per_step,
-        batch_size=cfg.dqn.batch_size,
-        checkpoint_every=cfg.dqn.checkpoint_every,
-        eval_every=cfg.dqn.eval_every,
-        episodes=cfg.dqn.episodes,
+        init_random_steps=settings.init_random_steps,
+        updates_per_step=settings.updates_per_step,
+        batch_size=settings.batch_size,
+        checkpoint_every=settings.checkpoint_every,
+        eval_every=settings.eval_every,
+        episodes=settings.episodes,
         evaluate_at_end=True,
     )
     try:
@@ -180,10 +183,10 @@ def train_asp(cfg: Config) -> Path:
     return run.folder
 
 
-def baseline_conditions(cfg: Config) -> dict:
+def baseline_conditions(spec: Experiment) -> dict:
     """What the baselines' periodic scores depend on: the evaluation heaps (heap size, how many, the setup's
     qualities)."""
-    return {"heap": cfg.asp_env.heap, "heaps": cfg.train.eval_episodes, "setup": cfg.setup.id}
+    return {"heap": spec.asp_env.heap, "heaps": spec.train.eval_episodes, "setup": spec.setup.id}
 
 
 def evaluate_asp(env: Any, choose: Callable[[Any, dict], int], episodes: int) -> dict[str, float]:

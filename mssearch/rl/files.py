@@ -8,9 +8,8 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from omegaconf import OmegaConf
 
-from mssearch.config import Config, ConfigError
+from mssearch.config import ConfigError
 from mssearch.policies.learned.checkpoints import load_file
 
 
@@ -85,12 +84,3 @@ def loss_state(loss: Any) -> dict:
 def load_checkpoint(path: str | Path) -> dict:
     """A training checkpoint to resume from (one-line ConfigError when missing or corrupt)."""
     return load_file(path, "train.resume", None, "a checkpoint.pt written by 'mssearch train'")
-
-
-def env_config(config: Config | dict | None, overrides: dict[str, Any]) -> Config:
-    """The typed root config for an environment: the schema, merged with ``config`` and dotted ``overrides``."""
-    base = OmegaConf.structured(Config)
-    cfg = OmegaConf.merge(base, config) if config is not None else base
-    for key, value in overrides.items():
-        OmegaConf.update(cfg, key, value)
-    return cfg

@@ -25,12 +25,12 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from omegaconf import OmegaConf
 
-from mssearch.config import Config, GraspConfig
+from mssearch.config import GraspConfig, LearnedGraspConfig, ObjectSource
 from mssearch.eval.records import drop_partial_line
 from mssearch.eval.rollout import play
 from mssearch.io import atomic_savez
@@ -45,6 +45,7 @@ from mssearch.sim import primitives
 from mssearch.sim.client import DATA_PATH
 from mssearch.sim.factory import make_world
 from mssearch.sim.world import World
+from mssearch.spec import Experiment
 
 MANIFEST = "manifest.jsonl"
 
@@ -60,17 +61,17 @@ def label(world: World, state: int, scene: SceneObservation, candidate: Candidat
     return {"executed": outcome.executed, "lifted": outcome.lifted, "grasped": grasped, "reason": outcome.reason}
 
 
-def build_state(world: World, cfg: Config, rng: np.random.Generator) -> tuple[int, SceneObservation, dict]:
+def build_state(world: World, spec: Experiment, rng: np.random.Generator) -> tuple[int, SceneObservation, dict]:
     """A heap on a train seed, played for up to ``grasp_data.max_actions`` actions of setup 1's hierarchy, saved;
     its scene and what made it."""
-    heap = int(rng.choice(list(cfg.grasp_data.heaps)))
+    heap = int(rng.choice(list(spec.grasp_data.heaps)))
     seed = draw_train_seed(rng)
-    actions = int(rng.integers(0, cfg.grasp_data.max_actions + 1))
+    actions = int(rng.integers(0, spec.grasp_data.max_actions + 1))
     world.new_trial(seed, heap)
     if actions:
-        actions = play(world, make_policy(cfg), actions, cfg.perception.min_target_pixels).n_actions
+        actions = play(world, make_policy(spec.setup), actions, spec.world.min_target_pixels).n_actions
     state = world.save_state()
-    scene = observe(world, world.render(), cfg.perception.min_target_pixels)
+    scene = observe(world, world.render(), spec.world.min_target_pixels)
     return state, scene, {"seed": seed, "heap": heap, "actions": actions}
 
 
@@ -94,7 +95,7 @@ def propose(
 
 def collect_part(
     worlds: dict[str, World],
-    cfg: Config,
+    spec: Experiment,
     planner: AntipodalGraspPlanner,
     rng: np.random.Generator,
     proposer: LearnedGraspPolicy | None = None,
@@ -103,20 +104,21 @@ def collect_part(
     for a share ``grasp_data.urdf_share`` of the states, in the world of the URDF folder. ``source`` says where each
     candidate came from: ``planned`` (the analytic planner's grasp and its perturbations), ``sampled`` or
     ``proposed`` (the ``proposer`` network's best ``grasp_data.best`` of ``grasp_data.proposals``)."""
-    source = "urdf" if cfg.grasp_data.urdf_share > 0 and rng.random() < cfg.grasp_data.urdf_share else "builtin"
+    source = "urdf" if spec.grasp_data.urdf_share > 0 and rng.random() < spec.grasp_data.urdf_share else "builtin"
     world = worlds[source]
-    state, scene, origin = build_state(world, cfg, rng)
+    state, scene, origin = build_state(world, spec, rng)
     origin["objects"] = source
     rows: dict[str, list] = {key: [] for key in ("crop", "opening", "depth", "analytic", "executed", "lifted")}
     rows.update({"object": [], "grasped": [], "is_target": [], "source": []})
+    grasp = spec.setup.section("grasp")
     for ooi in sorted(scene.masks):
-        sampled = sample_candidates(scene, ooi, rng, cfg.grasp_data.candidates, cfg.grasp)
+        sampled = sample_candidates(scene, ooi, rng, spec.grasp_data.candidates, grasp)
         if not sampled:
             continue
         planned = planned_candidates(scene, ooi, planner, rng, 2)
         proposed = []
         if proposer is not None:
-            proposed = propose(scene, ooi, proposer, rng, cfg.grasp_data.proposals, cfg.grasp_data.best, cfg.grasp)
+            proposed = propose(scene, ooi, proposer, rng, spec.grasp_data.proposals, spec.grasp_data.best, grasp)
         candidates = planned + sampled + proposed
         rows["source"] += ["planned"] * len(planned) + ["sampled"] * len(sampled) + ["proposed"] * len(proposed)
         # One object's crops and analytic qualities at once: the height map and the mask's context built once.
@@ -162,26 +164,29 @@ def listed_parts(folder: Path) -> list[dict]:
     return entries
 
 
-def collect_shard(cfg: Config, folder: Path) -> Path:
+def collect_shard(spec: Experiment, folder: Path) -> Path:
     """Fill ``folder`` with the ``grasp_data.states`` parts of shard ``grasp_data.shard``, resuming after the parts
     its manifest lists."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     drop_partial_line(folder / MANIFEST)  # a line cut by a kill: its part is collected again
     done = len(listed_parts(folder))
-    worlds = {"builtin": make_world(cfg)}
-    if cfg.grasp_data.urdf_share > 0:
-        root = cfg.grasp_data.urdf_root or str(DATA_PATH / "random_urdfs")
-        worlds["urdf"] = make_world(OmegaConf.merge(cfg, {"objects": {"source": "urdf_dir", "root": root}}))
-    planner = AntipodalGraspPlanner(cfg.grasp)
+    worlds = {"builtin": make_world(spec.world)}
+    if spec.grasp_data.urdf_share > 0:
+        root = spec.grasp_data.urdf_root or str(DATA_PATH / "random_urdfs")
+        objects = replace(spec.world.objects, source=ObjectSource.urdf_dir, root=root)
+        worlds["urdf"] = make_world(replace(spec.world, objects=objects))
+    grasp = spec.setup.section("grasp")
+    planner = AntipodalGraspPlanner(grasp)
     proposer = None
-    if cfg.grasp_data.policy is not None:
-        proposer = LearnedGraspPolicy(cfg.grasp_data.policy, cfg.grasp, cfg.learned_grasp.samples)
+    if spec.grasp_data.policy is not None:
+        samples = spec.setup.grasp.sections.get("learned_grasp", LearnedGraspConfig()).samples
+        proposer = LearnedGraspPolicy(spec.grasp_data.policy, grasp, samples)
     try:
         with open(folder / MANIFEST, "a", encoding="utf-8") as manifest:
-            for index in range(done, cfg.grasp_data.states):
-                rng = np.random.default_rng([cfg.grasp_data.seed, cfg.grasp_data.shard, index])
-                part = collect_part(worlds, cfg, planner, rng, proposer)
+            for index in range(done, spec.grasp_data.states):
+                rng = np.random.default_rng([spec.grasp_data.seed, spec.grasp_data.shard, index])
+                part = collect_part(worlds, spec, planner, rng, proposer)
                 name = f"part_{index:06d}.npz"
                 atomic_savez(folder / name, **part["arrays"])
                 entry = {"part": name, "candidates": len(part["arrays"]["lifted"]), **part["origin"]}

@@ -25,15 +25,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import torch
-from omegaconf import OmegaConf
 
-from mssearch.config import Config, ConfigError, GraspTrainConfig
+from mssearch.config import ConfigError, GraspTrainConfig
 from mssearch.io import atomic_write_text, output_dir, save_figure
 from mssearch.policies.learned.checkpoints import GRASP_KIND
 from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.rl.files import save_atomic
 from mssearch.rl.grasp_data import MANIFEST, collect_shard, listed_parts
 from mssearch.seeds import Split, split_of
+from mssearch.spec import Experiment
 
 log = logging.getLogger(__name__)
 EXPORT = "grasp_policy.pt"
@@ -183,15 +183,15 @@ def plot_curve(history: pd.DataFrame, path: Path) -> None:
     save_figure(figure, path)
 
 
-def train_grasp(cfg: Config) -> Path:
+def train_grasp(spec: Experiment) -> Path:
     """Collect this run's shard, then fit and export the network (see the module docstring)."""
     folder = output_dir()
-    shard = collect_shard(cfg, folder / "data" / f"shard_{cfg.grasp_data.shard}")
-    data = load_shards([shard, *map(Path, cfg.grasp_train.data)])
-    if not data or cfg.grasp_train.epochs == 0:
+    shard = collect_shard(spec, folder / "data" / f"shard_{spec.grasp_data.shard}")
+    data = load_shards([shard, *map(Path, spec.grasp_train.data)])
+    if not data or spec.grasp_train.epochs == 0:
         log.info("collected %s; no network trained (grasp_train.epochs=0 or no data)", shard)
         return folder
-    network, history = fit(data, cfg.grasp_train)
+    network, history = fit(data, spec.grasp_train)
     atomic_write_text(folder / "metrics.csv", history.to_csv(index=False))
     held_out = data["seed"] % HOLD_OUT == 0
     crops, grasp, lifted = _tensors(data, np.flatnonzero(held_out))
@@ -205,7 +205,7 @@ def train_grasp(cfg: Config) -> Path:
         "positives": int(data["lifted"].sum()),
         "held_out": int(held_out.sum()),
         "metrics": {key: float(value) for key, value in last.items()},
-        "config": OmegaConf.to_container(cfg, resolve=True),
+        "config": spec.as_dict(),
     }
     save_atomic({"kind": GRASP_KIND, "network": network.state_dict(), "meta": meta}, folder / EXPORT)
     log.info(

@@ -14,19 +14,19 @@ push. Scene seeds are drawn from the ``train`` split (``mssearch/seeds.py``), so
 or test heap; ``reset(options={"scene_seed": s})`` builds a chosen heap instead (evaluation).
 
 The env receives its own settings (``PushEnvConfig``), its world and the push geometry (``FspConfig``: the push
-length); :func:`make_push_env` builds them from a root config (a plain dict in a training worker) and is what
-``gymnasium.make("mssearch/Push-v0", **overrides)`` calls.
+length); :func:`make_push_env` builds them from an experiment spec (in a training worker too) and is what
+``gymnasium.make("mssearch/Push-v0", spec=...)`` calls.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import replace
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from mssearch.config import Config, FspConfig, PushEnvConfig
+from mssearch.config import FspConfig, PushEnvConfig
 from mssearch.perception.crops import OBSERVATION_SIZE, mask_centre
 from mssearch.perception.free_space import free_space, push_reward
 from mssearch.perception.scene import SceneObservation, observe
@@ -37,11 +37,11 @@ from mssearch.policies.learned.observations import (
     push_from_action,
     push_observation,
 )
-from mssearch.rl.files import env_config
 from mssearch.seeds import draw_train_seed
 from mssearch.sim import primitives
 from mssearch.sim.factory import make_world
 from mssearch.sim.world import World
+from mssearch.spec import Experiment, WorldSpec
 
 
 class PushEnv(gymnasium.Env):
@@ -195,9 +195,12 @@ class WallProjection(gymnasium.Wrapper):
         return action if projected is None else projected
 
 
-def make_push_env(config: Config | dict | None = None, render_mode: str | None = None, **overrides: Any) -> PushEnv:
-    """The push env of a root ``config`` (schema defaults for the keys it lacks) and dotted ``overrides``
-    (``"push_env.heap": 20``), with its own world rendering at ``push_env.width`` x ``push_env.height``."""
-    cfg = env_config(config, overrides)
-    cfg.sim.camera.width, cfg.sim.camera.height = cfg.push_env.width, cfg.push_env.height
-    return PushEnv(cfg.push_env, make_world(cfg), cfg.fsp, cfg.perception.min_target_pixels, render_mode)
+def make_push_env(spec: Experiment | None = None, render_mode: str | None = None) -> PushEnv:
+    """The push env of an experiment (none: every default, as ``gymnasium.make("mssearch/Push-v0")`` builds it):
+    ``spec.push_env`` (the schema's defaults where the command has none), the setup's push geometry (``fsp``), and
+    its own world rendering at ``push_env.width`` x ``push_env.height``."""
+    settings = spec.push_env if spec is not None and spec.push_env is not None else PushEnvConfig()
+    world = spec.world if spec is not None else WorldSpec()
+    push = spec.setup.section("fsp") if spec is not None else FspConfig()
+    world = replace(world, cell=world.cell.with_camera(settings.width, settings.height))
+    return PushEnv(settings, make_world(world), push, world.min_target_pixels, render_mode)

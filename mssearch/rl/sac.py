@@ -28,7 +28,7 @@ from torchrl.envs.libs.gym import default_info_dict_reader
 from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
 
-from mssearch.config import Config, SacConfig
+from mssearch.config import SacConfig
 from mssearch.policies.learned.checkpoints import PUSH_KIND
 from mssearch.policies.learned.networks import ActorHead, CriticHead, Encoder
 from mssearch.policies.learned.observations import OBSERVATION
@@ -50,6 +50,7 @@ from mssearch.rl.trainer import (
     start_run,
     train_loop,
 )
+from mssearch.spec import Experiment
 
 EXECUTED = "executed_action"  # the info key of push_env.WallProjection, read into ("next", EXECUTED)
 GRAD_CLIP = 10.0  # gradient-norm clip of each update: keeps one bad batch from blowing up the critics
@@ -65,12 +66,12 @@ class FeatureSACLoss(SACLoss):
         return super().actor_loss(detached)
 
 
-def make_env(config: dict, seed: int | None = None) -> EnvBase:
-    """The push env of a root ``config`` (a plain dict in a worker process) for TorchRL: one PyBullet client per
+def make_env(spec: Experiment, seed: int | None = None) -> EnvBase:
+    """The push env of an experiment (in a worker process) for TorchRL: one PyBullet client per
     env, made in the process that steps it; with ``sac.wall_projection`` inside :class:`WallProjection`, whose
     executed action the wrapper reads into ``("next", "executed_action")``."""
-    projected = bool(config.get("sac", {}).get("wall_projection", SacConfig.wall_projection))
-    env = make_push_env(config)
+    projected = (spec.sac or SacConfig()).wall_projection
+    env = make_push_env(spec)
     env = GymWrapper(WallProjection(env) if projected else env)
     if projected:
         spec = Unbounded(shape=(6,), dtype=torch.float32)
@@ -168,19 +169,19 @@ class Sac:
     """SAC in the shared loop (:class:`~mssearch.rl.trainer.Algorithm`): modules, loss, optimizer, target updates,
     checkpoints, exports and the periodic evaluation of the plug-in against random pushes and the FSP."""
 
-    def __init__(self, cfg: Config, run: Run) -> None:
-        self.cfg, self.run, self.sac = cfg, run, cfg.sac
+    def __init__(self, spec: Experiment, run: Run) -> None:
+        self.spec, self.run, self.sac = spec, run, spec.sac
         self.modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
-        self.loss = make_loss(self.modules, cfg.sac)
+        self.loss = make_loss(self.modules, spec.sac)
         for module in (self.modules["encoder"], self.modules["target_encoder"], self.loss):
             module.to(run.device)
         parameters = list(self.modules["encoder"].parameters()) + list(self.loss.parameters())
-        self.optimizer = torch.optim.Adam(parameters, lr=cfg.sac.lr)
-        self.updater = SoftUpdate(self.loss, tau=cfg.sac.tau)
+        self.optimizer = torch.optim.Adam(parameters, lr=spec.sac.lr)
+        self.updater = SoftUpdate(self.loss, tau=spec.sac.tau)
         self.buffer = make_replay_buffer(
-            cfg.sac.buffer_size, cfg.sac.batch_size, D4Augmentation() if cfg.sac.symmetry else None
+            spec.sac.buffer_size, spec.sac.batch_size, D4Augmentation() if spec.sac.symmetry else None
         )
-        self.eval_env = make_push_env(run.config)
+        self.eval_env = make_push_env(spec)
         self.reference: dict[str, float] = {}
 
     def resume(self, path: str, state: dict) -> None:
@@ -213,7 +214,10 @@ class Sac:
         baselines, measured once per run."""
         export_policy(self.modules, self.loss, self.run.folder / EXPORT, _export_meta(state, self.run.config))
         plugin = LearnedPushPolicy(
-            self.run.folder / EXPORT, self.cfg.fsp.distance, self.cfg.sim.transit_height, FALLBACK_SAMPLES
+            self.run.folder / EXPORT,
+            self.spec.setup.section("fsp").distance,
+            self.spec.world.cell.transit_height,
+            FALLBACK_SAMPLES,
         )
         heaps = self.run.train.eval_episodes
         scores = {
@@ -228,24 +232,25 @@ class Sac:
         self.eval_env.close()
 
 
-def train_push(cfg: Config) -> Path:
+def train_push(spec: Experiment) -> Path:
     """Run (or resume) SAC training; checkpoints, metrics and the exported policy go into the run dir."""
-    run = start_run(cfg)
-    sac = Sac(cfg, run)
+    run = start_run(spec)
+    sac = Sac(spec, run)
+    settings, env = spec.sac, spec.push_env
     state = {"frames": 0, "updates": 0, "episodes": 0}
     if run.train.resume:
         sac.resume(run.train.resume, state)
-    conditions = {"heap": cfg.push_env.heap, "pushes": cfg.push_env.pushes, "heaps": run.train.eval_episodes}
+    conditions = {"heap": env.heap, "pushes": env.pushes, "heaps": run.train.eval_episodes}
     sac.reference = resumed_baselines(state, conditions)
-    total = cfg.sac.episodes * cfg.push_env.pushes
-    collector = make_collector(run, make_env, sac.modules["policy"], state["frames"], total, cfg.sac.init_random_steps)
+    total = settings.episodes * env.pushes
+    collector = make_collector(run, make_env, sac.modules["policy"], state["frames"], total, settings.init_random_steps)
     schedule = Schedule(
         total=total,
-        init_random_steps=cfg.sac.init_random_steps,
-        updates_per_step=cfg.sac.updates_per_step,
-        batch_size=cfg.sac.batch_size,
-        checkpoint_every=cfg.sac.checkpoint_every,
-        eval_every=cfg.sac.eval_every,
+        init_random_steps=settings.init_random_steps,
+        updates_per_step=settings.updates_per_step,
+        batch_size=settings.batch_size,
+        checkpoint_every=settings.checkpoint_every,
+        eval_every=settings.eval_every,
     )
     try:
         train_loop(run, collector, sac.buffer, make_logger(run, "push"), sac, state, schedule, "train push")

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 
-from mssearch.config import Config
 from mssearch.eval.observations import PREFIX, SelectionRecorder, write_part
 from mssearch.eval.rollout import Policy, run_episode
 from mssearch.perception.scene import SceneObservation
@@ -19,6 +18,7 @@ from mssearch.policies.hierarchy import PRIMITIVES, Decision
 from mssearch.policies.setups import heuristic_asp, heuristic_policy, make_policy
 from mssearch.seeds import draw_train_seed
 from mssearch.sim.factory import make_world
+from mssearch.spec import Experiment
 
 
 class ExploringPolicy:
@@ -54,28 +54,28 @@ class ExploringPolicy:
         yield from self.policy.decisions(scene)
 
 
-def behaviour_policy(cfg: Config) -> Policy:
+def behaviour_policy(spec: Experiment) -> Policy:
     """What plays the episodes (``selection_data.behaviour``): ``heuristic``, the heuristic ranking and ASP with
     the setup's grasp and push policies (the demonstrator); ``setup``, the setup's own policy (with
     ``setup.asp=selection``, the selection network of ``selection.checkpoint``: a round of on-policy data)."""
-    if cfg.selection_data.behaviour == "heuristic":
-        return heuristic_policy(cfg)
-    return make_policy(cfg)
+    if spec.selection_data.behaviour == "heuristic":
+        return heuristic_policy(spec.setup)
+    return make_policy(spec.setup)
 
 
-def collect_shard(cfg: Config, folder: Path) -> Path:
+def collect_shard(spec: Experiment, folder: Path) -> Path:
     """Fill ``folder`` with shard ``selection_data.shard``'s ``selection_data.episodes`` episodes, resuming after
     those already written (each episode is seeded by (``selection_data.seed``, shard, index): the same shard gives
     the same data anywhere)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    data = cfg.selection_data
+    data = spec.selection_data
     todo = [i for i in range(data.episodes) if not (folder / f"{PREFIX}{data.shard:03d}_{i:05d}.npz").is_file()]
     if not todo:
         return folder
-    world = make_world(cfg)
-    policy = behaviour_policy(cfg)
-    heuristic = heuristic_asp(cfg)
+    world = make_world(spec.world)
+    policy = behaviour_policy(spec)
+    heuristic = heuristic_asp(spec.setup.heuristic)
     try:
         for index in todo:
             rng = np.random.default_rng([data.seed, data.shard, index])
@@ -87,9 +87,9 @@ def collect_shard(cfg: Config, folder: Path) -> Path:
                 ExploringPolicy(policy, data.epsilon, rng),
                 seed,
                 heap,
-                cfg.setup.id,
+                spec.setup.id,
                 data.max_actions,
-                cfg.perception.min_target_pixels,
+                spec.world.min_target_pixels,
                 recorder=recorder,
             )
             write_part(folder / f"{PREFIX}{data.shard:03d}_{index:05d}.npz", recorder, result.record)

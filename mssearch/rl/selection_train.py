@@ -35,13 +35,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import torch
-from omegaconf import OmegaConf
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.objectives import LossModule, SoftUpdate
 
-from mssearch.config import Config, ConfigError, SelectionTrainConfig
+from mssearch.config import ConfigError, SelectionTrainConfig
 from mssearch.eval.observations import load_episodes
 from mssearch.io import atomic_write_text, output_dir, save_figure
 from mssearch.policies.learned.checkpoints import SELECTION_KIND
@@ -49,6 +48,7 @@ from mssearch.policies.learned.selection import selection_network
 from mssearch.rl.asp_demonstrations import FAILED_STOPS, HOLD_OUT, large_margin
 from mssearch.rl.files import load_checkpoint, save_atomic
 from mssearch.rl.selection_data import collect_shard
+from mssearch.spec import Experiment
 
 log = logging.getLogger(__name__)
 EXPORT, CHECKPOINT = "selection_policy.pt", "checkpoint.pt"
@@ -332,21 +332,21 @@ def plot_curve(history: pd.DataFrame, path: Path) -> None:
     save_figure(figure, path)
 
 
-def train_selection(cfg: Config) -> Path:
+def train_selection(spec: Experiment) -> Path:
     """Collect this run's shard, then fit and export the network (see the module docstring)."""
     folder = output_dir()
-    shard = collect_shard(cfg, folder / "data" / f"shard_{cfg.selection_data.shard}")
-    train = cfg.selection_train
+    shard = collect_shard(spec, folder / "data" / f"shard_{spec.selection_data.shard}")
+    train = spec.selection_train
     if train.updates == 0:
         log.info("collected %s; no network trained (selection_train.updates=0)", shard)
         return folder
     episodes = load_episodes([shard, *map(Path, train.data)])
     if not episodes:
         raise ConfigError(f"no stored episodes below {shard} or selection_train.data={list(train.data)}")
-    data = Dataset(episodes, train, cfg.selection_data.max_actions)
-    resume = cfg.train.resume or (str(folder / CHECKPOINT) if (folder / CHECKPOINT).is_file() else None)
-    if cfg.train.threads:
-        torch.set_num_threads(cfg.train.threads)
+    data = Dataset(episodes, train, spec.selection_data.max_actions)
+    resume = spec.train.resume or (str(folder / CHECKPOINT) if (folder / CHECKPOINT).is_file() else None)
+    if spec.train.threads:
+        torch.set_num_threads(spec.train.threads)
     network, history = fit(data, train, folder, resume)
     atomic_write_text(folder / "metrics.csv", history.to_csv(index=False))
     plot_curve(history, folder / "learning_curve.png")
@@ -356,7 +356,7 @@ def train_selection(cfg: Config) -> Path:
         "held_out": int(data.table["held_out"].sum()),
         "demonstrated": int((data.table["heuristic"] >= 0).sum()),
         "metrics": {key: float(value) for key, value in history[history["selected"]].iloc[0].items()},
-        "config": OmegaConf.to_container(cfg, resolve=True),
+        "config": spec.as_dict(),
     }
     save_atomic({"kind": SELECTION_KIND, "network": network.state_dict(), "meta": meta}, folder / EXPORT)
     log.info("trained on %d transitions of %d episodes; %s in %s", len(data.table), data.episodes, EXPORT, folder)

@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import torch
-from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -28,8 +27,9 @@ from torchrl.envs import Compose, EnvBase, ParallelEnv, RewardSum, StepCounter, 
 from torchrl.record.loggers import Logger, get_logger
 from tqdm import tqdm
 
-from mssearch.config import Config, TrainConfig
+from mssearch.config import TrainConfig
 from mssearch.io import output_dir
+from mssearch.spec import Experiment
 
 log = logging.getLogger(__name__)
 CHECKPOINT = "checkpoint.pt"
@@ -75,19 +75,24 @@ def shutdown(collector: Any, interrupted: bool) -> None:
 
 @dataclass
 class Run:
-    """A training run's folder, settings, device, plain config (for worker processes) and thread count."""
+    """A training run's folder, settings, device, experiment spec (what worker processes build their envs from;
+    ``config``, its plain data, is what checkpoints and exports store) and thread count."""
 
     folder: Path
     train: TrainConfig
     device: torch.device
-    config: dict
+    spec: Experiment
     threads: int
     workers: int
 
+    @property
+    def config(self) -> dict:
+        return self.spec.as_dict()
 
-def start_run(cfg: Config) -> Run:
+
+def start_run(spec: Experiment) -> Run:
     """Seed torch, fix the thread count, pick the device (``train.device=auto``: CUDA when present)."""
-    train = cfg.train
+    train = spec.train
     torch.manual_seed(train.seed)
     if train.threads:
         torch.set_num_threads(train.threads)
@@ -100,7 +105,7 @@ def start_run(cfg: Config) -> Run:
         output_dir(),
         train,
         device,
-        OmegaConf.to_container(cfg, resolve=True),
+        spec,
         torch.get_num_threads(),
         max(1, train.workers),
     )
@@ -126,7 +131,7 @@ def make_environment(env: EnvBase, seed: int | None = None) -> TransformedEnv:
 
 def make_collector(
     run: Run,
-    make_env: Callable[[dict, int], EnvBase],
+    make_env: Callable[[Experiment, int], EnvBase],
     policy: Any,
     frames_done: int,
     total: int,
@@ -140,7 +145,7 @@ def make_collector(
     ``init_random_steps`` steps take uniform random actions (TorchRL's ``init_random_frames``).
     """
     env_fns = [
-        functools.partial(make_env, run.config, run.train.seed * 1_000_003 + frames_done + index)
+        functools.partial(make_env, run.spec, run.train.seed * 1_000_003 + frames_done + index)
         for index in range(run.workers)
     ]
     env = env_fns[0]() if run.workers == 1 else ParallelEnv(run.workers, env_fns)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mssearch.config import CameraConfig
+from mssearch.sim.cell import CameraPose
 from mssearch.sim.client import Physics
 
 
@@ -27,9 +27,9 @@ class Frame:
 
 
 class Camera:
-    """Intrinsics and pose from :class:`CameraConfig`; renders frames and maps pixels to world points."""
+    """Intrinsics and pose from :class:`CameraPose`; renders frames and maps pixels to world points."""
 
-    def __init__(self, config: CameraConfig) -> None:
+    def __init__(self, config: CameraPose) -> None:
         self.config = config
         self.width, self.height = config.width, config.height
         self.fy = (self.height / 2.0) / math.tan(math.radians(config.fov_v_deg) / 2.0)

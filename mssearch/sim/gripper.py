@@ -10,6 +10,8 @@ planners and their checks. Lengths in m; the tool point is link 11 ``panda_grasp
 - ``HAND_HALF_SPAN``, ``HAND_HALF_THICKNESS``: the hand's body spans this far to each side along the fingers'
   closing axis and (with a margin) across it.
 - ``FINGER_HALF_SIZE``: the closed fingers (two 2 cm wide pads) fit in a square this far around the tool point.
+- ``PAD_WIDTH``, ``PAD_THICKNESS``: each finger pad's width (across the closing axis) and thickness (along it), as
+  the planners' footprints check them.
 """
 
 from __future__ import annotations
@@ -22,3 +24,5 @@ HAND_ABOVE_TOOL = 0.035
 HAND_HALF_SPAN = 0.104
 HAND_HALF_THICKNESS = 0.01
 FINGER_HALF_SIZE = 0.012
+PAD_WIDTH = 0.02
+PAD_THICKNESS = 0.012

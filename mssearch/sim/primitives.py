@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from mssearch.config import SimConfig
+from mssearch.sim.cell import WorkCell
 from mssearch.sim.gripper import FINGER_OPEN, PAD_GAP_OPEN
 from mssearch.sim.panda import HOME_JOINTS, hand_yaw_for_axis, top_down, wrap_angle
 from mssearch.sim.world import Box2D, World
@@ -272,7 +272,7 @@ class Motion:
                 previous = opening
 
 
-def _ends_early(config: SimConfig) -> bool:
+def _ends_early(config: WorkCell) -> bool:
     """Whether a primitive's contact-free tail ends early (``sim.early_end``): a line that leaves the heap stops once
     no object touches the robot, and the rest of the way home is kinematic free-space transit, so only with
     ``sim.kinematic_transit``; all-physics runs keep every motion whole."""

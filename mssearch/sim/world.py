@@ -16,8 +16,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from mssearch.config import BinConfig, RegionConfig, SimConfig
 from mssearch.sim.camera import Camera, Frame
+from mssearch.sim.cell import BinGeometry, DropRegion, WorkCell
 from mssearch.sim.client import Physics
 from mssearch.sim.gripper import FINGER_OPEN
 from mssearch.sim.objects import ObjectKind, ObjectSet, UrdfKind, check_loadable
@@ -89,10 +89,10 @@ class Bin:
     outer: Box2D
     floor_top: float
     wall_top: float
-    config: BinConfig = field(repr=False)
+    config: BinGeometry = field(repr=False)
 
 
-def build_bin(physics: Physics, config: BinConfig) -> Bin:
+def build_bin(physics: Physics, config: BinGeometry) -> Bin:
     """An open box from five boxes: floor and walls at least 1 cm thick (thinner floors let objects tunnel)."""
     cx, cy = config.center
     sx, sy = config.inner_size
@@ -134,7 +134,7 @@ class StepLedger:
         self.seconds.clear()
 
 
-def build_rim(physics: Physics, region: RegionConfig) -> int:
+def build_rim(physics: Physics, region: DropRegion) -> int:
     """The drop region's rim: four boxes on the table around the region, so that the region inside stays
     ``region.size``."""
     cx, cy = region.center
@@ -153,7 +153,7 @@ class World:
     """One simulated work cell. Build it once per worker; call :meth:`new_trial` for each episode."""
 
     def __init__(
-        self, config: SimConfig, object_set: ObjectSet, object_scale: float = 1.0, object_mass: float | None = None
+        self, config: WorkCell, object_set: ObjectSet, object_scale: float = 1.0, object_mass: float | None = None
     ) -> None:
         self.config = config
         self.object_set = object_set

@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 from torch import nn
 from torch.utils import mkldnn as mkldnn_utils
 
@@ -81,8 +80,6 @@ class LearnedGraspPolicy:
             raise ConfigError(f"learned_grasp.samples={samples} must be at least 1 (candidates scored per object)")
         if planned < 0:
             raise ConfigError(f"learned_grasp.planned={planned} must be 0 or more (the analytic planner's candidates)")
-        # A plain dataclass, not an OmegaConf node: the sampler reads it per candidate (~5 us an attribute).
-        grasp = grasp if isinstance(grasp, GraspConfig) else OmegaConf.to_object(grasp)
         self.grasp, self.samples, self.meta = grasp, int(samples), payload.get("meta", {})
         self.planned = int(planned)
         self.planner = AntipodalGraspPlanner(grasp) if planned else None

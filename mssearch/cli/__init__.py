@@ -23,7 +23,9 @@ from hydra.errors import HydraException, MissingConfigException
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from mssearch.config import Config, ConfigError, register_configs, validate
+from mssearch.cli.experiment import check_experiment, experiment
+from mssearch.config import COMMAND_SECTIONS, Config, ConfigError, register_configs
+from mssearch.spec import Experiment
 
 CONFIG_MODULE = "mssearch.conf"
 USAGE_ERROR = 2
@@ -134,6 +136,9 @@ def _moved_hint(overrides: Sequence[str]) -> str:
 def compose_config(overrides: Sequence[str], hydra: bool = False) -> Config:
     """Compose the root config with ``overrides`` (no run dir, no logging; ``hydra``: with Hydra's own node, whose
     run and sweep dirs are then resolvable); raise :class:`UsageError`."""
+    foreign = _foreign_section(overrides)
+    if foreign:
+        raise UsageError(foreign)
     register_configs()
     GlobalHydra.instance().clear()
     try:
@@ -151,54 +156,35 @@ def compose_config(overrides: Sequence[str], hydra: bool = False) -> Config:
         GlobalHydra.instance().clear()
 
 
+def experiment_for(overrides: Sequence[str]) -> Experiment:
+    """The experiment spec of ``overrides`` as the command line would build it (composed, converted; not checked
+    against the disk): for scripts and tests."""
+    return experiment(compose_config(overrides))
+
+
 def check_config(cfg: Config) -> None:
-    """Value checks, the object set included (a folder without URDFs fails here)."""
-    from mssearch.sim.factory import object_set_for
-    from mssearch.sim.objects import ObjectKind
-
+    """Value checks, the object set included (a folder without URDFs fails here); a UsageError of one line."""
     try:
-        if cfg.objects.source.value == "urdf_dir" and OmegaConf.is_missing(cfg.objects, "root"):
-            raise ConfigError("objects=urdf_dir needs objects.root=PATH, a folder of subfolders holding *.urdf")
-        object_set = object_set_for(cfg)
-        validate(cfg, object_count=len(object_set))
-        if cfg.command != "report" and not all(isinstance(kind, ObjectKind) for kind in object_set.kinds):
-            # Every other command builds worlds: a URDF of the folder that does not load fails now, in one line.
-            from mssearch.sim.client import Physics
-            from mssearch.sim.objects import check_loadable
-
-            physics = Physics(gui=False, time_step=cfg.sim.time_step)
-            try:
-                check_loadable(object_set, physics, cfg.objects.scale)
-            finally:
-                physics.close()
-        if cfg.command == "eval":
-            from mssearch.policies.setups import check_checkpoints
-
-            check_checkpoints(cfg)  # loads each file once, builds no network
-        if cfg.command.startswith("train_"):
-            _check_training_data(cfg)
-        if cfg.command == "report":
-            from mssearch.eval.merged import collect
-
-            collect(list(cfg.report.paths))
+        check_experiment(cfg)
     except ConfigError as error:
         raise UsageError(str(error)) from None
 
 
-def _check_training_data(cfg: Config) -> None:
-    """Every folder named as training data holds data of its kind (a path holding nothing is not an empty fit)."""
-    from mssearch.eval.observations import PREFIX
-    from mssearch.io import require_data
-
-    episodes = f"{PREFIX}*.npz"
-    if cfg.command == "train_grasp":
-        from mssearch.rl.grasp_data import MANIFEST
-
-        require_data("grasp_train.data", cfg.grasp_train.data, MANIFEST, "grasp label shards")
-    if cfg.command == "train_selection":
-        require_data("selection_train.data", cfg.selection_train.data, episodes, "stored episodes")
-    if cfg.command == "train_asp":
-        require_data("dqn.demonstrations", cfg.dqn.demonstrations, episodes, "stored episodes")
+def _foreign_section(overrides: Sequence[str]) -> str:
+    """The first override of a section that the command does not have (``sac.lr=...`` for ``eval``), as a
+    one-line message naming the command's own sections; empty when there is none."""
+    command = next((item.partition("=")[2] for item in overrides if item.startswith("command=")), Config.command)
+    own = COMMAND_SECTIONS.get(command, ())
+    others = {section for sections in COMMAND_SECTIONS.values() for section in sections} - set(own)
+    for override in overrides:
+        key = override.partition("=")[0].lstrip("+~")
+        if key.split(".")[0] in others:
+            name = command.replace("_", " ")
+            return (
+                f"{override}: 'mssearch {name}' has no {key.split('.')[0]} section; its own: "
+                f"{', '.join(own) or 'none'} (besides the world's and the setup's)"
+            )
+    return ""
 
 
 def check_output_dir(cfg: Any, multirun: bool) -> None:
@@ -227,7 +213,7 @@ def run_hydra(command: str, task: Callable[[Any], Any], overrides: Sequence[str]
         # The one place where a user's mistake found while the task runs (a checkpoint, a resume file, a URDF that
         # does not load, also reported by a worker) becomes one line and exit 2 rather than Hydra's traceback.
         try:
-            return task(cfg)
+            return task(experiment(cfg))
         except ConfigError as error:
             print(f"mssearch {command.replace('_', ' ')}: {error}", file=sys.stderr)
             raise SystemExit(USAGE_ERROR) from None

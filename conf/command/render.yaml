@@ -1,0 +1,4 @@
+# @package _global_
+# mssearch render: the command and its own sections (schemas: mssearch/config.py); the
+# command line chooses this preset. A section another command owns is not offered here.
+command: render
