@@ -183,3 +183,18 @@ def test_a_trainer_setting_under_train_says_where_it_moved() -> None:
     with pytest.raises(UsageError) as error:  # a plain typo gets no hint
         compose_config(["command=train_push", "train.wrokers=2"])
     assert "moved" not in str(error.value)
+
+
+def test_the_configuration_page_names_every_setting_of_every_command() -> None:
+    """docs/configuration.md (``scripts/config_reference.py``) lists each setting a user can override, with its
+    current default: a setting added, removed or changed without rewriting the page fails here."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("config_reference", REPO / "scripts" / "config_reference.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    page = (REPO / "docs" / "configuration.md").read_text()
+    assert page == module.page(), "docs/configuration.md is stale: run python scripts/config_reference.py"
+    for command in COMMAND_SECTIONS:
+        for leaf in user_leaves(compose_config([f"command={command}"])):
+            assert f"`{leaf}`" in page, leaf

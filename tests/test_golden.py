@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from mssearch.eval.records import differences
+
 GOLDEN = Path(__file__).parent / "golden" / "records.jsonl"
 SEEDS = (3_000_000, 3_000_001)
 HEAP = 20
@@ -31,16 +33,6 @@ def comparable(record: dict) -> dict:
 def golden(setup: int) -> list[dict]:
     rows = [json.loads(line) for line in GOLDEN.read_text().splitlines() if line.strip()]
     return [row for row in rows if row["setup"] == setup]
-
-
-def differences(expected: object, found: object, at: str = "") -> list[str]:
-    """Where two records differ, as dotted paths with both values (the first few)."""
-    if isinstance(expected, dict) and isinstance(found, dict):
-        keys = sorted(set(expected) | set(found))
-        return [line for key in keys for line in differences(expected.get(key), found.get(key), f"{at}.{key}")]
-    if isinstance(expected, list) and isinstance(found, list) and len(expected) == len(found):
-        return [line for i, (a, b) in enumerate(zip(expected, found)) for line in differences(a, b, f"{at}[{i}]")]
-    return [] if expected == found else [f"{at.lstrip('.')}: {expected!r} -> {found!r}"]
 
 
 @pytest.mark.slow

@@ -164,3 +164,14 @@ def read_records(path: Path) -> list[EpisodeRecord]:
 
 def finished_seeds(records: Iterable[EpisodeRecord]) -> set[int]:
     return {record.seed for record in records}
+
+
+def differences(expected: object, found: object, at: str = "") -> list[str]:
+    """Where two records (or their JSON lines, or any nested data) differ, as dotted paths with both values: what
+    the golden-record test and ``scripts/same_records.py`` print."""
+    if isinstance(expected, dict) and isinstance(found, dict):
+        keys = sorted(set(expected) | set(found))
+        return [line for key in keys for line in differences(expected.get(key), found.get(key), f"{at}.{key}")]
+    if isinstance(expected, list) and isinstance(found, list) and len(expected) == len(found):
+        return [line for i, (a, b) in enumerate(zip(expected, found)) for line in differences(a, b, f"{at}[{i}]")]
+    return [] if expected == found else [f"{at.lstrip('.')}: {expected!r} -> {found!r}"]
