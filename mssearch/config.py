@@ -177,7 +177,7 @@ class SelectionConfig:
 
 @dataclass
 class PushEnvConfig:
-    """The push sub-POMDP (paper §IV-A, ``mssearch/rl/push_env.py``): heaps of ``heap`` objects, one OOI,
+    """The push sub-POMDP (paper §IV-A, ``mssearch/rl/push/env.py``): heaps of ``heap`` objects, one OOI,
     ``pushes`` pushes per episode; a push the kinematic pre-check refuses earns ``infeasible_penalty``. The camera
     renders at ``width`` x ``height`` (crops scale with the width)."""
 
@@ -190,7 +190,7 @@ class PushEnvConfig:
 
 @dataclass
 class AspEnvConfig:
-    """The action-selection sub-POMDP (paper §V-A, ``mssearch/rl/asp_env.py``): heaps of ``heap`` objects;
+    """The action-selection sub-POMDP (paper §V-A, ``mssearch/rl/asp/env.py``): heaps of ``heap`` objects;
     episodes truncated after ``max_steps`` choices or ``max_actions`` executed actions (the rollout's limit)."""
 
     heap: int = 20
@@ -232,7 +232,7 @@ class EvalConfig:
 
 @dataclass
 class TrainConfig:
-    """What both trainers' runs share (``mssearch/rl/trainer.py``): ``workers`` simulation processes, the learner's
+    """What both trainers' runs share (``mssearch/rl/common/loop.py``): ``workers`` simulation processes, the learner's
     ``device`` (auto: CUDA when present) and torch ``threads`` (0: torch's default), ``resume`` from a
     checkpoint.pt, the ``logger`` (csv, tensorboard), and ``eval_episodes`` validation heaps per periodic
     evaluation. Env worker i of a run at step n is seeded ``seed * 1_000_003 + n + i``."""
@@ -279,7 +279,7 @@ class DqnConfig:
     bin, its (x_rel, y_rel) with it (not in the paper; off by default).
 
     ``demonstrations``: folders of stored episodes (``eval.observations=true`` runs, ``mssearch train selection``
-    data) to pretrain on first, DQfD-style (``mssearch/rl/asp_demonstrations.py``): ``pretrain_updates`` updates
+    data) to pretrain on first, DQfD-style (``mssearch/rl/asp/demonstrations.py``): ``pretrain_updates`` updates
     of ``n_step`` TD and the large-margin loss (``margin``, weighted ``margin_weight``) towards the heuristic ASP;
     ``episodes`` 0 then trains offline only."""
 
@@ -307,7 +307,7 @@ class DqnConfig:
 
 @dataclass
 class GraspDataConfig:
-    """Grasp candidates labelled in physics (``mssearch/rl/grasp_data.py``): ``states`` heaps per shard (sizes
+    """Grasp candidates labelled in physics (``mssearch/rl/grasp/labels.py``): ``states`` heaps per shard (sizes
     drawn from ``heaps``, played for 0 to ``max_actions`` actions of setup 1 first), ``candidates`` per visible
     object; shard ``shard`` of the data seeded by ``seed``. A share ``urdf_share`` of the heaps is built from the URDF
     folder ``urdf_root`` instead of the built-in set (null: PyBullet's own ``random_urdfs``), so that the network
@@ -330,7 +330,7 @@ class GraspDataConfig:
 
 @dataclass
 class GraspTrainConfig:
-    """The grasp-quality network's supervised training (``mssearch/rl/grasp_train.py``): ``epochs`` over the
+    """The grasp-quality network's supervised training (``mssearch/rl/grasp/supervised.py``): ``epochs`` over the
     candidates in batches of ``batch_size``, Adam at ``lr`` with ``weight_decay``; ``data`` names more shard
     folders to train on beside the run's own."""
 
@@ -344,7 +344,7 @@ class GraspTrainConfig:
 
 @dataclass
 class SelectionDataConfig:
-    """Episodes for the learned selection (``mssearch/rl/selection_data.py``): ``episodes`` heaps per shard on train
+    """Episodes for the learned selection (``mssearch/rl/selection/data.py``): ``episodes`` heaps per shard on train
     seeds (sizes drawn from ``heaps``), played for up to ``max_actions`` actions by ``behaviour``: ``heuristic``
     (the heuristic ranking and ASP with the setup's grasp and push policies) or ``setup`` (the setup's own policy,
     e.g. setup 5 with a selection network: on-policy data), which with probability ``epsilon`` per step acts on a
@@ -361,7 +361,7 @@ class SelectionDataConfig:
 
 @dataclass
 class SelectionTrainConfig:
-    """The selection Q-network's training (``mssearch/rl/selection_train.py``): DQN over the set of (object,
+    """The selection Q-network's training (``mssearch/rl/selection/offline.py``): DQN over the set of (object,
     action) pairs on the stored episodes (this run's shard and every shard or eval ``observations`` folder below
     ``data``), with ``n_step`` returns at discount ``gamma``, double-DQN targets from a network updated softly at
     ``tau``, and DQfD's large-margin loss (weight ``margin_weight``, margin ``margin``) towards the heuristic ASP's

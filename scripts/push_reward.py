@@ -3,7 +3,7 @@
     python scripts/push_reward.py [--heaps 50] [push.checkpoint=PATH] [overrides]
 
 On the first ``--heaps`` validation heaps of ``mssearch/Push-v0``, every policy on the same heaps and OOIs
-(``mssearch/rl/push_eval.py:compare``): the learned plug-in with its wall fallback (``FALLBACK_SAMPLES`` draws),
+(``mssearch/rl/push/evaluation.py:compare``): the learned plug-in with its wall fallback (``FALLBACK_SAMPLES`` draws),
 its deterministic action as trained, random pushes, random pushes clear of the walls, random clear pushes near the
 OOI, and the FSP. The shipped push policy unless ``push.checkpoint`` names another.
 """
@@ -14,8 +14,8 @@ import argparse
 
 from mssearch.cli import experiment_for
 from mssearch.policies.learned.push import FALLBACK_SAMPLES, LearnedPushPolicy
-from mssearch.rl.push_env import make_push_env
-from mssearch.rl.push_eval import compare
+from mssearch.rl.push.env import make_push_env
+from mssearch.rl.push.evaluation import compare
 
 
 def main() -> None:

@@ -6,7 +6,7 @@ Collects random pushes that clear the bin walls (``push_eval.random_feasible``, 
 ``mssearch/Push-v0``, then fits the encoder + one critic head (mssearch/policies/learned/networks.py) to the
 one-step reward
 (paper Eq. 1) by regression on 80% of the executed pushes, with and without the D4 augmentation of
-``sac.symmetry`` (mssearch/rl/symmetry.py), and prints the held-out R^2 and correlation, and the mean reward of
+``sac.symmetry`` (mssearch/rl/common/symmetry.py), and prints the held-out R^2 and correlation, and the mean reward of
 the held-out pushes that the fit ranks in its top fifth beside the mean of all, every 10 epochs. An existing
 ``--data`` file is reused (delete it to collect again). The numbers behind ``sac.symmetry`` are in
 docs/push_training/README.md.
@@ -24,8 +24,8 @@ import torch
 
 def collect(args: tuple[int, int]) -> dict[str, np.ndarray]:
     """``count`` random clear pushes from worker ``part``: observation, action, reward, executed."""
-    from mssearch.rl.push_env import make_push_env
-    from mssearch.rl.push_eval import random_feasible
+    from mssearch.rl.push.env import make_push_env
+    from mssearch.rl.push.evaluation import random_feasible
 
     part, count = args
     env, rng = make_push_env(), np.random.default_rng(100 + part)
@@ -43,7 +43,7 @@ def collect(args: tuple[int, int]) -> dict[str, np.ndarray]:
 
 def fit(data: dict[str, np.ndarray], symmetry: bool, epochs: int) -> None:
     from mssearch.policies.learned.networks import CriticHead, Encoder
-    from mssearch.rl.symmetry import ELEMENTS, transform_actions, transform_images
+    from mssearch.rl.common.symmetry import ELEMENTS, transform_actions, transform_images
 
     torch.manual_seed(0)
     keep = data["executed"].astype(bool)

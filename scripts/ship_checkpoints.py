@@ -27,7 +27,7 @@ from mssearch.policies.learned.checkpoints import (
     SHIPPED,
     sha256,
 )
-from mssearch.rl.curves import read_scalar
+from mssearch.rl.common.curves import read_scalar
 
 TITLES = {"push": "SAC push policy, paper §IV", "asp": "DQN action selection policy, paper §V"}
 PAPER_BUDGET = {

@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 import mssearch.rl  # noqa: F401  (registers the envs)
 from mssearch.cli import experiment_for, main
 from mssearch.eval.records import read_records
-from mssearch.rl.asp_env import INFEASIBLE_REWARD, SUCCESS_REWARD, ActionSelectionEnv, make_asp_env
+from mssearch.rl.asp.env import INFEASIBLE_REWARD, SUCCESS_REWARD, ActionSelectionEnv, make_asp_env
 from mssearch.sim.objects import builtin_kinds
 
 KINDS = {kind.name: kind for kind in builtin_kinds()}
@@ -125,7 +125,7 @@ class _ScriptedEnv:
 
 @pytest.mark.parametrize("choice, rate", [(1, 1.0), (2, 0.0)])
 def test_the_periodic_evaluation_measures_how_often_a_graspable_target_is_grasped(choice: int, rate: float) -> None:
-    from mssearch.rl.dqn import evaluate_asp
+    from mssearch.rl.asp.dqn import evaluate_asp
 
     scores = evaluate_asp(_ScriptedEnv(), lambda env, observation: choice, episodes=2)
     # Only the first step of each episode counts: the target with a feasible grasp.
@@ -244,7 +244,7 @@ def test_learned_asp_selects_the_action_of_the_highest_q_on_its_grid(
 
 
 def test_a_resumed_run_keeps_its_baselines_only_on_the_same_heaps() -> None:
-    from mssearch.rl.trainer import resumed_baselines
+    from mssearch.rl.common.loop import resumed_baselines
 
     measured = {"heuristic_success_rate": 0.6}
     state = {"baselines": dict(measured), "baseline_conditions": {"heap": 10, "heaps": 20, "setup": 4}}

@@ -17,7 +17,7 @@ from mssearch.cli import experiment_for, main
 from mssearch.eval.observations import PREFIX
 from mssearch.policies.learned.asp import LearnedAsp
 from mssearch.policies.setups import heuristic_asp
-from mssearch.rl.asp_demonstrations import (
+from mssearch.rl.asp.demonstrations import (
     GRASP,
     PUSH,
     SKIP,
@@ -26,7 +26,7 @@ from mssearch.rl.asp_demonstrations import (
     episode_transitions,
     pretrain,
 )
-from mssearch.rl.dqn import make_loss, make_modules
+from mssearch.rl.asp.dqn import make_loss, make_modules
 
 
 def _episode(chosen: list[int], success: list[bool], stop: str, objects: int = 3, seed: int = 1) -> dict:

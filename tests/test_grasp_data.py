@@ -12,7 +12,7 @@ from mssearch.cli import experiment_for
 from mssearch.perception.scene import observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.learned.grasp_candidates import planned_candidates, sample_candidates
-from mssearch.rl.grasp_data import (
+from mssearch.rl.grasp.labels import (
     MANIFEST,
     collect_shard,
     label,

@@ -17,7 +17,7 @@ from mssearch.policies.learned.checkpoints import GRASP_KIND
 from mssearch.policies.learned.grasp import Float32Screen, LearnedGraspPolicy
 from mssearch.policies.learned.grasp_candidates import planned_candidates, sample_candidates
 from mssearch.policies.learned.networks import GraspQualityNetwork
-from mssearch.rl.grasp_train import _tensors, augment, fit, roc_auc
+from mssearch.rl.grasp.supervised import _tensors, augment, fit, roc_auc
 from mssearch.sim.factory import make_world
 
 
@@ -31,7 +31,7 @@ def test_roc_auc_counts_ranked_pairs_and_ties() -> None:
 
 
 def test_the_best_of_each_group_is_the_first_highest_score() -> None:
-    from mssearch.rl.grasp_train import best_of_group_lift
+    from mssearch.rl.grasp.supervised import best_of_group_lift
 
     scores = np.array([0.9, 0.1, 0.3, 0.8, 0.8])
     labels = np.array([False, True, True, True, False])
@@ -222,7 +222,7 @@ def test_the_plug_in_returns_the_candidate_the_network_scores_highest(
 def test_the_grasp_data_labels_the_candidates_the_proposing_network_ranks_first(
     exported: Path, heap77: tuple[Config, SceneObservation]
 ) -> None:
-    from mssearch.rl.grasp_data import propose
+    from mssearch.rl.grasp.labels import propose
 
     cfg, scene = heap77
     ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())

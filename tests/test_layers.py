@@ -106,9 +106,9 @@ def test_the_imports_form_no_cycle() -> None:
 def test_the_checker_sees_a_lazy_upward_import(tmp_path: Path) -> None:
     """The checks above would pass vacuously if the parser missed imports inside functions."""
     source = tmp_path / "module.py"
-    source.write_text("def f():\n    from mssearch.rl.sac import train_push\n    import mssearch.cli\n")
-    assert [target for target, _ in imports(source)] == ["mssearch.rl.sac", "mssearch.cli"]
-    assert layer("mssearch.rl.sac") > layer("mssearch.policies.setups")
+    source.write_text("def f():\n    from mssearch.rl.push.sac import train_push\n    import mssearch.cli\n")
+    assert [target for target, _ in imports(source)] == ["mssearch.rl.push.sac", "mssearch.cli"]
+    assert layer("mssearch.rl.push.sac") > layer("mssearch.policies.setups")
 
 
 def test_each_module_imports_alone_in_a_fresh_interpreter() -> None:

@@ -13,7 +13,7 @@ import mssearch.rl  # noqa: F401  (registers mssearch/Push-v0)
 from mssearch.cli import experiment_for
 from mssearch.perception.free_space import push_reward
 from mssearch.policies.learned.observations import decode_action
-from mssearch.rl.push_env import PushEnv, make_push_env
+from mssearch.rl.push.env import PushEnv, make_push_env
 from mssearch.sim import primitives
 from mssearch.sim.objects import builtin_kinds
 
@@ -142,7 +142,7 @@ def test_observation_shows_what_lies_outside_the_bin_floor_as_walls(env: PushEnv
 
 def test_wall_projection_replaces_a_push_into_a_wall_by_a_clear_one_and_reports_it() -> None:
     from mssearch.policies.learned.observations import clear_push_from_action
-    from mssearch.rl.push_env import WallProjection
+    from mssearch.rl.push.env import WallProjection
 
     projected = WallProjection(make_push_env(experiment_for(["command=train_push"])))
     env = projected.unwrapped
@@ -173,7 +173,7 @@ def test_wall_projection_replaces_a_push_into_a_wall_by_a_clear_one_and_reports_
 
 
 def test_wall_projection_is_seeded_by_reset() -> None:
-    from mssearch.rl.push_env import WallProjection
+    from mssearch.rl.push.env import WallProjection
 
     projected = WallProjection(make_push_env(experiment_for(["command=train_push"])))
     try:
@@ -189,7 +189,7 @@ def test_wall_projection_is_seeded_by_reset() -> None:
 
 def test_the_near_baseline_starts_its_clear_pushes_near_the_ooi(env: PushEnv) -> None:
     from mssearch.policies.learned.observations import clear_push_from_action
-    from mssearch.rl.push_eval import NEAR_RADIUS, NEAR_TRIES, random_feasible
+    from mssearch.rl.push.evaluation import NEAR_RADIUS, NEAR_TRIES, random_feasible
 
     env.reset(seed=5)
     rng = np.random.default_rng(0)

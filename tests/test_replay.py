@@ -10,7 +10,7 @@ from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from mssearch.config import ConfigError
-from mssearch.rl.files import load_replay, prune_replays, save_replay
+from mssearch.rl.common.files import load_replay, prune_replays, save_replay
 
 
 def _buffer(capacity: int = 8) -> TensorDictReplayBuffer:

@@ -30,7 +30,7 @@ def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_encoder_gets_gradients_from_the_critic_loss_only_path() -> None:
     from torchrl.data import Bounded
 
-    from mssearch.rl.sac import encode_batch, make_loss, make_modules, random_transitions
+    from mssearch.rl.push.sac import encode_batch, make_loss, make_modules, random_transitions
 
     cfg = experiment_for(["command=train_push"])
     modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
@@ -54,7 +54,7 @@ def test_td_targets_use_a_target_encoder_that_follows_the_encoder_by_tau() -> No
     from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
     from torchrl.objectives import SoftUpdate
 
-    from mssearch.rl.sac import encode_batch, make_loss, make_modules, random_transitions, update
+    from mssearch.rl.push.sac import encode_batch, make_loss, make_modules, random_transitions, update
 
     cfg = experiment_for(["command=train_push"])
     modules = make_modules(Bounded(low=-1.0, high=1.0, shape=(6,)))
@@ -208,7 +208,7 @@ def test_the_first_signal_only_flags_the_interruption_and_a_second_interrupts() 
     import os
     import signal
 
-    from mssearch.rl.trainer import Interruption
+    from mssearch.rl.common.loop import Interruption
 
     before = signal.getsignal(signal.SIGTERM)
     interruption = Interruption()
@@ -351,8 +351,8 @@ def test_plug_in_observes_what_its_policy_was_trained_on(smoke_run: Path, tmp_pa
 
 def test_push_comparison_puts_every_policy_on_the_same_heaps(smoke_run: Path) -> None:
     from mssearch.policies.learned.push import LearnedPushPolicy
-    from mssearch.rl.push_env import make_push_env
-    from mssearch.rl.push_eval import compare
+    from mssearch.rl.push.env import make_push_env
+    from mssearch.rl.push.evaluation import compare
 
     env = make_push_env(experiment_for(["command=train_push", "push_env.heap=4"]))
     try:
@@ -376,8 +376,8 @@ def test_the_critic_planner_picks_the_clear_draw_it_values_most(smoke_run: Path)
     critic's Q of the given actions, as in ``candidates``."""
     from mssearch.policies.learned.observations import clear_push_from_action
     from mssearch.policies.learned.push import LearnedPushPolicy
-    from mssearch.rl.push_env import make_push_env
-    from mssearch.rl.push_eval import critic_best
+    from mssearch.rl.push.env import make_push_env
+    from mssearch.rl.push.evaluation import critic_best
 
     policy = LearnedPushPolicy(smoke_run / "push_policy.pt", 0.1, 0.32, samples=8)
     observation = np.random.default_rng(0).random((1, 40, 40), dtype=np.float32)
@@ -415,7 +415,7 @@ def test_with_the_wall_projection_the_executed_action_is_stored() -> None:
     transitions stored carry it as their action."""
     from torchrl.envs import check_env_specs
 
-    from mssearch.rl.sac import EXECUTED, make_env, store_executed
+    from mssearch.rl.push.sac import EXECUTED, make_env, store_executed
 
     cfg = experiment_for(["command=train_push", "sac.wall_projection=true", "push_env.heap=4"])
     env = make_env(cfg, seed=3)

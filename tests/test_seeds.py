@@ -7,8 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from mssearch.rl.dqn import evaluate_asp
-from mssearch.rl.push_eval import push_rewards
+from mssearch.rl.asp.dqn import evaluate_asp
+from mssearch.rl.push.evaluation import push_rewards
 from mssearch.seeds import SPLITS, Split, draw_train_seed, split_of, split_seeds
 
 

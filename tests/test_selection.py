@@ -18,8 +18,8 @@ from mssearch.policies.hierarchy import PairSelectionPolicy
 from mssearch.policies.learned.checkpoints import SELECTION_KIND
 from mssearch.policies.learned.selection import LearnedSelection, selection_network
 from mssearch.policies.setups import heuristic_asp, heuristic_policy
-from mssearch.rl import selection_train
-from mssearch.rl.selection_data import ExploringPolicy, collect_shard
+from mssearch.rl.selection import offline as selection_train
+from mssearch.rl.selection.data import ExploringPolicy, collect_shard
 from mssearch.sim.factory import make_world
 
 

@@ -8,7 +8,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from mssearch.rl.symmetry import ELEMENTS, D4Augmentation, transform_actions, transform_images
+from mssearch.rl.common.symmetry import ELEMENTS, D4Augmentation, transform_actions, transform_images
 
 SIZE = 40
 
@@ -78,7 +78,7 @@ def test_a_transition_is_transformed_as_one() -> None:
 def test_a_mirrored_action_selection_sample_keeps_the_ooi_where_its_crop_says() -> None:
     """ASP samples: crops and (x_rel, y_rel) mirrored alike, in observation and next observation, the four mirrors
     all drawn, the discrete action, q_grasp, q_push and is_target untouched."""
-    from mssearch.rl.symmetry import MIRRORS, MirrorAugmentation
+    from mssearch.rl.common.symmetry import MIRRORS, MirrorAugmentation
 
     batch_size = 64
     image = torch.zeros(batch_size, 2, SIZE, SIZE)

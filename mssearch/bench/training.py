@@ -34,13 +34,14 @@ from mssearch.policies.learned.observations import SCALARS
 from mssearch.policies.learned.push import LearnedPushPolicy
 from mssearch.policies.learned.selection import selection_network
 from mssearch.policies.setups import heuristic_policy, make_policy
-from mssearch.rl import dqn, sac
-from mssearch.rl.asp_env import make_asp_env
-from mssearch.rl.grasp_data import collect_shard, listed_parts
-from mssearch.rl.selection_data import collect_shard as collect_selection
-from mssearch.rl.selection_train import Dataset, Learner
-from mssearch.rl.symmetry import D4Augmentation, MirrorAugmentation
-from mssearch.rl.trainer import make_replay_buffer
+from mssearch.rl.asp import dqn
+from mssearch.rl.asp.env import make_asp_env
+from mssearch.rl.common.loop import make_replay_buffer
+from mssearch.rl.common.symmetry import D4Augmentation, MirrorAugmentation
+from mssearch.rl.grasp.labels import collect_shard, listed_parts
+from mssearch.rl.push import sac
+from mssearch.rl.selection.data import collect_shard as collect_selection
+from mssearch.rl.selection.offline import Dataset, Learner
 from mssearch.sim.factory import make_world
 from mssearch.spec import Experiment
 
@@ -228,7 +229,7 @@ def bench_asp(spec: Experiment) -> list[Row]:
 
 def bench_grasp(spec: Experiment) -> list[Row]:
     """The ``grasp`` suite: grasp candidates labelled in physics per second by one worker (heaps built, played,
-    saved; every candidate restored and executed; ``mssearch/rl/grasp_data.py``), with what the labels hold."""
+    saved; every candidate restored and executed; ``mssearch/rl/grasp/labels.py``), with what the labels hold."""
     states = max(1, spec.bench.repeats // 2)
     data = GraspDataConfig(states=states, seed=BENCH_SEED)
     run = replace(spec, grasp_data=data)
@@ -252,7 +253,7 @@ def bench_grasp(spec: Experiment) -> list[Row]:
 def bench_selection(spec: Experiment) -> list[Row]:
     """The ``selection`` suite (setup 5): a decision's ms on heaps of ``heap`` (every visible object's grasp and push
     planned, all pairs scored in one batch) beside the heuristic's on the same scenes; episodes stored per second by
-    one worker (``mssearch/rl/selection_data.py``); pair-DQN updates per second at ``selection_train.batch_size``
+    one worker (``mssearch/rl/selection/data.py``); pair-DQN updates per second at ``selection_train.batch_size``
     (``train selection``'s settings at their defaults)."""
     setup = spec.setups[5]
     train = SelectionTrainConfig()

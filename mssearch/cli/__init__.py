@@ -261,10 +261,10 @@ def _tasks() -> dict[str, Callable[[Any], Any]]:
     from mssearch.eval.evaluator import evaluate
     from mssearch.eval.sweep import report
     from mssearch.render import render
-    from mssearch.rl.dqn import train_asp
-    from mssearch.rl.grasp_train import train_grasp
-    from mssearch.rl.sac import train_push
-    from mssearch.rl.selection_train import train_selection
+    from mssearch.rl.asp.dqn import train_asp
+    from mssearch.rl.grasp.supervised import train_grasp
+    from mssearch.rl.push.sac import train_push
+    from mssearch.rl.selection.offline import train_selection
 
     return {
         "render": render,

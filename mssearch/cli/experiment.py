@@ -201,7 +201,7 @@ def _check_training_data(spec: Experiment) -> None:
 
     episodes = f"{PREFIX}*.npz"
     if spec.grasp_train is not None:
-        from mssearch.rl.grasp_data import MANIFEST
+        from mssearch.rl.grasp.labels import MANIFEST
 
         require_data("grasp_train.data", spec.grasp_train.data, MANIFEST, "grasp label shards")
     if spec.selection_train is not None:

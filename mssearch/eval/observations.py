@@ -2,7 +2,7 @@
 object, the heuristic ASP's choice on that same state, and the (object, action) pair executed.
 
 A :class:`SelectionRecorder` rides along :func:`~mssearch.eval.rollout.play` (``eval.observations=true`` in any
-``mssearch eval``, or the collection of ``mssearch train selection``, ``mssearch/rl/selection_data.py``). For each
+``mssearch eval``, or the collection of ``mssearch train selection``, ``mssearch/rl/selection/data.py``). For each
 observed scene it plans both primitives for every visible object, in the ranking's order (the policy's plans, cached:
 what the policy decides is unchanged, so are the records), and stores per object the ASP's observation of paper §V-A
 (``observe_plans``) and which primitives are feasible; and the pair the heuristic ASP would take there (the first

@@ -103,7 +103,7 @@ def run_episode(
 
 
 class Recorder(Protocol):
-    """What :func:`play` tells an observer of the episode (``rl/selection_data.py`` stores the selection's
+    """What :func:`play` tells an observer of the episode (``rl/selection/data.py`` stores the selection's
     observations of every scene this way)."""
 
     def observed(self, world: World, scene: SceneObservation, policy: Policy) -> None: ...

@@ -1,5 +1,5 @@
 """Planar parallel-jaw grasp candidates on the depth image: what the learned grasp policy scores and what the
-grasp data labels (``mssearch/rl/grasp_data.py``), in one place so that both see the same candidates."""
+grasp data labels (``mssearch/rl/grasp/labels.py``), in one place so that both see the same candidates."""
 
 from __future__ import annotations
 

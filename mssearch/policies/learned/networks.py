@@ -2,7 +2,7 @@
 
 The CNN encoder maps a (C, 40, 40) image to a 98-d feature vector. The push policy's actor (a TanhNormal over
 the 6-d action) and its twin Q critics read that feature; the encoder is shared by actor and critic and trained
-jointly through the critic loss (the actor loss sees a detached feature; see ``mssearch/rl/sac.py``).
+jointly through the critic loss (the actor loss sees a detached feature; see ``mssearch/rl/push/sac.py``).
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ class CriticHead(nn.Module):
 class QNetwork(nn.Module):
     """Paper Fig. 6: the push policy's encoder design on the (2, 40, 40) depth + OOI-mask image; its 98
     features concatenated with the scalars (x_rel, y_rel, q_grasp, q_push, is_target: see
-    mssearch/rl/asp_env.py, whose ``SCALARS`` is the default ``scalars``); three action values."""
+    mssearch/rl/asp/env.py, whose ``SCALARS`` is the default ``scalars``); three action values."""
 
     def __init__(self, scalars: int = 5, actions: int = 3, hidden: int = 256) -> None:
         super().__init__()

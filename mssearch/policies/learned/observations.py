@@ -154,7 +154,7 @@ def asp_observation(
     scene: SceneObservation, ooi: int, q_grasp: float, q_push: float, height_scale: float = HEIGHT_SCALE
 ) -> dict:
     """The observation of paper §V-A for object ``ooi``: height and mask crops, (x_rel, y_rel, q_grasp, q_push),
-    and whether perception identified ``ooi`` as the target (``rl/asp_env.py`` says why)."""
+    and whether perception identified ``ooi`` as the target (``rl/asp/env.py`` says why)."""
     mask = scene.masks[ooi]
     centre = mask_centre(mask)
     heights = height_crop(scene, centre, height_scale)[0]

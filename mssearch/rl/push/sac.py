@@ -1,7 +1,7 @@
 """``mssearch train push``: SAC (paper §IV-B, §VI-C) with TorchRL on the push sub-POMDP.
 
 Factories build the env, the shared encoder, actor, twin critics and loss; :func:`train_push` plugs them into the
-loop both trainers share (``mssearch/rl/trainer.py``): one push per environment worker, stored, then
+loop both trainers share (``mssearch/rl/common/loop.py``): one push per environment worker, stored, then
 ``sac.updates_per_step`` SAC updates per collected push.
 
 Encoder sharing: TorchRL's SACLoss silently copies an encoder that is part of both the actor and the critics. Here
@@ -33,12 +33,9 @@ from mssearch.policies.learned.checkpoints import PUSH_KIND
 from mssearch.policies.learned.networks import ActorHead, CriticHead, Encoder
 from mssearch.policies.learned.observations import OBSERVATION
 from mssearch.policies.learned.push import FALLBACK_SAMPLES, LearnedPushPolicy
-from mssearch.rl.curves import plot_learning_curve
-from mssearch.rl.files import load_checkpoint, load_replay, loss_state, save_atomic, save_checkpoint
-from mssearch.rl.push_env import WallProjection, make_push_env
-from mssearch.rl.push_eval import baselines, plugin_reward_per_push, policy_reward_per_push
-from mssearch.rl.symmetry import D4Augmentation
-from mssearch.rl.trainer import (
+from mssearch.rl.common.curves import plot_learning_curve
+from mssearch.rl.common.files import load_checkpoint, load_replay, loss_state, save_atomic, save_checkpoint
+from mssearch.rl.common.loop import (
     CHECKPOINT,
     Run,
     Schedule,
@@ -50,6 +47,9 @@ from mssearch.rl.trainer import (
     start_run,
     train_loop,
 )
+from mssearch.rl.common.symmetry import D4Augmentation
+from mssearch.rl.push.env import WallProjection, make_push_env
+from mssearch.rl.push.evaluation import baselines, plugin_reward_per_push, policy_reward_per_push
 from mssearch.spec import Experiment
 
 EXECUTED = "executed_action"  # the info key of push_env.WallProjection, read into ("next", EXECUTED)
@@ -166,7 +166,7 @@ def export_policy(modules: dict[str, Any], loss: Any, path: Path, meta: dict) ->
 
 
 class Sac:
-    """SAC in the shared loop (:class:`~mssearch.rl.trainer.Algorithm`): modules, loss, optimizer, target updates,
+    """SAC in the shared loop (:class:`~mssearch.rl.common.loop.Algorithm`): modules, loss, optimizer, target updates,
     checkpoints, exports and the periodic evaluation of the plug-in against random pushes and the FSP."""
 
     def __init__(self, spec: Experiment, run: Run) -> None:

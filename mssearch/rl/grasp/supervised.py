@@ -30,8 +30,8 @@ from mssearch.config import ConfigError, GraspTrainConfig
 from mssearch.io import atomic_write_text, output_dir, save_figure
 from mssearch.policies.learned.checkpoints import GRASP_KIND
 from mssearch.policies.learned.networks import GraspQualityNetwork
-from mssearch.rl.files import save_atomic
-from mssearch.rl.grasp_data import MANIFEST, collect_shard, listed_parts
+from mssearch.rl.common.files import save_atomic
+from mssearch.rl.grasp.labels import MANIFEST, collect_shard, listed_parts
 from mssearch.seeds import Split, split_of
 from mssearch.spec import Experiment
 

@@ -4,7 +4,7 @@ the bin's mirror images for DQN's action-selection samples (``MirrorAugmentation
 The camera looks straight down on the bin, so rotating the scene by a multiple of 90 degrees about the OOI or
 mirroring it rotates or mirrors the (1, 40, 40) crop about its centre (the OOI) and the push with it: the push
 start (x_rel, y_rel) is relative to the crop's centre and the push direction alpha and the gripper yaw phi are
-image-plane angles (u right, v down; ``mssearch/rl/push_env.py``). Physics is the same up to the objects' own
+image-plane angles (u right, v down; ``mssearch/rl/push/env.py``). Physics is the same up to the objects' own
 chirality, so r(g s, g a) ~ r(s, a) for the eight elements g of the square's symmetry group D4. Each sampled
 transition gets one g drawn uniformly, applied alike to its observation, its next observation and its action, so
 the TD target stays that of the transformed transition.
@@ -73,7 +73,7 @@ MIRRORS = 4  # elements 0-3 of D4: the identity, the two flips and their product
 
 
 def mirror_scalars(scalars: torch.Tensor, elements: torch.Tensor) -> torch.Tensor:
-    """(B, S) action-selection scalars (x_rel, y_rel, ...; ``mssearch/rl/asp_env.py``), each mirrored by its element
+    """(B, S) action-selection scalars (x_rel, y_rel, ...; ``mssearch/rl/asp/env.py``), each mirrored by its element
     of ``elements`` (B,) in 0-3: x_rel negated by the horizontal flip, y_rel by the vertical one."""
     out = scalars.clone()
     flip_u, flip_v, _ = _bits(elements)

@@ -2,7 +2,7 @@
 
 TorchRL's ``DQNLoss`` (double DQN, a delayed target network updated softly), a ``QValueActor`` with an
 ``EGreedyModule`` (epsilon annealed over ``dqn.eps_steps`` environment steps after ``dqn.init_random_steps``
-uniform ones), plugged into the loop both trainers share (``mssearch/rl/trainer.py``): ``dqn.updates_per_step``
+uniform ones), plugged into the loop both trainers share (``mssearch/rl/common/loop.py``): ``dqn.updates_per_step``
 updates per collected step. The budget is ``dqn.episodes`` episodes. With ``dqn.symmetry`` every replay sample is
 mirrored about a random centre line of the bin (``MirrorAugmentation``, not in the paper).
 """
@@ -29,12 +29,11 @@ from mssearch.policies.learned.checkpoints import ASP_KIND
 from mssearch.policies.learned.networks import QNetwork
 from mssearch.policies.learned.observations import SCALAR_IS_TARGET, SCALAR_Q_GRASP
 from mssearch.policies.setups import heuristic_asp
-from mssearch.rl.asp_demonstrations import Demonstrations, pretrain
-from mssearch.rl.asp_env import make_asp_env
-from mssearch.rl.curves import plot_learning_curve
-from mssearch.rl.files import load_checkpoint, load_replay, loss_state, save_atomic, save_checkpoint
-from mssearch.rl.symmetry import MirrorAugmentation
-from mssearch.rl.trainer import (
+from mssearch.rl.asp.demonstrations import Demonstrations, pretrain
+from mssearch.rl.asp.env import make_asp_env
+from mssearch.rl.common.curves import plot_learning_curve
+from mssearch.rl.common.files import load_checkpoint, load_replay, loss_state, save_atomic, save_checkpoint
+from mssearch.rl.common.loop import (
     CHECKPOINT,
     Run,
     Schedule,
@@ -46,6 +45,7 @@ from mssearch.rl.trainer import (
     start_run,
     train_loop,
 )
+from mssearch.rl.common.symmetry import MirrorAugmentation
 from mssearch.seeds import Split, split_seeds
 from mssearch.spec import Experiment
 
@@ -78,7 +78,7 @@ def make_loss(modules: dict, dqn: DqnConfig) -> DQNLoss:
 
 
 class Dqn:
-    """DQN in the shared loop (:class:`~mssearch.rl.trainer.Algorithm`): modules, loss, optimizer, target updates,
+    """DQN in the shared loop (:class:`~mssearch.rl.common.loop.Algorithm`): modules, loss, optimizer, target updates,
     epsilon, checkpoints and exports, and the periodic evaluation of the greedy policy against the heuristic ASP on
     the validation heaps."""
 

@@ -22,7 +22,7 @@ import pandas as pd
 
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.learned.push import LearnedPushPolicy
-from mssearch.rl.push_env import PushEnv, WallProjection
+from mssearch.rl.push.env import PushEnv, WallProjection
 from mssearch.seeds import Split, split_seeds
 
 

@@ -45,9 +45,9 @@ from mssearch.eval.observations import load_episodes
 from mssearch.io import atomic_write_text, output_dir, save_figure
 from mssearch.policies.learned.checkpoints import SELECTION_KIND
 from mssearch.policies.learned.selection import selection_network
-from mssearch.rl.asp_demonstrations import FAILED_STOPS, HOLD_OUT, large_margin
-from mssearch.rl.files import load_checkpoint, save_atomic
-from mssearch.rl.selection_data import collect_shard
+from mssearch.rl.asp.demonstrations import FAILED_STOPS, HOLD_OUT, large_margin
+from mssearch.rl.common.files import load_checkpoint, save_atomic
+from mssearch.rl.selection.data import collect_shard
 from mssearch.spec import Experiment
 
 log = logging.getLogger(__name__)

@@ -4,7 +4,7 @@ DQfD-style (Hester et al. 2018) on stored episodes before, or instead of, online
 Every episode the recorder stored (``mssearch eval ... eval.observations=true``, or the data of ``mssearch train
 selection``; ``mssearch/eval/observations.py``) holds, per observed scene, the ASP observation of paper §V-A of
 every visible object in the ranking's order, which of its primitives are feasible, and the executed (object, action)
-pair. In the ASP sub-POMDP (``mssearch/rl/asp_env.py``) a scene whose executed pair is (the j-th ranked object, a)
+pair. In the ASP sub-POMDP (``mssearch/rl/asp/env.py``) a scene whose executed pair is (the j-th ranked object, a)
 was j skips, then a. So the episodes are ASP trajectories, whichever policy played them:
 
 - **the chain**: those steps in order, rewards as in the env (paper Eq. 5: +20 on success, -1 a step; the env's
@@ -39,7 +39,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from mssearch.config import ConfigError, DqnConfig
 from mssearch.eval.observations import load_episodes
 from mssearch.policies.hierarchy import ACTIONS, HeuristicAsp
-from mssearch.rl.asp_env import INFEASIBLE_REWARD, STEP_REWARD, SUCCESS_REWARD
+from mssearch.rl.asp.env import INFEASIBLE_REWARD, STEP_REWARD, SUCCESS_REWARD
 
 log = logging.getLogger(__name__)
 HOLD_OUT = 5  # episodes of heap seeds divisible by this are held out
