@@ -3,6 +3,11 @@
 defaults:
   - base_config
   - _self_
+  # The setup's components, one group per slot (conf/grasp, conf/push, conf/asp); a setup overrides them in its
+  # defaults list, and grasp=NAME / push=NAME / asp=NAME on the command line has the last word.
+  - grasp: analytic
+  - push: fsp
+  - asp: heuristic
   - setup: "1"
   - sim: default
   - objects: builtin

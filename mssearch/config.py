@@ -133,7 +133,7 @@ class FspConfig:
 
 @dataclass
 class LearnedGraspConfig:
-    """The learned grasp plug-in (``setup.grasp=learned``): ``checkpoint``, a grasp_policy.pt written by
+    """The learned grasp plug-in (``grasp=learned``): ``checkpoint``, a grasp_policy.pt written by
     ``mssearch train grasp`` (none: the shipped one), ``samples`` candidates scored per object, and ``planned`` of
     the analytic planner's (its grasp and perturbations of it; 0: none)."""
 
@@ -166,7 +166,7 @@ class AspConfig:
 
 @dataclass
 class SelectionConfig:
-    """The learned selection over all visible objects (``setup.asp=selection``, setup 5): ``checkpoint``, a
+    """The learned selection over all visible objects (``asp=selection``, setup 5): ``checkpoint``, a
     selection_policy.pt written by ``mssearch train selection``; none: the shipped one. A grasp is a pair the
     selection may choose where its quality is at least ``grasp_threshold``: 0.0 offers every planned grasp; null
     is the grasp policy's own threshold, as for ``asp.grasp_threshold``."""
@@ -313,7 +313,7 @@ class GraspDataConfig:
     folder ``urdf_root`` instead of the built-in set (null: PyBullet's own ``random_urdfs``), so that the network
     is not tuned to the built-in primitive shapes. With ``policy`` (a grasp_policy.pt), that network also scores
     ``proposals`` sampled candidates per object and its ``best`` are labelled too: the grasps it would choose, where
-    its errors cost the most (play the states with ``setup.grasp=learned`` to get the heaps it leaves behind)."""
+    its errors cost the most (play the states with ``grasp=learned`` to get the heaps it leaves behind)."""
 
     heaps: list[int] = field(default_factory=lambda: [10, 20])
     urdf_share: float = 0.0
@@ -452,7 +452,7 @@ COMMAND_SECTIONS = {
     "render": (),
     "eval": ("eval",),
     "report": ("report",),
-    "bench": ("bench", "eval"),
+    "bench": ("bench", "eval", "push_env", "asp_env"),  # the suites measure the training envs at these
     "train_push": ("train", "sac", "push_env"),
     "train_asp": ("train", "dqn", "asp_env"),
     "train_grasp": ("train", "grasp_data", "grasp_train"),

@@ -135,7 +135,7 @@ def test_every_command_offers_at_most_80_settings() -> None:
 
 def test_the_presets_repeat_no_schema_default() -> None:
     """One source of defaults: every value a preset in conf/ sets differs from the schema's default there. (The
-    options of the ``setup`` and ``objects`` groups name their components in full: setup 1 says heuristic + FSP.)"""
+    options of the ``setup``, ``objects`` and component groups name their choices in full: setup 1 says FSP.)"""
     from dataclasses import fields
     from pathlib import Path
 
@@ -152,7 +152,7 @@ def test_the_presets_repeat_no_schema_default() -> None:
     schema = OmegaConf.structured(full)
     conf = Path(__file__).resolve().parents[1] / "conf"
     for path in sorted(conf.rglob("*.yaml")):
-        if path.parent.name in ("setup", "objects"):
+        if path.parent.name in ("setup", "objects", "grasp", "push", "asp"):
             continue
         values = OmegaConf.load(path)
         group = path.parent.relative_to(conf).as_posix()
@@ -198,3 +198,15 @@ def test_the_configuration_page_names_every_setting_of_every_command() -> None:
     for command in COMMAND_SECTIONS:
         for leaf in user_leaves(compose_config([f"command={command}"])):
             assert f"`{leaf}`" in page, leaf
+
+
+def test_each_slot_is_a_group_a_setup_chooses_and_the_command_line_overrides() -> None:
+    assert compose_config(["grasp=learned"]).setup.grasp.value == "learned"
+    five = compose_config([quote_setup("setup=5")]).setup
+    assert (five.grasp.value, five.push.value, five.asp.value) == ("learned", "learned", "selection")
+    assert compose_config([quote_setup("setup=5"), "grasp=analytic"]).setup.grasp.value == "analytic"
+    assert compose_config(["grasp=learned", quote_setup("setup=2")]).setup.grasp.value == "learned"  # 1-4 keep it
+    assert compose_config(["asp=selection", "grasp.centres=4"]).grasp.centres == 4  # the section is not the group
+    with pytest.raises(UsageError) as error:
+        compose_config(["grasp=nope"])
+    assert "grasp=nope is not an option; valid: analytic, learned" in str(error.value)

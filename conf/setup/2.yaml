@@ -1,4 +1,7 @@
+# @package _global_
 # Setup 2 (paper Table IV): heuristic action selection, learned SAC push policy.
-id: 2
-asp: heuristic
-push: learned
+defaults:
+  - override /push: learned
+  - override /asp: heuristic
+setup:
+  id: 2

@@ -1,4 +1,7 @@
+# @package _global_
 # Setup 3 (paper Table IV): learned DQN action selection, free space push policy.
-id: 3
-asp: learned
-push: fsp
+defaults:
+  - override /push: fsp
+  - override /asp: learned
+setup:
+  id: 3

@@ -1,4 +1,7 @@
+# @package _global_
 # Setup 4 (paper Table IV): learned DQN action selection and learned SAC push policy.
-id: 4
-asp: learned
-push: learned
+defaults:
+  - override /push: learned
+  - override /asp: learned
+setup:
+  id: 4

@@ -48,10 +48,10 @@ from mssearch.spec import Experiment
 
 def bench_push(spec: Experiment) -> list[Row]:
     """The ``push`` suite: push-env steps/s with 1 and 2 workers (random actions, TorchRL ParallelEnv for 2), SAC
-    update ms at batch 256, learned-push planning ms, and the paper's budget projected; ``train push``'s settings
-    at their defaults."""
+    update ms at batch 256, learned-push planning ms, and the paper's budget projected: the env at ``push_env``,
+    SAC at ``train push``'s defaults."""
     rows: list[Row] = []
-    settings, env_settings = SacConfig(), PushEnvConfig()
+    settings, env_settings = SacConfig(), spec.push_env or PushEnvConfig()
     run = replace(spec, sac=settings, push_env=env_settings)
     steps = spec.bench.repeats * 3
     rates = {}
@@ -137,11 +137,11 @@ def bench_push(spec: Experiment) -> list[Row]:
 
 def bench_asp(spec: Experiment) -> list[Row]:
     """The ``asp`` suite: action-selection env steps/s (random choices, heaps of 20, planning and execution
-    included), DQN update ms at batch 128, and the learned ASP's decision ms; ``train asp``'s settings at their
-    defaults."""
+    included), DQN update ms at batch 128, and the learned ASP's decision ms: the env at ``asp_env`` on heaps of
+    20, DQN at ``train asp``'s defaults."""
     rows: list[Row] = []
     settings = DqnConfig()
-    env = make_asp_env(replace(spec, asp_env=AspEnvConfig(heap=20)))
+    env = make_asp_env(replace(spec, asp_env=replace(spec.asp_env or AspEnvConfig(), heap=20)))
     rng = np.random.default_rng(0)
     steps, start = 0, time.perf_counter()
     try:

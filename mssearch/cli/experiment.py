@@ -11,6 +11,7 @@ failure a :class:`ConfigError` with one line.
 from __future__ import annotations
 
 import importlib.resources
+from dataclasses import replace
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf, open_dict
@@ -23,6 +24,7 @@ from mssearch.config import (
     Config,
     ConfigError,
     ObjectSource,
+    SetupConfig,
 )
 from mssearch.seeds import split_seeds
 from mssearch.sim.cell import WorkCell
@@ -57,9 +59,7 @@ def experiment(cfg: Config | DictConfig) -> Experiment:
     setups = {}
     if root.command == "bench":
         for number in range(1, 6):
-            preset = OmegaConf.load(str(importlib.resources.files("mssearch.conf") / "setup" / f"{number}.yaml"))
-            chosen = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(root.setup), preset))
-            setups[number] = resolve_setup(chosen, lambda name: getattr(root, name))
+            setups[number] = resolve_setup(setup_preset(root.setup, number), lambda name: getattr(root, name))
     seeds: tuple[int, ...] = ()
     if root.eval is not None and "eval" in own:
         chosen = root.eval.seeds or split_seeds(root.eval.split, root.eval.episodes)
@@ -74,6 +74,17 @@ def experiment(cfg: Config | DictConfig) -> Experiment:
         setups=setups,
         **own,
     )
+
+
+def setup_preset(setup: SetupConfig, number: int) -> SetupConfig:
+    """``setup`` with the choices of ``conf/setup/<number>.yaml`` (its id and the slots its defaults list
+    overrides; a slot it leaves, like setups 1-4's grasp, keeps ``setup``'s)."""
+    preset = OmegaConf.load(str(importlib.resources.files("mssearch.conf") / "setup" / f"{number}.yaml"))
+    chosen: dict[str, Any] = {"id": int(preset.setup.id)}
+    for item in preset.get("defaults", []):
+        for key, value in item.items():  # {"override /push": "learned"}
+            chosen[str(key).split("/")[-1]] = str(value)
+    return replace(setup, **chosen)
 
 
 def _counts(root: Config) -> dict[str, int]:

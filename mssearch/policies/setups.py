@@ -1,14 +1,15 @@
 """The setups of paper Table IV as compositions, and the one registry of the plug-ins they compose.
 
-A setup's config (``conf/setup/N.yaml``) names a component for each of three slots: ``setup.grasp``,
-``setup.push`` and ``setup.asp``. :data:`REGISTRY` holds, for each component, everything the rest of the project
-needs to know about it: its config sections (its own first), its checkpoint (the shipped file used when none is
-given, the loader that checks a file is of its kind, the command that trains one), how it is built from its
-:class:`~mssearch.spec.ComponentSpec`, the keys of its sections that change an episode (what ``config_id``
-hashes, ``mssearch/eval/provenance.py``), and, for an action selection, how the policy around it is assembled.
-:func:`resolve_setup` (the command line's, once per command), :func:`make_policy`, :func:`check_checkpoints` and
-:func:`episode_settings` all read it. Adding a grasp policy is one entry here, its config section and its value
-of ``setup.grasp``.
+A setup names a component for each of three slots, grasp, push and action selection: one config group per slot
+(``conf/grasp/``, ``conf/push/``, ``conf/asp/``; each option sets ``setup.<slot>``), which ``conf/setup/N.yaml``
+chooses in its defaults list and ``grasp=NAME`` (...) on the command line overrides. :data:`REGISTRY` holds, for
+each component, everything the rest of the project needs to know about it: its config sections (its own first), its
+checkpoint (the shipped file used when none is given, the loader that checks a file is of its kind, the command that
+trains one), how it is built from its :class:`~mssearch.spec.ComponentSpec`, the keys of its sections that change an
+episode (what ``config_id`` hashes, ``mssearch/eval/provenance.py``), and, for an action selection, how the policy
+around it is assembled. :func:`resolve_setup` (the command line's, once per command), :func:`make_policy`,
+:func:`check_checkpoints` and :func:`episode_settings` all read it. Adding a grasp policy is one entry here, its
+config section, its value of ``GraspKind`` and its option ``conf/grasp/<name>.yaml``.
 """
 
 from __future__ import annotations

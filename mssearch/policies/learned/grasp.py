@@ -1,4 +1,4 @@
-"""The learned grasp policy as a plug-in of the hierarchy (``setup.grasp=learned``): the grasp-quality network of
+"""The learned grasp policy as a plug-in of the hierarchy (``grasp=learned``): the grasp-quality network of
 ``mssearch train grasp`` scores sampled candidates and the best one is the grasp.
 
 For the OOI, ``samples`` candidates are drawn on its mask (``grasp_candidates.sample_candidates``, the sampler the

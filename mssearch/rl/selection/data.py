@@ -57,7 +57,7 @@ class ExploringPolicy:
 def behaviour_policy(spec: Experiment) -> Policy:
     """What plays the episodes (``selection_data.behaviour``): ``heuristic``, the heuristic ranking and ASP with
     the setup's grasp and push policies (the demonstrator); ``setup``, the setup's own policy (with
-    ``setup.asp=selection``, the selection network of ``selection.checkpoint``: a round of on-policy data)."""
+    ``asp=selection``, the selection network of ``selection.checkpoint``: a round of on-policy data)."""
     if spec.selection_data.behaviour == "heuristic":
         return heuristic_policy(spec.setup)
     return make_policy(spec.setup)
