@@ -40,6 +40,7 @@ from mssearch.config import ConfigError, DqnConfig
 from mssearch.eval.observations import load_episodes
 from mssearch.policies.hierarchy import ACTIONS, HeuristicAsp
 from mssearch.rl.asp.env import INFEASIBLE_REWARD, STEP_REWARD, SUCCESS_REWARD
+from mssearch.rl.common.offline import FitLog
 
 log = logging.getLogger(__name__)
 HOLD_OUT = 5  # episodes of heap seeds divisible by this are held out
@@ -222,7 +223,7 @@ def pretrain(dqn_algorithm: object, data: Demonstrations, dqn: DqnConfig) -> pd.
     network = dqn_algorithm.modules["network"]
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(len(data.train)), batch_size=dqn.batch_size)
     buffer.extend(data.train)
-    history, running, best = [], [], None
+    history = FitLog("updates", prefix="pretrain ")
     for update in range(dqn.pretrain_updates):
         batch = as_float(buffer.sample())
         td = loss(batch)["loss"]
@@ -232,26 +233,22 @@ def pretrain(dqn_algorithm: object, data: Demonstrations, dqn: DqnConfig) -> pd.
         total.backward()
         optimizer.step()
         updater.step()
-        running.append(
+        history.record(
             {"loss_td": float(td.detach()), "loss_margin": float(margin.detach()), "agreement": float(agreement)}
         )
         done = update + 1
         if done % dqn.pretrain_log_every == 0 or done == dqn.pretrain_updates:
-            row = {"updates": done, **{f"train_{k}": float(np.mean([r[k] for r in running])) for k in running[0]}}
-            row.update({f"valid_{k}": v for k, v in held_out_metrics(loss, network, data, dqn.margin).items()})
-            history.append(row)
-            running = []
-            score = row.get("valid_loss_td", row["train_loss_td"])
-            if best is None or score < best[0]:
-                best = (score, done, {k: v.detach().clone() for k, v in network.state_dict().items()})
-            log.info("pretrain update %d: %s", done, {k: round(v, 3) for k, v in row.items() if k != "updates"})
-    frame = pd.DataFrame(history)
-    if best is not None:
-        network.load_state_dict(best[2])
+            history.log(
+                done,
+                held_out_metrics(loss, network, data, dqn.margin),
+                score=lambda row: row.get("valid_loss_td", row["train_loss_td"]),
+                weights=lambda: {k: v.detach().clone() for k, v in network.state_dict().items()},
+            )
+    if history.best_weights is not None:
+        network.load_state_dict(history.best_weights)
         with torch.no_grad():  # the target network starts from the kept weights too
             loss.target_value_network_params.update_(loss.value_network_params.data)
-        frame["selected"] = frame["updates"] == best[1]
-    return frame
+    return history.frame()
 
 
 @torch.no_grad()

@@ -62,3 +62,23 @@ def plot_learning_curve(
         handles, labels = handles + more[0], labels + more[1]
     (rates if rates is not None else axis).legend(handles, labels, fontsize=7, loc="lower right")
     return save_figure(figure, Path(run) / "learning_curve.png")
+
+
+def plot_fit(
+    history: pd.DataFrame, path: Path, step: str, panels: list[tuple[str, str, list[tuple[str, str]]]]
+) -> Path:
+    """The curve of an offline fit (``rl/common/offline.py``'s history): one panel per ``(title, ylabel,
+    [(column, label), ...])`` against ``step``, columns the history lacks left out, and a dashed line at the row
+    whose weights were kept (``selected``)."""
+    figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.8), squeeze=False)
+    kept = history.loc[history["selected"], step] if "selected" in history else pd.Series(dtype=float)
+    for axis, (title, ylabel, columns) in zip(axes[0], panels):
+        for column, label in columns:
+            if column in history:
+                axis.plot(history[step], history[column], label=label)
+        for at in kept:
+            axis.axvline(at, color="grey", linestyle="--", linewidth=0.8)
+        axis.set(xlabel=step, ylabel=ylabel, title=title)
+        axis.grid(alpha=0.3)
+        axis.legend(fontsize=7)
+    return save_figure(figure, path)

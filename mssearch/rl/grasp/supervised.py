@@ -21,16 +21,17 @@ import copy
 import logging
 from pathlib import Path
 
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import torch
 
 from mssearch.config import ConfigError, GraspTrainConfig
-from mssearch.io import atomic_write_text, output_dir, save_figure
+from mssearch.io import atomic_write_text, output_dir
 from mssearch.policies.learned.checkpoints import GRASP_KIND
 from mssearch.policies.learned.networks import GraspQualityNetwork
+from mssearch.rl.common.curves import plot_fit
 from mssearch.rl.common.files import save_atomic
+from mssearch.rl.common.offline import FitLog
 from mssearch.rl.grasp.labels import MANIFEST, collect_shard, listed_parts
 from mssearch.seeds import Split, split_of
 from mssearch.spec import Experiment
@@ -129,58 +130,42 @@ def fit(data: dict[str, np.ndarray], settings: GraspTrainConfig) -> tuple[GraspQ
     analytic_auc = roc_auc(data["analytic"][valid_index], data["lifted"][valid_index])
     groups = np.char.add(data["seed"].astype(str), np.char.add("/", data["object"].astype(str)))[valid_index]
     analytic_best = best_of_group_lift(data["analytic"][valid_index], data["lifted"][valid_index], groups)
-    rows = []
-    best: tuple[float, int, dict] | None = None
+    history = FitLog("epoch", maximise=True)  # without held-out candidates (NaN rates): the last epoch
     for epoch in range(1, settings.epochs + 1):
         network.train()
         order = torch.randperm(len(lifted), generator=generator)
-        losses = []
         for start in range(0, len(order), settings.batch_size):
             batch = order[start : start + settings.batch_size]
             loss = loss_function(network(augment(crops[batch], generator), grasp[batch]), lifted[batch])
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-            losses.append(float(loss.detach()))
+            history.record({"loss": float(loss.detach())})
         network.eval()
         with torch.no_grad():
             logits = network(valid[0], valid[1]) if len(valid_index) else torch.zeros(0)
-        rows.append(
-            {
-                "epoch": epoch,
-                "train_loss": float(np.mean(losses)) if losses else float("nan"),
-                "valid_loss": float(loss_function(logits, valid[2])) if len(valid_index) else float("nan"),
-                "valid_auc": roc_auc(logits.numpy(), valid[2].numpy() > 0.5),
-                "analytic_auc": analytic_auc,
-                "valid_best_lift": best_of_group_lift(logits.numpy(), valid[2].numpy() > 0.5, groups),
-                "analytic_best_lift": analytic_best,
-            }
+        held_out = {
+            "loss": float(loss_function(logits, valid[2])) if len(valid_index) else float("nan"),
+            "auc": roc_auc(logits.numpy(), valid[2].numpy() > 0.5),
+            "best_lift": best_of_group_lift(logits.numpy(), valid[2].numpy() > 0.5, groups),
+        }
+        history.log(
+            epoch,
+            held_out,
+            score=lambda row: row["valid_best_lift"],
+            weights=lambda: copy.deepcopy(network.state_dict()),
+            also={"analytic_auc": analytic_auc, "analytic_best_lift": analytic_best},
         )
-        log.info("epoch %d: %s", epoch, ", ".join(f"{k} {v:.3f}" for k, v in rows[-1].items() if k != "epoch"))
-        rate = rows[-1]["valid_best_lift"]
-        if best is None or np.isnan(rate) or rate > best[0]:  # without held-out candidates: the last epoch
-            best = (rate, epoch, copy.deepcopy(network.state_dict()))
-    history = pd.DataFrame(rows)
-    if best is not None:
-        network.load_state_dict(best[2])
-        history["selected"] = history["epoch"] == best[1]
-    return network, history
+    if history.best_weights is not None:
+        network.load_state_dict(history.best_weights)
+    return network, history.frame()
 
 
 def plot_curve(history: pd.DataFrame, path: Path) -> None:
-    figure, axis = plt.subplots(figsize=(6, 3.5))
-    for column in ("train_loss", "valid_loss"):
-        axis.plot(history["epoch"], history[column], label=column.replace("_", " "))
-    rates = axis.twinx()
-    rates.plot(history["epoch"], history["valid_auc"], "o-", color="C2", label="held-out AUC, network")
-    rates.plot(history["epoch"], history["analytic_auc"], "--", color="C3", label="held-out AUC, analytic")
-    rates.set_ylim(0.4, 1.0)
-    axis.set_xlabel("epoch")
-    axis.set_ylabel("BCE loss")
-    handles = axis.get_legend_handles_labels()[0] + rates.get_legend_handles_labels()[0]
-    labels = axis.get_legend_handles_labels()[1] + rates.get_legend_handles_labels()[1]
-    rates.legend(handles, labels, fontsize=7, loc="lower right")
-    save_figure(figure, path)
+    """The fit's losses and held-out AUC by epoch, the analytic quality's AUC beside the network's."""
+    losses = [("train_loss", "train"), ("valid_loss", "held out")]
+    aucs = [("valid_auc", "network"), ("analytic_auc", "analytic planner")]
+    plot_fit(history, path, "epoch", [("BCE loss", "loss", losses), ("held-out ROC AUC", "AUC", aucs)])
 
 
 def train_grasp(spec: Experiment) -> Path:

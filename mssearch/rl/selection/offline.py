@@ -31,7 +31,6 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import torch
@@ -42,11 +41,13 @@ from torchrl.objectives import LossModule, SoftUpdate
 
 from mssearch.config import ConfigError, SelectionTrainConfig
 from mssearch.eval.observations import load_episodes
-from mssearch.io import atomic_write_text, output_dir, save_figure
+from mssearch.io import atomic_write_text, output_dir
 from mssearch.policies.learned.checkpoints import SELECTION_KIND
 from mssearch.policies.learned.selection import selection_network
 from mssearch.rl.asp.demonstrations import FAILED_STOPS, HOLD_OUT, large_margin
+from mssearch.rl.common.curves import plot_fit
 from mssearch.rl.common.files import load_checkpoint, save_atomic
+from mssearch.rl.common.offline import FitLog
 from mssearch.rl.selection.data import collect_shard
 from mssearch.spec import Experiment
 
@@ -257,26 +258,26 @@ def fit(
     loss, optimizer = learner.loss, learner.optimizer
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(len(data.train)), batch_size=train.batch_size)
     buffer.extend(data.train)
-    history: list[dict] = []
-    start, best = 0, None
+    history, start = FitLog("updates"), 0
     if resume:
         checkpoint = load_checkpoint(resume)
         loss.load_state_dict(checkpoint["loss"])
         optimizer.load_state_dict(checkpoint["optimizer"])
-        history, start, best = checkpoint["history"], checkpoint["updates"], checkpoint["best"]
+        history.rows, start, best = checkpoint["history"], checkpoint["updates"], checkpoint["best"]
+        if best is not None and "loss" in best:  # a checkpoint of an earlier version: its best row's names
+            best = {"score": best["loss"], "at": best["updates"], "weights": best["weights"]}
+        history.best = best
         torch.set_rng_state(checkpoint["rng"])
-    running: list[dict] = []
     for update in range(start, train.updates):
-        running.append(learner.update(data.states(buffer.sample())))
+        history.record(learner.update(data.states(buffer.sample())))
         done = update + 1
         if done % train.log_every == 0 or done == train.updates:
-            row = {"updates": done, **{f"train_{k}": float(np.mean([r[k] for r in running])) for k in running[0]}}
-            row.update({f"valid_{key}": value for key, value in held_out_metrics(loss, data).items()})
-            history.append(row)
-            running = []
-            if best is None or row.get("valid_loss", 0.0) < best["loss"]:
-                best = {"loss": row.get("valid_loss", 0.0), "updates": done, "weights": _online_weights(loss)}
-            log.info("update %d: %s", done, {k: round(v, 3) for k, v in row.items() if k != "updates"})
+            history.log(
+                done,
+                held_out_metrics(loss, data),
+                score=lambda row: row.get("valid_loss", 0.0),
+                weights=lambda: _online_weights(loss),
+            )
         if done % train.checkpoint_every == 0 or done == train.updates:
             save_atomic(
                 {
@@ -284,18 +285,15 @@ def fit(
                     "loss": loss.state_dict(),
                     "optimizer": optimizer.state_dict(),
                     "updates": done,
-                    "history": history,
-                    "best": best,
+                    "history": history.rows,
+                    "best": history.best,
                     "rng": torch.get_rng_state(),
                 },
                 folder / CHECKPOINT,
             )
     exported = selection_network()
-    exported.load_state_dict(best["weights"] if best is not None else _online_weights(loss))
-    frame = pd.DataFrame(history)
-    if len(frame):
-        frame["selected"] = frame["updates"] == best["updates"]
-    return exported, frame
+    exported.load_state_dict(history.best_weights if history.best is not None else _online_weights(loss))
+    return exported, history.frame()
 
 
 def _online_weights(loss: PairDQNLoss) -> dict[str, torch.Tensor]:
@@ -318,18 +316,15 @@ def held_out_metrics(loss: PairDQNLoss, data: Dataset, batch: int = 256) -> dict
 
 
 def plot_curve(history: pd.DataFrame, path: Path) -> None:
-    figure, (losses, agreement) = plt.subplots(1, 2, figsize=(10, 4))
-    for column, label in (("train_loss_td", "TD (train)"), ("valid_loss_td", "TD (held out)")):
-        if column in history:
-            losses.plot(history["updates"], history[column], label=label)
-    for column, label in (("train_agreement", "train"), ("valid_agreement", "held out")):
-        if column in history:
-            agreement.plot(history["updates"], history[column], label=label)
-    losses.set(xlabel="updates", ylabel="loss", title="n-step TD loss")
-    agreement.set(xlabel="updates", ylabel="share", title="greedy pair = the heuristic's")
-    losses.legend()
-    agreement.legend()
-    save_figure(figure, path)
+    """The fit's n-step TD loss and its agreement with the heuristic, train and held out, by update."""
+    losses = [("train_loss_td", "TD (train)"), ("valid_loss_td", "TD (held out)")]
+    agreement = [("train_agreement", "train"), ("valid_agreement", "held out")]
+    plot_fit(
+        history,
+        path,
+        "updates",
+        [("n-step TD loss", "loss", losses), ("greedy pair = the heuristic's", "share", agreement)],
+    )
 
 
 def train_selection(spec: Experiment) -> Path:
