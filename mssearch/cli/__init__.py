@@ -34,11 +34,13 @@ COMMON_OVERRIDES = """\
 common overrides:
   seed=S                 scene / run seed (default 0)
   heap=N                 objects per heap (default 10)
+  grasp=learned push=learned asp=learned|selection   a setup's components (conf/grasp, conf/push, conf/asp)
   sim.gui=true           open PyBullet's GUI (default: DIRECT, headless)
   sim=all_physics        no kinematic transit or carry (everything in physics)
   sim.camera.width=320 sim.camera.height=240
   objects=urdf_dir objects.root=PATH   load every PATH/NAME/*.urdf instead of the built-in YCB-like set
   hydra.run.dir=DIR      where outputs go (default outputs/<command>/<date>/<time>)
+every setting of every command, with its default: docs/configuration.md
 """
 
 COMMANDS_HELP = {
