@@ -13,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+from mssearch.config import CameraConfig, SimConfig
+
 
 @dataclass(frozen=True)
 class CameraPose:
@@ -23,8 +25,8 @@ class CameraPose:
     direction that points to the top of the image.
     """
 
-    width: int = 640
-    height: int = 480
+    width: int = CameraConfig.width  # the user's settings' defaults are the schema's (one source of defaults)
+    height: int = CameraConfig.height
     fov_v_deg: float = 63.9
     near: float = 0.1
     far: float = 2.0
@@ -70,11 +72,11 @@ class WorkCell:
     (at most ``release_max_seconds`` later). ``docs/design.md`` says why each default is what it is.
     """
 
-    gui: bool = False
-    time_step: float = 1.0 / 240.0
+    gui: bool = SimConfig.gui  # the user's settings' defaults are the schema's (one source of defaults)
+    time_step: float = SimConfig.time_step
     settle_solver_iterations: int = 50
     action_solver_iterations: int = 20
-    grasp_solver_iterations: int = 100
+    grasp_solver_iterations: int = SimConfig.grasp_solver_iterations
     settle_max_seconds: float = 5.0
     rest_speed: float = 0.01
     spawn_margin: float = 0.06
@@ -83,13 +85,13 @@ class WorkCell:
     object_friction: float = 0.8
     finger_friction: float = 1.0
     finger_force: float = 20.0
-    kinematic_transit: bool = True
-    kinematic_carry: bool = True
-    early_end: bool = True
+    kinematic_transit: bool = SimConfig.kinematic_transit
+    kinematic_carry: bool = SimConfig.kinematic_carry
+    early_end: bool = SimConfig.early_end
     transit_height: float = 0.32
-    push_speed: float = 0.1
+    push_speed: float = SimConfig.push_speed
     push_height: float = 0.015
-    descend_speed: float = 0.1
+    descend_speed: float = SimConfig.descend_speed
     lift_speed: float = 0.4
     lift_height: float = 0.15
     release_clearance: float = 0.01
