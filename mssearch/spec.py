@@ -135,6 +135,16 @@ class Experiment:
         return plain_data(asdict(self))
 
 
+def dotted(value: Any, prefix: str = "") -> dict[str, Any]:
+    """Nested dicts as one flat dict of dotted keys (``{"sim": {"gui": False}}`` -> ``{"sim.gui": False}``)."""
+    if not isinstance(value, dict):
+        return {prefix: value}
+    flat: dict[str, Any] = {}
+    for key, item in value.items():
+        flat.update(dotted(item, f"{prefix}.{key}" if prefix else str(key)))
+    return flat
+
+
 def plain_data(value: Any) -> Any:
     if isinstance(value, dict):
         return {str(key): plain_data(item) for key, item in value.items()}

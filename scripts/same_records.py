@@ -17,13 +17,7 @@ import sys
 from pathlib import Path
 
 from mssearch.eval.records import differences
-from mssearch.eval.rollout import timing_free
-
-UNCOMPARED = {"config_id", "git_commit", "schema"}
-
-
-def comparable(record: dict) -> dict:
-    return {key: value for key, value in timing_free(record).items() if key not in UNCOMPARED}
+from mssearch.eval.rollout import outcome_of
 
 
 def cells(sweep: Path) -> dict[tuple[int, int], dict[int, dict]]:
@@ -52,7 +46,7 @@ def main() -> int:
             if seed not in other:
                 moved.append(f"seed {seed}: missing")
                 continue
-            found = differences(comparable(record), comparable(other[seed]))
+            found = differences(outcome_of(record), outcome_of(other[seed]))
             if found:
                 moved.append(f"seed {seed}: " + "; ".join(found[:3]))
         total += len(records)

@@ -16,18 +16,11 @@ from pathlib import Path
 import pytest
 
 from mssearch.eval.records import differences
+from mssearch.eval.rollout import outcome_of as comparable  # a record as the golden file keeps it
 
 GOLDEN = Path(__file__).parent / "golden" / "records.jsonl"
 SEEDS = (3_000_000, 3_000_001)
 HEAP = 20
-UNCOMPARED = {"config_id", "git_commit", "schema"}
-
-
-def comparable(record: dict) -> dict:
-    """A record as the golden file keeps it: no timings, no stamps of the run that wrote it, no layout version."""
-    from mssearch.eval.rollout import timing_free
-
-    return {key: value for key, value in timing_free(record).items() if key not in UNCOMPARED}
 
 
 def golden(setup: int) -> list[dict]:

@@ -28,7 +28,7 @@ from mssearch.config import (
 )
 from mssearch.seeds import split_seeds
 from mssearch.sim.cell import WorkCell
-from mssearch.spec import Experiment, WorldSpec
+from mssearch.spec import Experiment, WorldSpec, dotted
 
 
 def plain(cfg: Config | DictConfig) -> Config:
@@ -223,16 +223,6 @@ def _check_training_data(spec: Experiment) -> None:
 
 def user_leaves(cfg: Any) -> list[str]:
     """The dotted keys a user can override in a composed config (Hydra's own node aside)."""
-    found: list[str] = []
-
-    def walk(prefix: str, node: Any) -> None:
-        if node is None and "." not in prefix:  # a section of another command
-            return
-        if isinstance(node, dict):
-            for key, item in node.items():
-                walk(f"{prefix}.{key}" if prefix else str(key), item)
-        else:
-            found.append(prefix)
-
-    walk("", OmegaConf.to_container(cfg, resolve=False) if isinstance(cfg, DictConfig) else cfg)
-    return sorted(key for key in found if not key.startswith("hydra.") and key != "command")
+    plain = OmegaConf.to_container(cfg, resolve=False) if isinstance(cfg, DictConfig) else cfg
+    sections = {key: node for key, node in plain.items() if node is not None}  # None: another command's section
+    return sorted(key for key in dotted(sections) if not key.startswith("hydra.") and key != "command")

@@ -31,22 +31,14 @@ from pathlib import Path
 from typing import Any
 
 from mssearch.io import atomic_write_text
-from mssearch.policies.setups import checkpoint_paths, episode_settings
+from mssearch.policies.setups import entry, episode_settings
 from mssearch.sim.factory import object_set_for
 from mssearch.sim.objects import ObjectSet
-from mssearch.spec import Experiment, plain_data
+from mssearch.spec import Experiment, dotted, plain_data
 
 PROVENANCE = "provenance.json"
 SWEPT = ("setup.id", "setup.asp", "setup.push", "heap")
 DIRTY = "-dirty-"  # between a commit and the hash of the uncommitted diff it ran with (git_commit)
-
-
-def _flatten(prefix: str, value: Any, into: dict[str, Any]) -> None:
-    if isinstance(value, dict):
-        for key, item in value.items():
-            _flatten(f"{prefix}.{key}" if prefix else str(key), item, into)
-    else:
-        into[prefix] = value
 
 
 def _names_hash(names: list[str]) -> str:
@@ -68,8 +60,7 @@ def object_identity(object_set: ObjectSet) -> dict[str, Any]:
 def comparable_config(spec: Experiment, object_set: ObjectSet | None = None) -> dict[str, Any]:
     """The settings that change an episode, as dotted keys (see the module docstring)."""
     world = spec.world
-    flat: dict[str, Any] = {}
-    _flatten("sim", plain_data(asdict(world.cell)), flat)
+    flat = dotted(plain_data(asdict(world.cell)), "sim")
     flat.pop("sim.gui", None)  # a window does not change the physics
     objects = world.objects
     identity = object_identity(object_set if object_set is not None else object_set_for(world))
@@ -77,7 +68,7 @@ def comparable_config(spec: Experiment, object_set: ObjectSet | None = None) -> 
     flat["objects.scale"] = float(objects.scale)
     flat["objects.mass"] = objects.mass
     flat.update({f"objects.{key}": value for key, value in identity.items()})
-    _flatten("perception", asdict(world.perception), flat)
+    flat.update(dotted(asdict(world.perception), "perception"))
     flat.update(plain_data(episode_settings(spec.setup)))  # the setup's components and their keys (setups.REGISTRY)
     flat["heap"] = int(spec.heap)
     flat["eval.max_actions"] = int(spec.eval.max_actions)
@@ -180,8 +171,9 @@ def provenance(spec: Experiment) -> dict[str, Any]:
             **object_identity(object_set),
         },
         "checkpoints": {
-            key: {"path": path, "sha256": next(c.sha256 for c in setup.components if c.checkpoint == path)}
-            for key, path in checkpoint_paths(setup).items()
+            entry(component).checkpoint_key: {"path": component.checkpoint, "sha256": component.sha256}
+            for component in setup.components
+            if component.checkpoint is not None
         },
         "config": comparable,
         "experiment": spec.as_dict(),

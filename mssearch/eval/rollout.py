@@ -229,3 +229,12 @@ def timing_free(record: EpisodeRecord | dict[str, Any]) -> dict[str, Any]:
     cleaned = {key: value for key, value in record.items() if key not in timing}
     cleaned["actions"] = [{k: v for k, v in action.items() if k not in timing} for action in record["actions"]]
     return cleaned
+
+
+RUN_STAMPS = ("config_id", "git_commit", "schema")  # what the run that wrote a record stamps on it
+
+
+def outcome_of(record: EpisodeRecord | dict[str, Any]) -> dict[str, Any]:
+    """The record without its wall-clock fields and its run's stamps: what two runs of the same episode must agree
+    on (the golden-record test, ``scripts/same_records.py``)."""
+    return {key: value for key, value in timing_free(record).items() if key not in RUN_STAMPS}

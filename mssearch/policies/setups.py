@@ -46,7 +46,7 @@ from mssearch.policies.learned.grasp import LearnedGraspPolicy, load_grasp_polic
 from mssearch.policies.learned.push import LearnedPushPolicy, load_push_policy
 from mssearch.policies.learned.selection import LearnedSelection, load_selection_policy
 from mssearch.sim.cell import TRANSIT_HEIGHT
-from mssearch.spec import SLOTS, ComponentSpec, SetupSpec
+from mssearch.spec import SLOTS, ComponentSpec, SetupSpec, dotted
 
 # The heuristic ASP's grasp threshold where ``asp.grasp_threshold`` is null, per grasp policy (AspConfig says why).
 GRASP_THRESHOLDS = {"analytic": 0.0, "learned": 0.5}
@@ -257,14 +257,6 @@ def heuristic_policy(setup: SetupSpec) -> HierarchicalPolicy:
     return make_policy(setup, asp=heuristic_asp(setup.heuristic))
 
 
-def _flatten(prefix: str, value: Any, into: dict[str, Any]) -> None:
-    if isinstance(value, dict):
-        for key, item in value.items():
-            _flatten(f"{prefix}.{key}", item, into)
-    else:
-        into[prefix] = value
-
-
 def episode_settings(setup: SetupSpec) -> dict[str, Any]:
     """The setup's components, the keys of their sections that change an episode (each entry's
     ``episode_keys``) and the SHA-256 of each checkpoint they run with, as dotted keys."""
@@ -272,9 +264,7 @@ def episode_settings(setup: SetupSpec) -> dict[str, Any]:
     for spec in setup.components:
         component = entry(spec)
         settings[f"setup.{spec.slot}"] = spec.name
-        flat: dict[str, Any] = {}
-        for name, section in spec.sections.items():
-            _flatten(name, asdict(section), flat)
+        flat = dotted({name: asdict(section) for name, section in spec.sections.items()})
         for key in component.episode_keys:
             settings.update(
                 {found: value for found, value in flat.items() if found == key or found.startswith(f"{key}.")}
