@@ -45,7 +45,7 @@ def test_success_when_the_target_reaches_the_drop_region(world: World, cfg) -> N
     world.arrange(
         [(KINDS["sugar_box"], [0.5, 0.05, 0.12], _yaw(0.3)), (KINDS["tennis_ball"], [0.38, -0.15, 0.05], _yaw(0))]
     )
-    record = play(world, make_policy(cfg.setup), max_actions=25, min_target_pixels=50)
+    record = play(world, make_policy(cfg.setup), seed=0, max_actions=25, min_target_pixels=50)
     assert record.stop == "success" and record.success
     assert record.n_actions == 1 and record.actions[0].type == "grasp" and record.actions[0].is_target
     assert world.target_in_drop_region()
@@ -55,7 +55,7 @@ def test_no_action_when_every_object_is_skipped(world: World, cfg) -> None:
     world.arrange([(KINDS["sugar_box"], [0.5, 0.05, 0.12], _yaw(0.3))])
     policy = make_policy(cfg.setup)
     policy.asp = _Never()
-    record = play(world, policy, max_actions=25, min_target_pixels=50)
+    record = play(world, policy, seed=0, max_actions=25, min_target_pixels=50)
     assert record.stop == "no_action" and record.n_actions == 0 and record.n_decisions == 1
 
 
@@ -63,7 +63,7 @@ def test_max_actions_counts_executed_actions_only(world: World, cfg) -> None:
     world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0))])
     policy = make_policy(cfg.setup)
     policy.asp = _AlwaysPush()
-    record = play(world, policy, max_actions=2, min_target_pixels=50)
+    record = play(world, policy, seed=0, max_actions=2, min_target_pixels=50)
     assert record.stop == "max_actions" and record.n_actions == 2
     assert all(action.type == "push" for action in record.actions)
 
@@ -83,7 +83,7 @@ def test_an_action_that_moved_nothing_is_not_repeated(world: World, guarded: boo
     if not guarded:
         policy.repeat_guard = None
     policy.push_policy, policy.asp = _PushBeside(), _AlwaysPush()
-    record = play(world, policy, max_actions=4, min_target_pixels=50)
+    record = play(world, policy, seed=0, max_actions=4, min_target_pixels=50)
     if not guarded:  # the paper's hierarchy plans the same push in the same scene, until the limit
         assert record.stop == "max_actions" and record.n_actions == 4 and record.n_blocked == 0
     else:  # the guard blocks it: nothing else to do, so the episode ends at once
@@ -113,7 +113,7 @@ def test_the_repeat_guard_blocks_a_futile_push_until_the_object_moved() -> None:
 
 def test_target_that_left_the_bin_ends_the_episode(world: World, cfg) -> None:
     world.arrange([(KINDS["tomato_soup_can"], [0.2, -0.5, 0.06], _yaw(0.0))])
-    record = play(world, make_policy(cfg.setup), max_actions=25, min_target_pixels=50)
+    record = play(world, make_policy(cfg.setup), seed=0, max_actions=25, min_target_pixels=50)
     assert record.stop == "target_left_bin" and not record.success and record.n_actions == 0
 
 
@@ -337,7 +337,7 @@ def test_a_recorded_episode_has_one_frame_per_decision(world: World, cfg, tmp_pa
     world.arrange(
         [(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0)), (KINDS["sugar_box"], [0.6, 0.1, 0.12], _yaw(0.5))]
     )
-    result = play(world, make_policy(cfg.setup), max_actions=3, min_target_pixels=50, keep_steps=True)
+    result = play(world, make_policy(cfg.setup), seed=0, max_actions=3, min_target_pixels=50, keep_steps=True)
     assert len(result.steps) == result.n_decisions > 0
     video, sheet = write_episode(result.steps, tmp_path, seed=0)
     reader = imageio.get_reader(video)

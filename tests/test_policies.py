@@ -16,7 +16,7 @@ from mssearch.policies import grasp as grasp_module
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.geometry import hand_clear_of_bin
 from mssearch.policies.grasp import AntipodalGraspPlanner, _Context
-from mssearch.policies.hierarchy import HeuristicAsp, HierarchicalPolicy, rank_objects
+from mssearch.policies.hierarchy import HeuristicAsp, HierarchicalPolicy, TieOrder, rank_objects
 from mssearch.sim import primitives
 from mssearch.sim.objects import builtin_kinds
 from mssearch.sim.world import World
@@ -306,6 +306,21 @@ def test_ranking_puts_a_known_target_first_then_largest_areas() -> None:
     scene = _synthetic_scene({4: 100, 5: 300, 6: 200, 7: 300}, target=6)
     assert rank_objects(scene) == [6, 5, 7, 4]
     assert rank_objects(_synthetic_scene({4: 100, 5: 300}, target=None)) == [5, 4]
+
+
+def test_equal_areas_are_ordered_by_the_episode_seed_not_by_body_id() -> None:
+    scene = _synthetic_scene({body: 200 for body in range(1, 9)} | {9: 50, 10: 900}, target=None)
+    orders = {seed: rank_objects(scene, TieOrder(seed)) for seed in range(6)}
+    for order in orders.values():
+        assert order[0] == 10 and order[-1] == 9  # areas still decide first
+        assert sorted(order[1:-1]) == list(range(1, 9))
+    assert len({tuple(order) for order in orders.values()}) > 1  # the seed decides the ties ...
+    assert all(order[1:-1] != list(range(1, 9)) for order in orders.values())  # ... not the body id
+    assert rank_objects(scene, TieOrder(3)) == orders[3]  # the same seed, the same order
+    assert rank_objects(scene) == [10, *range(1, 9), 9]  # outside an episode: by body id
+    policy = HierarchicalPolicy(grasp_policy=None, push_policy=None, asp=HeuristicAsp(0.5, 0.5))
+    policy.begin_episode(4)
+    assert policy.rank(scene) == orders[4]
 
 
 @pytest.mark.parametrize(

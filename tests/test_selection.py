@@ -48,7 +48,7 @@ class _Values:
 
 def _pairs(grasps: set[int], pushes: set[int], values: dict[int, tuple[float, float]]) -> list[tuple[int, str]]:
     policy = PairSelectionPolicy(
-        grasp_policy=_Fixed(grasps), push_policy=_Fixed(pushes), scorer=_Values(values), ranking=lambda _: [7, 3, 5]
+        grasp_policy=_Fixed(grasps), push_policy=_Fixed(pushes), scorer=_Values(values), ranking=lambda *_: [7, 3, 5]
     )
     return [(decision.ooi, decision.action) for decision in policy.decisions(object())]
 
@@ -77,7 +77,7 @@ def test_the_pair_policy_offers_only_grasps_at_or_above_its_threshold() -> None:
             grasp_policy=grasps,
             push_policy=_Fixed({7, 3}),
             scorer=_Values(values),
-            ranking=lambda _: [7, 3, 5],
+            ranking=lambda *_: [7, 3, 5],
             grasp_threshold=threshold,
         )
         assert [(decision.ooi, decision.action) for decision in policy.decisions(object())] == expected
@@ -112,7 +112,7 @@ def test_exploration_acts_on_a_drawn_feasible_pair_first() -> None:
         grasp_policy=_Fixed({1, 2}),
         push_policy=_Fixed({2}),
         scorer=_Values({1: (0, 0), 2: (0, 0)}),
-        ranking=lambda _: [1, 2],
+        ranking=lambda *_: [1, 2],
     )
     drawn = [
         next(iter(ExploringPolicy(inner, 1.0, np.random.default_rng(seed)).decisions(object()))) for seed in range(40)

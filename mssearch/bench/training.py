@@ -271,7 +271,7 @@ def bench_selection(spec: Experiment) -> list[Row]:
                 scene = observe(world, world.render(), spec.world.min_target_pixels)
                 objects.append(len(scene.masks))
                 for name, policy in (("pairs", learned), ("heuristic", heuristic)):
-                    policy.begin_episode()
+                    policy.begin_episode(BENCH_SEED + index)
                     start = time.perf_counter()
                     first = next(iter(policy.decisions(scene)), None)
                     times[name].append(1000 * (time.perf_counter() - start))

@@ -50,7 +50,7 @@ class SelectionRecorder:
 
     def observed(self, world: World, scene: SceneObservation, policy: Policy) -> None:
         self._flush()
-        ranked = policy.ranking(scene)
+        ranked = policy.rank(scene)
         plans = [policy.plan(scene, ooi) for ooi in ranked]
         images, scalars = observe_plans(scene, plans)
         self._pending = {

@@ -79,7 +79,7 @@ def run_episode(
     clock = time.perf_counter()
     steps_before = world.sim_steps
     trial = world.new_trial(seed, heap)
-    played = play(world, policy, max_actions, min_target_pixels, keep_steps, recorder)
+    played = play(world, policy, seed, max_actions, min_target_pixels, keep_steps, recorder)
     record = EpisodeRecord(
         success=played.success,
         stop=played.stop,
@@ -118,19 +118,21 @@ class Recorder(Protocol):
 def play(
     world: World,
     policy: Policy,
+    seed: int,
     max_actions: int,
     min_target_pixels: int,
     keep_steps: bool = False,
     recorder: Recorder | None = None,
 ) -> Played:
     """Run the hierarchy on the world as it is now until a stop criterion (the loop of the module docstring):
-    each step, the policy's decisions for the observed scene are tried in order until one is executed."""
+    each step, the policy's decisions for the observed scene are tried in order until one is executed.
+    ``seed`` (the heap's) seeds the episode's own draws: the ranking's tie-break."""
     actions: list[ActionRecord] = []
     decisions = refused = 0
     kept: list[Step] = []
     stop = None
     last: tuple[Decision, SceneObservation] | None = None
-    policy.begin_episode()
+    policy.begin_episode(seed)
     while stop is None:
         stop = _stop_reason(world, len(actions), max_actions)
         if stop is not None:

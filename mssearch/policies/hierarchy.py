@@ -19,6 +19,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
+from functools import cache
 from typing import Protocol
 
 import numpy as np
@@ -54,12 +55,38 @@ class ActionSelection(Protocol):
         ...
 
 
-def rank_objects(scene: SceneObservation) -> list[int]:
+# The episode seed's stream for the ranking's tie-break; a heap draws from the streams (heap,) and (heap, rebuild),
+# heap sizes being far below this key.
+TIE_STREAM = 7_919
+
+
+@cache
+def _tie_draw(seed: int, body: int) -> float:
+    return float(np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(TIE_STREAM, body))).random())
+
+
+@dataclass(frozen=True)
+class TieOrder:
+    """How the ranking orders objects of equal visible area in one episode: by a draw per body from the episode
+    seed's own stream, the same at every step of the episode and on every machine, and unrelated to the order in
+    which the heap was spawned (the body id, which the target, spawned first, would otherwise always win against).
+    Without a seed (a scene outside an episode): by body id."""
+
+    seed: int | None = None
+
+    def __call__(self, body: int) -> float:
+        return float(body) if self.seed is None else _tie_draw(self.seed, body)
+
+
+BY_BODY = TieOrder()
+
+
+def rank_objects(scene: SceneObservation, ties: TieOrder = BY_BODY) -> list[int]:
     """pi_1: the target first when it is known (visible enough), then the other visible objects by visible
-    area, largest first (ties by body id, for determinism)."""
+    area, largest first (equal areas in the order of ``ties``, a seeded draw per episode)."""
     areas = scene.perception.areas
     target = scene.perception.target
-    others = sorted((body for body in areas if body != target), key=lambda body: (-areas[body], body))
+    others = sorted((body for body in areas if body != target), key=lambda body: (-areas[body], ties(body), body))
     return ([target] if target is not None else []) + others
 
 
@@ -155,15 +182,21 @@ class Planner:
     grasp_policy: GraspPolicy
     push_policy: PushPolicy
     repeat_guard: RepeatGuard | None = None
-    ranking: Callable[[SceneObservation], list[int]] = rank_objects
+    ranking: Callable[[SceneObservation, TieOrder], list[int]] = rank_objects
+    _ties: TieOrder = field(default_factory=TieOrder, init=False, repr=False)
     _scene: SceneObservation | None = field(default=None, init=False, repr=False)
     _plans: dict[int, Decision] = field(default_factory=dict, init=False, repr=False)
 
-    def begin_episode(self) -> None:
-        """Forget what earlier episodes did (the repeat guard's blocks)."""
+    def begin_episode(self, seed: int | None) -> None:
+        """Forget what earlier episodes did (the repeat guard's blocks); the ranking's ties follow ``seed``."""
         if self.repeat_guard is not None:
             self.repeat_guard.reset()
+        self._ties = TieOrder(seed)
         self._scene, self._plans = None, {}
+
+    def rank(self, scene: SceneObservation) -> list[int]:
+        """The objects of ``scene`` in the ranking's order (pi_1), ties as this episode's seed draws them."""
+        return self.ranking(scene, self._ties)
 
     def executed(self, decision: Decision, before: SceneObservation, after: SceneObservation) -> None:
         """Tell the policy what an executed decision did: the scenes observed before and after it."""
@@ -219,7 +252,7 @@ class HierarchicalPolicy(Planner):
 
     def decisions(self, scene: SceneObservation) -> Iterator[Decision]:
         """The ASP's decision for each ranked object in turn, skips included (the rollout moves past them)."""
-        for ooi in self.ranking(scene):
+        for ooi in self.rank(scene):
             yield self.decide(scene, ooi)
 
 
@@ -234,7 +267,7 @@ class PairSelectionPolicy(Planner):
     grasp_threshold: float = 0.0
 
     def decisions(self, scene: SceneObservation) -> Iterator[Decision]:
-        plans = [self.plan(scene, ooi) for ooi in self.ranking(scene)]
+        plans = [self.plan(scene, ooi) for ooi in self.rank(scene)]
         for plan in plans:
             self._count_blocked(plan)
         if not plans:

@@ -81,7 +81,7 @@ class ActionSelectionEnv(gymnasium.Env):
         scene_seed = int(fixed) if fixed is not None else draw_train_seed(self._rng)
         trial = self.world.new_trial(scene_seed, self.settings.heap)
         self.steps = self.actions = 0
-        self.policy.begin_episode()
+        self.policy.begin_episode(scene_seed)
         self._observe_and_rank()
         return self._observation(), {"scene_seed": scene_seed, "target": trial.target_name}
 
@@ -142,7 +142,7 @@ class ActionSelectionEnv(gymnasium.Env):
         self._scene = observe(self.world, self.world.render(), self.min_target_pixels)
         if executed is not None and before is not None:
             self.policy.executed(executed, before, self._scene)
-        self._ranked = self.policy.ranking(self._scene)
+        self._ranked = self.policy.rank(self._scene)
         if self._ranked:
             self._decide()
         else:

@@ -69,7 +69,7 @@ def build_state(world: World, spec: Experiment, rng: np.random.Generator) -> tup
     actions = int(rng.integers(0, spec.grasp_data.max_actions + 1))
     world.new_trial(seed, heap)
     if actions:
-        actions = play(world, make_policy(spec.setup), actions, spec.world.min_target_pixels).n_actions
+        actions = play(world, make_policy(spec.setup), seed, actions, spec.world.min_target_pixels).n_actions
     state = world.save_state()
     scene = observe(world, world.render(), spec.world.min_target_pixels)
     return state, scene, {"seed": seed, "heap": heap, "actions": actions}

@@ -32,21 +32,21 @@ class ExploringPolicy:
     def repeat_guard(self):  # noqa: ANN201 - the wrapped policy's
         return self.policy.repeat_guard
 
-    def ranking(self, scene: SceneObservation) -> list[int]:
-        return self.policy.ranking(scene)
+    def rank(self, scene: SceneObservation) -> list[int]:
+        return self.policy.rank(scene)
 
     def plan(self, scene: SceneObservation, ooi: int) -> Decision:
         return self.policy.plan(scene, ooi)
 
-    def begin_episode(self) -> None:
-        self.policy.begin_episode()
+    def begin_episode(self, seed: int | None) -> None:
+        self.policy.begin_episode(seed)
 
     def executed(self, decision: Decision, before: SceneObservation, after: SceneObservation) -> None:
         self.policy.executed(decision, before, after)
 
     def decisions(self, scene: SceneObservation) -> Iterator[Decision]:
         if self.epsilon > 0 and self.rng.random() < self.epsilon:
-            plans = [self.policy.plan(scene, ooi) for ooi in self.policy.ranking(scene)]
+            plans = [self.policy.plan(scene, ooi) for ooi in self.policy.rank(scene)]
             pairs = [(plan, action) for plan in plans for action in PRIMITIVES if plan.offers(action)]
             if pairs:
                 plan, action = pairs[int(self.rng.integers(len(pairs)))]
