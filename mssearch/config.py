@@ -66,7 +66,7 @@ class SimConfig:
     kinematic_transit: bool = True
     kinematic_carry: bool = True
     early_end: bool = True
-    descend_speed: float = 0.1
+    descend_speed: float = 0.2
     push_speed: float = 0.1
     grasp_solver_iterations: int = 100
     camera: CameraConfig = field(default_factory=CameraConfig)
