@@ -69,8 +69,8 @@ def _tie_draw(seed: int, body: int) -> float:
 class TieOrder:
     """How the ranking orders objects of equal visible area in one episode: by a draw per body from the episode
     seed's own stream, the same at every step of the episode and on every machine, and unrelated to the order in
-    which the heap was spawned (the body id, which the target, spawned first, would otherwise always win against).
-    Without a seed (a scene outside an episode): by body id."""
+    which the heap was spawned (by body id, the target, spawned first, won every tie while too little of it was
+    visible for it to be known and ranked first). Without a seed (a scene outside an episode): by body id."""
 
     seed: int | None = None
 
