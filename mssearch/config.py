@@ -211,13 +211,26 @@ class SetupConfig:
 
 
 @dataclass
+class OracleConfig:
+    """The physics oracle of grasp decisions (``mssearch/eval/oracle.py``; validation and train heaps only): at each
+    decision on a visible target, ``candidates`` sampled top-down grasps of it executed from that state in a world of
+    the oracle's own (0: off), until one lifts the target (``exhaustive``: all of them); and the grasps that each
+    policy of ``grasps`` (grasp components) would offer there, executed the same way."""
+
+    candidates: int = 0
+    grasps: list[str] = field(default_factory=lambda: ["analytic", "learned"])
+    exhaustive: bool = False
+
+
+@dataclass
 class EvalConfig:
     """Rollouts (paper §VII): ``episodes`` heaps of the seed split ``split`` (``mssearch/seeds.py``: ``test`` for
     reports, ``validation`` for every choice, ``legacy`` for the evaluation block of earlier versions);
     ``seeds`` replaces them by a list; ``workers`` 0 means one per CPU core; ``threads`` torch threads per worker
     (records do not depend on it); ``record`` = N writes a video and a contact sheet of the first N episodes;
     ``observations`` also stores every step's observation of every visible object, the heuristic ASP's choice and
-    the executed one (``observations/``, the data ``mssearch train selection`` learns from; records unchanged)."""
+    the executed one (``observations/``, the data ``mssearch train selection`` learns from; records unchanged);
+    ``oracle`` judges the target's grasp decisions in physics (``oracle/``; records unchanged)."""
 
     episodes: int = 100
     split: Split = Split.test
@@ -228,6 +241,7 @@ class EvalConfig:
     max_actions: int = 25
     progress: bool = True
     observations: bool = False
+    oracle: OracleConfig = field(default_factory=OracleConfig)
 
 
 @dataclass

@@ -107,7 +107,8 @@ class SetupSpec:
 class Experiment:
     """One command's experiment; see the module docstring. ``seed`` picks ``render``'s scene and seeds the rest;
     ``heap`` is the heap size of an evaluation or a render; ``seeds`` the evaluation's heaps; ``setups`` (for
-    ``mssearch bench``, which measures several) every setup preset ``conf/setup/N.yaml`` on the same sections."""
+    ``mssearch bench``, which measures several) every setup preset ``conf/setup/N.yaml`` on the same sections;
+    ``judges`` the grasp components whose offers the physics oracle judges (``eval.oracle.grasps``)."""
 
     command: str
     seed: int
@@ -116,6 +117,7 @@ class Experiment:
     setup: SetupSpec
     seeds: tuple[int, ...] = ()
     setups: Mapping[int, SetupSpec] = field(default_factory=dict)
+    judges: tuple[ComponentSpec, ...] = ()
     eval: EvalConfig | None = None
     report: ReportConfig | None = None
     bench: BenchConfig | None = None

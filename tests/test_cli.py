@@ -36,6 +36,10 @@ from mssearch.cli import USAGE_ERROR, main
         (["train", "grasp", "grasp_train.data=[/nonexistent]"], "grasp_train.data: /nonexistent does not exist"),
         (["train", "selection", "selection_train.data=[/nonexistent]"], "selection_train.data: /nonexistent"),
         (["train", "asp", "dqn.demonstrations=[/nonexistent]"], "dqn.demonstrations: /nonexistent"),
+        (["eval", "eval.oracle.candidates=8"], "would judge test heaps"),
+        (["eval", "eval.oracle.candidates=8", "eval.seeds=[5,3000001]"], "seed 3000001"),
+        (["eval", "eval.oracle.candidates=8", "eval.split=validation", "eval.oracle.grasps=[magic]"], "magic"),
+        (["eval", "eval.oracle.candidates=-1"], "eval.oracle.candidates=-1"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv: list[str], fragment: str, capsys: pytest.CaptureFixture) -> None:

@@ -26,7 +26,7 @@ from mssearch.config import (
     ObjectSource,
     SetupConfig,
 )
-from mssearch.seeds import split_seeds
+from mssearch.seeds import Split, split_of, split_seeds
 from mssearch.sim.cell import WorkCell
 from mssearch.spec import Experiment, WorldSpec, dotted
 
@@ -61,9 +61,15 @@ def experiment(cfg: Config | DictConfig) -> Experiment:
         for number in range(1, 6):
             setups[number] = resolve_setup(setup_preset(root.setup, number), lambda name: getattr(root, name))
     seeds: tuple[int, ...] = ()
+    judges: tuple = ()
     if root.eval is not None and "eval" in own:
         chosen = root.eval.seeds or split_seeds(root.eval.split, root.eval.episodes)
         seeds = tuple(int(seed) for seed in chosen)
+        if root.eval.oracle.candidates > 0:
+            from mssearch.policies.setups import resolve_components
+
+            names = [str(name) for name in root.eval.oracle.grasps]
+            judges = resolve_components("grasp", names, lambda name: getattr(root, name), "eval.oracle.grasps")
     return Experiment(
         command=root.command,
         seed=int(root.seed),
@@ -72,6 +78,7 @@ def experiment(cfg: Config | DictConfig) -> Experiment:
         setup=setup,
         seeds=seeds,
         setups=setups,
+        judges=judges,
         **own,
     )
 
@@ -90,7 +97,7 @@ def setup_preset(setup: SetupConfig, number: int) -> SetupConfig:
 def _counts(root: Config) -> dict[str, int]:
     """Every count that must not be negative, by its dotted key, of the sections this command has."""
     named = {
-        "eval": ("episodes", "workers", "record", "max_actions"),
+        "eval": ("episodes", "workers", "record", "max_actions", "oracle.candidates"),
         "bench": ("repeats", "episodes", "sweep_episodes"),
         "sac": ("episodes", "batch_size"),
         "dqn": ("episodes", "batch_size"),
@@ -102,8 +109,14 @@ def _counts(root: Config) -> dict[str, int]:
     for section, keys in named.items():
         values = getattr(root, section)
         if values is not None:
-            counts.update({f"{section}.{key}": getattr(values, key) for key in keys})
+            counts.update({f"{section}.{key}": _leaf(values, key) for key in keys})
     return counts
+
+
+def _leaf(values: Any, key: str) -> Any:
+    for part in key.split("."):
+        values = getattr(values, part)
+    return values
 
 
 def validate(cfg: Config | DictConfig, object_count: int | None = None) -> None:
@@ -132,6 +145,15 @@ def validate(cfg: Config | DictConfig, object_count: int | None = None) -> None:
                 f"eval.seeds={list(root.eval.seeds)}: {bad_seeds[0]} is not a seed; valid: integers >= 0 (the "
                 "splits: train from 0, validation from 2,000,000, test from 3,000,000)"
             )
+        oracle = root.eval.oracle
+        if oracle.candidates > 0:
+            seeds = root.eval.seeds or split_seeds(root.eval.split, root.eval.episodes)
+            on_test = [seed for seed in seeds if split_of(int(seed)) == Split.test]
+            if on_test:
+                raise ConfigError(
+                    f"eval.oracle.candidates={oracle.candidates} would judge test heaps (seed {on_test[0]}): the "
+                    "oracle steers choices; valid: eval.split=validation, or train or validation eval.seeds"
+                )
         if root.eval.threads < 1:
             raise ConfigError(f"eval.threads={root.eval.threads} must be at least 1 (torch threads per worker)")
     bench = root.bench
@@ -193,9 +215,11 @@ def check_experiment(cfg: Config | DictConfig) -> Experiment:
         finally:
             physics.close()
     if spec.command == "eval":
-        from mssearch.policies.setups import check_checkpoints
+        from mssearch.policies.setups import check_checkpoints, check_component
 
         check_checkpoints(spec.setup)  # loads each file once, builds no network
+        for judge in spec.judges:
+            check_component(judge)
     if spec.command.startswith("train_"):
         _check_training_data(spec)
     if spec.report is not None:

@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from mssearch.config import ConfigError
 from mssearch.eval.observations import PREFIX, SelectionRecorder, write_part
+from mssearch.eval.oracle import GraspOracle, Judge, write_oracle
 from mssearch.eval.provenance import (
     comparable_config,
     differing_keys,
@@ -36,9 +37,15 @@ from mssearch.eval.provenance import config_id as provenance_id
 from mssearch.eval.recording import write_episode
 from mssearch.eval.records import RECORDS, EpisodeRecord, RecordWriter, finished_seeds, read_records
 from mssearch.eval.report import write_reports
-from mssearch.eval.rollout import run_episode
+from mssearch.eval.rollout import Recorders, run_episode
 from mssearch.io import output_dir
-from mssearch.policies.setups import check_checkpoints, heuristic_asp, make_policy
+from mssearch.policies.setups import (
+    check_checkpoints,
+    heuristic_asp,
+    make_component,
+    make_policy,
+    own_grasp_threshold,
+)
 from mssearch.sim.factory import make_world
 from mssearch.spec import Experiment
 
@@ -71,11 +78,21 @@ class EpisodeRunner:
         self.heuristic = heuristic_asp(spec.setup.heuristic)
         self.config_id = provenance_id(comparable_config(spec))
         self.commit = git_commit()
+        self.oracle: GraspOracle | None = None
+        if spec.judges:
+            judges = [Judge(judge.name, make_component(judge), own_grasp_threshold(judge)) for judge in spec.judges]
+            oracle = spec.eval.oracle
+            self.oracle = GraspOracle(
+                make_world(spec.world), judges, spec.setup.section("grasp"), oracle.candidates, oracle.exhaustive
+            )
 
     def run(self, seed: int) -> EpisodeRecord:
         spec = self.spec
         keep = seed in self.recorded
-        recorder = SelectionRecorder(self.heuristic) if spec.eval.observations else None
+        selection = SelectionRecorder(self.heuristic) if spec.eval.observations else None
+        if self.oracle is not None:
+            self.oracle.begin(seed, spec.heap, spec.setup.id)
+        recorders = [recorder for recorder in (selection, self.oracle) if recorder is not None]
         result = run_episode(
             self.world,
             self.policy,
@@ -85,10 +102,12 @@ class EpisodeRunner:
             spec.eval.max_actions,
             spec.world.min_target_pixels,
             keep_steps=keep,
-            recorder=recorder,
+            recorder=Recorders(recorders) if recorders else None,
         )
-        if recorder is not None:
-            write_part(self.folder / "observations" / f"{PREFIX}seed{seed}.npz", recorder, result.record)
+        if selection is not None:
+            write_part(self.folder / "observations" / f"{PREFIX}seed{seed}.npz", selection, result.record)
+        if self.oracle is not None:
+            write_oracle(self.folder, seed, self.oracle.rows)
         result.record.config_id = self.config_id
         result.record.git_commit = self.commit
         if keep:
@@ -99,6 +118,8 @@ class EpisodeRunner:
 
     def close(self) -> None:
         self.world.close()
+        if self.oracle is not None:
+            self.oracle.close()
 
 
 _RUNNER: EpisodeRunner | None = None  # a pool worker's own, built by its first task

@@ -15,6 +15,9 @@ Writes into one folder:
   and which kinds no episode retrieved: what the object set lets any policy reach;
 - ``paired.{csv,md}``: every two setups (and configurations) at the same heap size on the heaps both ran: the
   episodes only one retrieved within 17 actions, McNemar's exact test, and the difference those heaps detect;
+- ``oracle.{csv,md}`` and ``oracle_refusals.{csv,md}``, where the records have physics-oracle rows (``eval.oracle``,
+  ``mssearch/eval/oracle.py``): per setup, heap, grasp policy and target kind, the decisions graspable in physics,
+  offered, precision and recall, and which analytic check refuses the grasps that lift;
 - ``runs.csv`` (one row per records folder: what produced it) and ``report.md`` putting it all together.
 
 Records of differing configurations are kept apart: each folder's ``provenance.json`` holds its comparable
@@ -35,6 +38,7 @@ from typing import Any
 import pandas as pd
 
 from mssearch.config import ConfigError
+from mssearch.eval.oracle import oracle_table, read_oracle, refusal_table
 from mssearch.eval.provenance import differing_keys, read_provenance
 from mssearch.eval.records import RECORDS, EpisodeRecord, read_records
 from mssearch.eval.report import (
@@ -331,6 +335,10 @@ def build_report(paths: list[str | Path], folder: Path) -> Path:
         "runs": runs_frame(runs, labels),
         "summary": drop_empty_config(table),
     }
+    judged = read_oracle([Path(path) for path in paths])
+    if len(judged):
+        frames["oracle"] = oracle_table(judged)
+        frames["oracle_refusals"] = refusal_table(judged)
     atomic_write_text(folder / "success_vs_actions.csv", drop_empty_config(curves).to_csv(index=False))
     atomic_write_text(folder / "success_vs_actions.md", wide.to_markdown(floatfmt=".2f") + "\n")
     for name, frame in frames.items():
@@ -423,6 +431,19 @@ def _markdown(
             frames["paired"].to_markdown(index=False, floatfmt=".3g"),
             "",
         ]
+    if "oracle" in frames and len(frames["oracle"]):
+        lines += ["## Grasp decisions against the physics oracle (target decisions)", ""]
+        lines += [
+            "graspable: a sampled top-down grasp or a judged policy's own grasp lifted the target from the",
+            "decision's state; offered: the policy planned a grasp at or above its own threshold; precision:",
+            "offered grasps that lift / offered; recall: offered and lifting / graspable.",
+            "",
+            frames["oracle"].to_markdown(index=False, floatfmt=".2f"),
+            "",
+        ]
+        if len(frames["oracle_refusals"]):
+            lines += ["Which analytic check refuses the sampled grasps that lifted the target:", ""]
+            lines += [frames["oracle_refusals"].to_markdown(index=False, floatfmt=".2f"), ""]
     lines += ["## Stops", ""]
     lines += [
         frames["summary"][[c for c in ("config", "setup", "heap", "stops") if c in frames["summary"]]].to_markdown(

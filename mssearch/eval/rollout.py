@@ -115,6 +115,29 @@ class Recorder(Protocol):
     def ended(self, world: World, stop: str) -> None: ...
 
 
+@dataclass
+class Recorders:
+    """Several recorders riding along one episode, told everything in their order."""
+
+    recorders: list[Recorder]
+
+    def observed(self, world: World, scene: SceneObservation, policy: Policy) -> None:
+        for recorder in self.recorders:
+            recorder.observed(world, scene, policy)
+
+    def acted(self, world: World, decision: Decision) -> None:
+        for recorder in self.recorders:
+            recorder.acted(world, decision)
+
+    def refused(self, world: World, decision: Decision) -> None:
+        for recorder in self.recorders:
+            recorder.refused(world, decision)
+
+    def ended(self, world: World, stop: str) -> None:
+        for recorder in self.recorders:
+            recorder.ended(world, stop)
+
+
 def play(
     world: World,
     policy: Policy,

@@ -123,6 +123,29 @@ class AntipodalGraspPlanner:
             for found in evaluated
         ]
 
+    def refusals_at(
+        self, scene: SceneObservation, ooi: int, grasps: list[tuple[tuple[float, float], float]]
+    ) -> list[str]:
+        """Which analytic check refuses each grasp of ``ooi`` (centre pixel (u, v), closing-axis image angle), the
+        first in the order they run, or ``""`` where the grasp passes them all (at the nominal friction):
+
+        ``off_mask`` the centre is not on the object; ``too_wide`` the object's width there exceeds the open hand
+        (less ``FIT_MARGIN``); ``not_antipodal`` a contact normal lies outside the friction cone; ``off_centre``
+        the part of the object the pads reach lies off their middle and the open hand cannot re-centre on it;
+        ``fingers_blocked`` an open finger's footprint meets something (a neighbour, the object's own side) too
+        high for the pads to go ``min_depth`` down; ``too_thin`` the floor stops them first; ``bin_wall`` the hand
+        would meet a bin wall. What the physics oracle (``mssearch/eval/oracle.py``) compares with its lifts."""
+        mask = scene.masks.get(ooi)
+        if mask is None or not mask.any():
+            return ["off_mask"] * len(grasps)
+        context = _Context(scene, mask, self.config)
+        centres = np.array([centre_uv for centre_uv, _ in grasps], dtype=float).reshape(-1, 2)
+        reasons = [""] * len(grasps)
+        self._evaluate_many(
+            context, centres, [angle for _, angle in grasps], [self.config.friction] * len(grasps), reasons
+        )
+        return reasons
+
     def _most_robust(
         self, context: _Context, rng: np.random.Generator, best: _Candidate | None, best_quality: float
     ) -> tuple[_Candidate | None, float]:
@@ -164,13 +187,26 @@ class AntipodalGraspPlanner:
         return self._evaluate_many(context, np.asarray(centre, dtype=float)[None, :], [angle], [friction])[0]
 
     def _evaluate_many(
-        self, context: _Context, centres: np.ndarray, angles: list[float], frictions: list[float]
+        self,
+        context: _Context,
+        centres: np.ndarray,
+        angles: list[float],
+        frictions: list[float],
+        reasons: list[str] | None = None,
     ) -> list[_Candidate | None]:
         """:meth:`_evaluate` of every (centre (N, 2), angle, friction) at once, stage by stage on the candidates still
         alive: the same arithmetic, element by element, as one candidate at a time (cosines, norms and cone angles
         through ``math``; a 2-vector dot product as two products and a sum, which is what ``@`` gave on the machine
         measured), so the same candidates come out, at a fraction of the cost of a Python loop over them (numpy has
-        no ragged rays; each stage pads its rays to the longest and masks the rest)."""
+        no ragged rays; each stage pads its rays to the longest and masks the rest). ``reasons``, when given, gets
+        the name of the check that refused each candidate (:meth:`refusals_at`)."""
+
+        def refuse(indices: np.ndarray, reason: str) -> None:
+            if reasons is not None:
+                for index in np.asarray(indices).reshape(-1).tolist():
+                    if not reasons[index]:
+                        reasons[index] = reason
+
         config, pixel = self.config, context.metres_per_pixel
         count = len(angles)
         found: list[_Candidate | None] = [None] * count
@@ -184,10 +220,13 @@ class AntipodalGraspPlanner:
         outside = ~context.mask_at(rays.reshape(-1, 2)).reshape(count, len(steps))
         behind, ahead = outside[:, reach - 1 :: -1], outside[:, reach + 1 :]
         alive = ~outside[:, reach] & behind.any(axis=1) & ahead.any(axis=1)
+        refuse(np.flatnonzero(outside[:, reach]), "off_mask")
+        refuse(np.flatnonzero(~alive), "too_wide")  # on the mask, but no end of it within the open hand's reach
         before = reach - 1 - np.argmax(behind, axis=1)  # the last pixel off the mask before the centre
         after = reach + 1 + np.argmax(ahead, axis=1)  # the first after it
         low, high = before - reach + 0.5, after - reach - 0.5
         width = (high - low) * pixel
+        refuse(np.flatnonzero(alive & (width > self.max_width)), "too_wide")
         alive &= width <= self.max_width
         first, second = centres + low[:, None] * directions, centres + high[:, None] * directions
         # Antipodal: both inward normals (the smoothed mask's unit gradients) inside the friction cone around the
@@ -205,6 +244,7 @@ class AntipodalGraspPlanner:
         cones = np.array([math.cos(math.atan(frictions[index])) for index in alive]).reshape(-1)
         antipodal = margin >= cones  # False where a normal is NaN
         margins[alive[antipodal]] = margin[antipodal]
+        refuse(alive[~antipodal], "not_antipodal")
         alive = np.flatnonzero(margins > -np.inf)
         if alive.size == 0:
             return found
@@ -243,12 +283,18 @@ class AntipodalGraspPlanner:
             )
             again = self._slice_offsets(profile[moved], length[moved], pad_height[moved], top[moved])
             keep[moved[np.abs(again - shift[moved]) * pixel > MAX_OFFSET]] = False
+        refuse(alive[~keep], "off_centre")
         # Deep enough: the pads' centre ``min_depth`` below the top, or, for an object too thin for that (the
         # pads' centre cannot go below floor + 12 mm), the fingertips past its mid-height, where its silhouette
         # (the contacts above) is widest.
         tips_below_top = top - (pad_height - TIP_BELOW_TOOL)
         floor = context.scene.floor_height
-        keep &= ~((top - pad_height < config.min_depth) & (tips_below_top < (top - floor) / 2.0))
+        shallow = keep & (top - pad_height < config.min_depth) & (tips_below_top < (top - floor) / 2.0)
+        floor_bound = pad_height <= floor + 0.012 + 1e-9  # the floor, not a footprint, set the pads' height
+        refuse(alive[shallow & floor_bound], "too_thin")
+        refuse(alive[shallow & ~floor_bound & (pad_height > top - config.max_depth + 1e-9)], "fingers_blocked")
+        refuse(alive[shallow], "too_thin")  # the rest: max_depth itself is shallower than min_depth
+        keep &= ~shallow
         # Where the hand is lower than the bin walls, both its ends stay inside the bin.
         hand_bottom = pad_height + HAND_ABOVE_TOOL
         span = context.hand_span
@@ -259,7 +305,9 @@ class AntipodalGraspPlanner:
             )
             points = context.scene.deproject(ends[:, 0], ends[:, 1], context.depth_at_centre)[:, :2]
             out = np.any(points < context.scene.bin_low, axis=1) | np.any(points > context.scene.bin_high, axis=1)
-            keep[low_hand[out[: low_hand.size] | out[low_hand.size :]]] = False
+            walled = low_hand[out[: low_hand.size] | out[low_hand.size :]]
+            keep[walled] = False
+            refuse(alive[walled], "bin_wall")
         for row in np.flatnonzero(keep):
             index = alive[row]
             found[index] = _Candidate(

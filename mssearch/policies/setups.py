@@ -223,6 +223,26 @@ def resolve_setup(setup: SetupConfig, section_of: Callable[[str], Any]) -> Setup
     return SetupSpec(int(setup.id), parts["grasp"], parts["push"], parts["asp"], heuristic=resolved("asp"))
 
 
+def resolve_components(slot: str, names: list[str], section_of: Callable[[str], Any], key: str) -> tuple:
+    """The specs of the ``slot`` components ``names`` outside a setup (the grasps the physics oracle judges),
+    each with its own sections and checkpoint; a name that is no component is a one-line ConfigError on ``key``."""
+    valid = [name for kind, name in REGISTRY if kind == slot]
+    for name in names:
+        if name not in valid:
+            raise ConfigError(f"{key}={list(names)}: {name} is not a {slot} component; valid: {', '.join(valid)}")
+    return tuple(REGISTRY[slot, str(name)].resolve(section_of) for name in names)
+
+
+def make_component(spec: ComponentSpec) -> Any:
+    """The plug-in of ``spec`` built on its own (a one-line ConfigError where its checkpoint is missing)."""
+    return entry(spec).make(spec, 0)
+
+
+def own_grasp_threshold(spec: ComponentSpec) -> float:
+    """The quality from which a grasp component's plan is offered, by its own scale (``GRASP_THRESHOLDS``)."""
+    return GRASP_THRESHOLDS[spec.name]
+
+
 # The schema of each component section (the root config's fields of these names).
 SECTION_SCHEMAS = {
     "grasp": GraspConfig,
@@ -280,12 +300,17 @@ def checkpoint_paths(setup: SetupSpec) -> dict[str, str]:
     return {entry(spec).checkpoint_key: spec.checkpoint for spec in setup.components if spec.checkpoint is not None}
 
 
+def check_component(spec: ComponentSpec, setup: int = 0) -> None:
+    """The component's checkpoint, loaded once to check that it is the right kind; a missing or wrong one is a
+    one-line ConfigError. Cheap: no network is built."""
+    component = entry(spec)
+    path = component.checkpoint(spec, setup)
+    if path is not None and component.load is not None:
+        component.load(path)
+
+
 def check_checkpoints(setup: SetupSpec) -> dict[str, str]:
-    """Each checkpoint the setup uses, loaded once to check that it is the right kind; a missing or wrong one is a
-    one-line ConfigError. Cheap: no network is built (each worker builds its own)."""
+    """:func:`check_component` of each component the setup uses (each worker builds its own networks)."""
     for spec in setup.components:
-        component = entry(spec)
-        path = component.checkpoint(spec, setup.id)
-        if path is not None and component.load is not None:
-            component.load(path)
+        check_component(spec, setup.id)
     return checkpoint_paths(setup)

@@ -13,6 +13,7 @@ import time
 from collections import Counter
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -261,8 +262,16 @@ class World:
         Valid until the next :meth:`new_trial` or :meth:`arrange`, which reset the simulation."""
         return int(self.physics.p.saveState())
 
-    def restore_state(self, state: int) -> None:
-        """Return to a state of :meth:`save_state`, the arm at home and the fingers open: positions and velocities
+    def save_state_file(self, path: str | Path) -> str:
+        """Save the physics state to a ``.bullet`` file (PyBullet ``saveBullet``, under a millisecond for a heap of
+        20): another world holding the same bodies (the same trial built there) restores it with
+        :meth:`restore_state`, so that trials run there leave this world untouched."""
+        self.physics.p.saveBullet(str(path))
+        return str(path)
+
+    def restore_state(self, state: int | str) -> None:
+        """Return to a state of :meth:`save_state` (an id) or :meth:`save_state_file` (a path, possibly written by
+        another world with the same bodies), the arm at home and the fingers open: positions and velocities
         come back, the motors' targets (which a state does not hold) are set again. Restore before every trial,
         the first included: a trial run straight after saving differs by millimetres from one after restoring.
 
@@ -272,7 +281,10 @@ class World:
         before it. So every object leaves the collision world and comes back (Bullet's default filter: group 1, all
         masks), which drops its manifolds: each trial starts from the same cold contacts."""
         p = self.physics.p
-        p.restoreState(stateId=state)
+        if isinstance(state, str):
+            p.restoreState(fileName=state)
+        else:
+            p.restoreState(stateId=state)
         for body in self.objects:
             p.setCollisionFilterGroupMask(body, -1, 0, 0)
         p.performCollisionDetection()

@@ -1,0 +1,251 @@
+"""A physics oracle for grasp decisions: would any grasp have lifted the target here, and did the policy offer one?
+
+The benchmark's measure counts retrieved targets; it cannot say whether a lost episode lost because no grasp of
+the target existed or because none was offered. The oracle answers that decision by decision (validation and train
+heaps only: it steers choices). A :class:`GraspOracle` rides along :func:`~mssearch.eval.rollout.play` as a
+recorder (``eval.oracle.candidates=K`` in ``mssearch eval``). At every observed scene in which the target is known
+(visible enough to be ranked first), it
+
+1. saves the episode world's physics state to a file (``World.save_state_file``) and restores it in a world of its
+   own that holds the same trial's bodies, so that the episode goes on from exactly the state it was in: the
+   records with the oracle are the records without it;
+2. asks each judged grasp policy (``eval.oracle.grasps``: the analytic planner, the learned grasp) for its plan of
+   the target, *offered* where its quality reaches the policy's own threshold (0 for the analytic planner, 0.5
+   for the learned one's P(lift)), and executes every planned grasp there: approach, descent, squeeze and lift
+   (``primitives.lift``, the benchmark's own motions in physics), lifted when the target came up;
+3. unless a judge's plan lifted it already, executes K grasp candidates sampled on the target's mask (centres half
+   on its edge, uniform axis angles, pad depths between ``grasp.min_depth`` and ``grasp.max_depth``:
+   ``sample_candidates``, the learned grasp's candidates), each from the restored state, until one lifts the target
+   (all K, whatever the judges did, with ``exhaustive``). The decision is *graspable in physics* when any executed
+   grasp lifts the target. Where a sampled grasp lifts, the analytic planner's checks at its centre and angle say
+   which of them would have refused it (``AntipodalGraspPlanner.refusals_at``).
+
+Each episode's rows go into ``oracle/oracle_seed<N>.jsonl`` beside the records (written atomically, once the
+episode ends), one row per judged decision; :func:`read_oracle` reads them back and :func:`oracle_table` gives per
+target kind the decisions, how many were graspable in physics, and per policy how many it offered, their precision
+(the offered grasp lifts) and recall (offered and lifting over graspable in physics). A decision counts whether or
+not the episode then acted on the target: the question is what the grasp layer offered to the layer above.
+
+What the oracle does not see: grasps other than the sampled top-down ones (tilted approaches, grasps from the
+side), so "not graspable in physics" means "none of K top-down candidates lifted it".
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from mssearch.config import GraspConfig
+from mssearch.io import atomic_write_text
+from mssearch.perception.scene import SceneObservation
+from mssearch.policies.grasp import AntipodalGraspPlanner, PlannedGrasp
+from mssearch.policies.hierarchy import Decision, GraspPolicy
+from mssearch.policies.learned.grasp_candidates import Candidate, sample_candidates, world_grasp
+from mssearch.sim import primitives
+from mssearch.sim.world import World
+
+FOLDER = "oracle"
+PREFIX = "oracle_"
+# The stream of an episode seed from which the oracle draws its candidates (a heap's are (heap,), (heap, rebuild)).
+ORACLE_STREAM = 104_729
+
+
+@dataclass
+class Judge:
+    """A grasp policy under judgement: its component name, the policy, and the quality from which it offers."""
+
+    name: str
+    policy: GraspPolicy
+    threshold: float
+
+
+@dataclass
+class Lift:
+    """One grasp executed from a decision's state: lifted (the target came up), and why it was not executed."""
+
+    lifted: bool
+    executed: bool
+    reason: str
+
+
+def execute_from(world: World, state: str, centre: Any, axis_angle: float, width: float, depth: float) -> Lift:
+    """Restore ``state`` in ``world`` and run the benchmark's approach, descent, squeeze and lift; lifted when what
+    came up is the world's target."""
+    world.restore_state(state)
+    outcome = primitives.lift(world, centre, axis_angle, width, depth, until_decided=True)
+    return Lift(bool(outcome.lifted and outcome.grasped == world.target), outcome.executed, outcome.reason)
+
+
+def execute_candidate(world: World, state: str, scene: SceneObservation, candidate: Candidate) -> Lift:
+    centre, axis = world_grasp(scene, candidate)
+    return execute_from(world, state, centre, axis, candidate.opening, candidate.top - candidate.pad_height)
+
+
+def execute_plan(world: World, state: str, plan: PlannedGrasp) -> Lift:
+    return execute_from(world, state, plan.centre, plan.axis_angle, plan.width, plan.depth)
+
+
+@dataclass
+class GraspOracle:
+    """See the module docstring: ``world`` is the oracle's own (built from the episode's world spec), ``judges``
+    the grasp policies whose offers it executes, ``grasp`` the candidates' settings."""
+
+    world: World
+    judges: list[Judge]
+    grasp: GraspConfig
+    candidates: int
+    exhaustive: bool = False
+    rows: list[dict] = field(default_factory=list)
+    _seed: int = 0
+    _episode: dict = field(default_factory=dict)
+    _actions: int = 0
+    _directory: tempfile.TemporaryDirectory | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        self.planner = AntipodalGraspPlanner(self.grasp)
+        self._directory = tempfile.TemporaryDirectory(prefix="mssearch-oracle-")
+        self.state_path = str(Path(self._directory.name) / "state.bullet")
+
+    def begin(self, seed: int, heap: int, setup: int) -> None:
+        """Build the episode's trial in the oracle's world too (the same bodies, so that states restore there)."""
+        self.world.new_trial(seed, heap)
+        self.rows, self._seed, self._actions = [], seed, 0
+        self._episode = {"setup": setup, "heap": heap, "seed": seed}
+
+    # ------------------------------------------------------------------ the recorder protocol of play()
+    def observed(self, world: World, scene: SceneObservation, policy: object) -> None:
+        target = scene.perception.target
+        row: dict[str, Any] = {
+            **self._episode,
+            "actions": self._actions,
+            "target": world.objects[world.target],
+            "known": target is not None,
+            "pixels": int(np.count_nonzero(scene.masks[world.target])) if world.target in scene.masks else 0,
+        }
+        if target is not None:
+            row.update(self.judge(world, scene, target))
+        self.rows.append(row)
+
+    def acted(self, world: World, decision: Decision) -> None:
+        self.rows[-1]["acted"] = {"action": decision.action, "on_target": decision.ooi == world.target}
+        self._actions += 1
+
+    def refused(self, world: World, decision: Decision) -> None:
+        pass
+
+    def ended(self, world: World, stop: str) -> None:
+        pass
+
+    # ------------------------------------------------------------------ the judgement
+    def judge(self, world: World, scene: SceneObservation, ooi: int) -> dict:
+        """One decision on object ``ooi`` of ``world`` (left as it was): each judge's offer and whether its plan
+        lifts, and the sampled candidates until the first that lifts."""
+        state = world.save_state_file(self.state_path)
+        judged = {}
+        for judge in self.judges:
+            plan = judge.policy.plan(scene, ooi)
+            entry: dict[str, Any] = {"planned": plan is not None, "quality": -1.0, "offered": False, "lifted": None}
+            if plan is not None:
+                lift = execute_plan(self.world, state, plan)
+                entry.update(quality=float(plan.quality), offered=plan.quality >= judge.threshold, lifted=lift.lifted)
+                entry["refused"] = None if lift.executed else lift.reason
+            judged[judge.name] = entry
+        planned_lift = any(entry["lifted"] for entry in judged.values())
+        rng = np.random.default_rng(np.random.SeedSequence(self._seed, spawn_key=(ORACLE_STREAM, self._actions)))
+        drawn = sample_candidates(scene, ooi, rng, self.candidates, self.grasp)
+        if planned_lift and not self.exhaustive:
+            drawn = []  # graspable already: a judge's grasp lifted the target
+        lifting, refused_before = [], 0
+        for index, candidate in enumerate(drawn):
+            lift = execute_candidate(self.world, state, scene, candidate)
+            refused_before += not lift.executed
+            if lift.lifted:
+                lifting.append(index)
+                if not self.exhaustive:
+                    break
+        tried = (lifting[-1] + 1) if lifting and not self.exhaustive else len(drawn)
+        reasons = self.planner.refusals_at(scene, ooi, [(drawn[i].centre_uv, drawn[i].angle) for i in lifting])
+        return {
+            "graspable": bool(lifting) or planned_lift,
+            "tried": tried,
+            "not_executed": refused_before,
+            "lifting": len(lifting),
+            "analytic_refusals": reasons,
+            "judges": judged,
+        }
+
+    def close(self) -> None:
+        self.world.close()
+        if self._directory is not None:
+            self._directory.cleanup()
+
+
+def write_oracle(folder: Path, seed: int, rows: list[dict]) -> Path:
+    """The episode's oracle rows as ``oracle/oracle_seed<seed>.jsonl`` (atomic: whole or not at all)."""
+    path = Path(folder) / FOLDER / f"{PREFIX}seed{seed}.jsonl"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, "".join(json.dumps(row, sort_keys=True) + "\n" for row in rows))
+    return path
+
+
+def read_oracle(folders: list[Path]) -> pd.DataFrame:
+    """Every oracle row below ``folders`` as one table: one row per (decision, judge), the decision's columns
+    repeated (``judge`` None for a decision on an unknown target)."""
+    rows = []
+    for folder in folders:
+        for path in sorted(Path(folder).rglob(f"{FOLDER}/{PREFIX}seed*.jsonl")):
+            cell = path.parent.parent.name
+            for line in path.read_text().splitlines():
+                decision = json.loads(line)
+                judges = decision.pop("judges", None) or {None: {}}
+                for name, judged in judges.items():
+                    rows.append({"cell": cell, **decision, "judge": name, **judged})
+    return pd.DataFrame(rows)
+
+
+GROUP = ["setup", "heap", "judge"]
+
+
+def oracle_table(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per setup, heap, judge and target kind (and all kinds): known target decisions, graspable in physics,
+    offered, offered and lifting, precision (offered and lifting / offered) and recall (offered and lifting /
+    graspable)."""
+    if frame.empty:
+        return pd.DataFrame()
+    known = frame[frame["known"].astype(bool) & frame["judge"].notna()].copy()
+    if known.empty:
+        return pd.DataFrame()
+    known["hit"] = known["offered"].astype(bool) & known["lifted"].fillna(False).astype(bool)
+    everything = known.assign(target="all")
+    groups = [column for column in GROUP if column in known] + ["target"]
+    grouped = pd.concat([known, everything]).groupby(groups)
+    table = grouped.agg(
+        decisions=("graspable", "size"),
+        graspable=("graspable", "sum"),
+        offered=("offered", "sum"),
+        offered_lifting=("hit", "sum"),
+    )
+    table["precision"] = table["offered_lifting"] / table["offered"].where(table["offered"] > 0)
+    table["recall"] = table["offered_lifting"] / table["graspable"].where(table["graspable"] > 0)
+    return table.reset_index()
+
+
+def refusal_table(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per setup and heap: how often each analytic check refuses the sampled grasps that lifted the target (one
+    count per lifting grasp; ``""``, accepted, as ``accepted``), most frequent first."""
+    if frame.empty or "analytic_refusals" not in frame:
+        return pd.DataFrame()
+    decisions = frame[frame["known"].astype(bool)].drop_duplicates(["cell", "seed", "actions"])
+    reasons = decisions[["setup", "heap", "analytic_refusals"]].explode("analytic_refusals").dropna()
+    if reasons.empty:
+        return pd.DataFrame()
+    reasons["check"] = reasons["analytic_refusals"].replace("", "accepted")
+    table = reasons.groupby(["setup", "heap", "check"]).size().rename("lifting_grasps").reset_index()
+    table["share"] = table["lifting_grasps"] / table.groupby(["setup", "heap"])["lifting_grasps"].transform("sum")
+    return table.sort_values(["setup", "heap", "lifting_grasps"], ascending=[True, True, False])

@@ -1,0 +1,162 @@
+"""The physics oracle of grasp decisions (mssearch/eval/oracle.py): it leaves the episode alone, its labels
+reproduce, and its table counts what it should."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mssearch.cli import experiment_for
+from mssearch.eval.evaluator import EpisodeRunner
+from mssearch.eval.oracle import execute_candidate, oracle_table, read_oracle
+from mssearch.eval.rollout import outcome_of
+from mssearch.perception.scene import observe
+from mssearch.policies.grasp import AntipodalGraspPlanner
+from mssearch.policies.learned.grasp_candidates import sample_candidates
+from mssearch.seeds import split_seeds
+from mssearch.sim.factory import make_world
+
+
+def _eval(tmp_path: Path, *overrides: str) -> EpisodeRunner:
+    spec = experiment_for(["command=eval", "setup='2'", "heap=10", "eval.max_actions=3", *overrides])
+    return EpisodeRunner(spec, tmp_path)
+
+
+def test_the_oracle_leaves_the_episode_as_it_was_and_judges_each_decision(tmp_path: Path) -> None:
+    seed = split_seeds("validation", 1)[0]
+    plain = _eval(tmp_path / "plain")
+    judged = _eval(tmp_path / "judged", "eval.oracle.candidates=4", "eval.split=validation")
+    try:
+        before, after = plain.run(seed), judged.run(seed)
+        rows = judged.oracle.rows
+    finally:
+        plain.close()
+        judged.close()
+    assert outcome_of(before.to_dict()) == outcome_of(after.to_dict())  # the same record, field by field
+    assert [row["actions"] for row in rows] == list(range(len(rows)))  # one row per observed scene
+    assert len(rows) >= after.n_actions
+    known = [row for row in rows if row["known"]]
+    assert known, "a heap of 10 shows its target at least once"
+    for row in known:
+        assert set(row["judges"]) == {"analytic", "learned"}
+        for entry in row["judges"].values():
+            assert entry["offered"] <= entry["planned"]
+            assert (entry["lifted"] is None) == (not entry["planned"])
+        lifted_by_judge = any(entry["lifted"] for entry in row["judges"].values())
+        assert row["graspable"] == (lifted_by_judge or row["lifting"] > 0)
+        assert row["tried"] <= 4 and len(row["analytic_refusals"]) == row["lifting"]
+    (written,) = (tmp_path / "judged" / "oracle").glob("oracle_seed*.jsonl")  # written with the episode
+    assert [json.loads(line) for line in written.read_text().splitlines()] == rows
+    table = read_oracle([tmp_path])
+    assert len(table) == sum(2 if row["known"] else 1 for row in rows)  # ... one row per decision and judge
+
+
+def test_a_label_reproduces_from_the_same_saved_state_in_another_world(tmp_path: Path) -> None:
+    spec = experiment_for(["command=eval", "setup='2'", "heap=10"])
+    episode, oracle = make_world(spec.world), make_world(spec.world)
+    try:
+        seed = split_seeds("validation", 2)[1]
+        episode.new_trial(seed, 10)
+        oracle.new_trial(seed, 10)
+        scene = observe(episode, episode.render(), spec.world.min_target_pixels)
+        rng = np.random.default_rng(0)
+        candidates = sample_candidates(scene, episode.target, rng, 3, spec.setup.section("grasp"))
+        state = episode.save_state_file(tmp_path / "state.bullet")
+        poses = [episode.pose(body)[0] for body in episode.objects]
+        first = [execute_candidate(oracle, state, scene, candidate) for candidate in candidates]
+        again = [execute_candidate(oracle, state, scene, candidate) for candidate in reversed(candidates)][::-1]
+        here = [execute_candidate(episode, state, scene, candidate) for candidate in candidates]
+        assert first == again == here  # the same outcome from the same state, in any order, in either world
+        episode.restore_state(state)
+        assert np.allclose([episode.pose(body)[0] for body in episode.objects], poses, atol=1e-9)
+    finally:
+        episode.close()
+        oracle.close()
+
+
+def test_the_analytic_refusal_is_empty_exactly_where_the_planner_accepts_a_grasp() -> None:
+    spec = experiment_for(["command=eval", "setup='2'", "heap=20"])
+    world = make_world(spec.world)
+    try:
+        world.new_trial(split_seeds("validation", 3)[2], 20)
+        scene = observe(world, world.render(), spec.world.min_target_pixels)
+        planner = AntipodalGraspPlanner(spec.setup.section("grasp"))
+        grasp = spec.setup.section("grasp")
+        reasons: set[str] = set()
+        for ooi in sorted(scene.masks)[:8]:
+            drawn = sample_candidates(scene, ooi, np.random.default_rng(ooi), 24, grasp)
+            grasps = [(c.centre_uv, c.angle) for c in drawn]
+            off = [((c.centre_uv[0] + 400.0, c.centre_uv[1]), c.angle) for c in drawn[:2]]
+            refusals = planner.refusals_at(scene, ooi, grasps + off)
+            qualities = planner.qualities_at(scene, ooi, grasps)
+            assert [reason == "" for reason in refusals[: len(grasps)]] == [q >= 0 for q in qualities]
+            assert refusals[len(grasps) :] == ["off_mask"] * len(off)
+            reasons |= set(refusals)
+        assert reasons <= {
+            "",
+            "off_mask",
+            "too_wide",
+            "not_antipodal",
+            "off_centre",
+            "fingers_blocked",
+            "too_thin",
+            "bin_wall",
+        }
+        assert len(reasons - {""}) >= 2  # a heap's sampled grasps fail more than one check
+    finally:
+        world.close()
+
+
+def test_the_table_counts_precision_and_recall_per_kind() -> None:
+    def row(target: str, graspable: bool, offered: bool, lifted: bool | None) -> dict:
+        return {
+            "known": True,
+            "target": target,
+            "graspable": graspable,
+            "judge": "analytic",
+            "offered": offered,
+            "lifted": lifted,
+        }
+
+    frame = pd.DataFrame(
+        [
+            row("mug", True, True, True),  # offered and lifting
+            row("mug", True, True, False),  # offered, did not lift, another grasp would have
+            row("mug", False, True, False),  # offered, nothing lifts
+            row("mug", True, False, True),  # planned below its threshold: not offered, though it lifts
+            row("banana", False, False, None),
+            {"known": False, "target": "banana", "judge": None},
+        ]
+    )
+    table = oracle_table(frame).set_index(["judge", "target"])
+    mug = table.loc[("analytic", "mug")]
+    assert (mug.decisions, mug.graspable, mug.offered, mug.offered_lifting) == (4, 3, 3, 1)
+    assert math.isclose(mug.precision, 1 / 3) and math.isclose(mug.recall, 1 / 3)
+    banana = table.loc[("analytic", "banana")]
+    assert banana.decisions == 1 and np.isnan(banana.precision) and np.isnan(banana.recall)
+    assert table.loc[("analytic", "all")].decisions == 5  # the unknown target is no decision
+
+
+@pytest.mark.parametrize("exhaustive", [False])
+def test_rows_round_trip_through_the_file(tmp_path: Path, exhaustive: bool) -> None:
+    from mssearch.eval.oracle import write_oracle
+
+    rows = [
+        {
+            "seed": 5,
+            "actions": 0,
+            "known": True,
+            "target": "mug",
+            "graspable": True,
+            "judges": {"analytic": {"offered": True, "lifted": True}},
+        }
+    ]
+    path = write_oracle(tmp_path / "cell", 5, rows)
+    assert json.loads(path.read_text()) == rows[0]
+    frame = read_oracle([tmp_path])
+    assert list(frame["cell"]) == ["cell"] and list(frame["judge"]) == ["analytic"]
