@@ -40,7 +40,8 @@ def test_the_oracle_leaves_the_episode_as_it_was_and_judges_each_decision(tmp_pa
     assert outcome_of(before.to_dict()) == outcome_of(after.to_dict())  # the same record, field by field
     assert [row["actions"] for row in rows] == list(range(len(rows)))  # one row per observed scene
     assert len(rows) >= after.n_actions
-    known = [row for row in rows if row["known"]]
+    assert all(row["judged"] == row["known"] for row in rows)  # eval.oracle.every=1: every known decision
+    known = [row for row in rows if row["judged"]]
     assert known, "a heap of 10 shows its target at least once"
     for row in known:
         assert set(row["judges"]) == {"analytic", "learned"}
@@ -54,6 +55,19 @@ def test_the_oracle_leaves_the_episode_as_it_was_and_judges_each_decision(tmp_pa
     assert [json.loads(line) for line in written.read_text().splitlines()] == rows
     table = read_oracle([tmp_path])
     assert len(table) == sum(2 if row["known"] else 1 for row in rows)  # ... one row per decision and judge
+
+
+def test_every_nth_decision_is_judged(tmp_path: Path) -> None:
+    seed = split_seeds("validation", 2)[1]  # three actions, the target known throughout
+    runner = _eval(tmp_path, "eval.oracle.candidates=2", "eval.oracle.every=2", "eval.split=validation")
+    try:
+        runner.run(seed)
+        rows = runner.oracle.rows
+    finally:
+        runner.close()
+    assert [row["judged"] for row in rows] == [row["known"] and row["actions"] % 2 == 0 for row in rows]
+    assert all(("graspable" in row) == row["judged"] for row in rows)
+    assert len(rows) >= 3 and sum(row["judged"] for row in rows) >= 2
 
 
 def test_a_label_reproduces_from_the_same_saved_state_in_another_world(tmp_path: Path) -> None:
@@ -115,7 +129,7 @@ def test_the_analytic_refusal_is_empty_exactly_where_the_planner_accepts_a_grasp
 def test_the_table_counts_precision_and_recall_per_kind() -> None:
     def row(target: str, graspable: bool, offered: bool, lifted: bool | None) -> dict:
         return {
-            "known": True,
+            "judged": True,
             "target": target,
             "graspable": graspable,
             "judge": "analytic",
@@ -130,7 +144,7 @@ def test_the_table_counts_precision_and_recall_per_kind() -> None:
             row("mug", False, True, False),  # offered, nothing lifts
             row("mug", True, False, True),  # planned below its threshold: not offered, though it lifts
             row("banana", False, False, None),
-            {"known": False, "target": "banana", "judge": None},
+            {"judged": False, "target": "banana", "judge": None},
         ]
     )
     table = oracle_table(frame).set_index(["judge", "target"])

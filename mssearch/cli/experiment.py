@@ -146,6 +146,8 @@ def validate(cfg: Config | DictConfig, object_count: int | None = None) -> None:
                 "splits: train from 0, validation from 2,000,000, test from 3,000,000)"
             )
         oracle = root.eval.oracle
+        if oracle.every < 1:
+            raise ConfigError(f"eval.oracle.every={oracle.every} must be at least 1 (judge every n-th decision)")
         if oracle.candidates > 0:
             seeds = root.eval.seeds or split_seeds(root.eval.split, root.eval.episodes)
             on_test = [seed for seed in seeds if split_of(int(seed)) == Split.test]

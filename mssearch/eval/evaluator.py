@@ -83,7 +83,12 @@ class EpisodeRunner:
             judges = [Judge(judge.name, make_component(judge), own_grasp_threshold(judge)) for judge in spec.judges]
             oracle = spec.eval.oracle
             self.oracle = GraspOracle(
-                make_world(spec.world), judges, spec.setup.section("grasp"), oracle.candidates, oracle.exhaustive
+                make_world(spec.world),
+                judges,
+                spec.setup.section("grasp"),
+                oracle.candidates,
+                oracle.exhaustive,
+                max(1, oracle.every),
             )
 
     def run(self, seed: int) -> EpisodeRecord:

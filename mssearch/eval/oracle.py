@@ -101,6 +101,7 @@ class GraspOracle:
     grasp: GraspConfig
     candidates: int
     exhaustive: bool = False
+    every: int = 1
     rows: list[dict] = field(default_factory=list)
     _seed: int = 0
     _episode: dict = field(default_factory=dict)
@@ -128,7 +129,8 @@ class GraspOracle:
             "known": target is not None,
             "pixels": int(np.count_nonzero(scene.masks[world.target])) if world.target in scene.masks else 0,
         }
-        if target is not None:
+        row["judged"] = target is not None and self._actions % self.every == 0
+        if row["judged"]:
             row.update(self.judge(world, scene, target))
         self.rows.append(row)
 
@@ -218,7 +220,7 @@ def oracle_table(frame: pd.DataFrame) -> pd.DataFrame:
     graspable)."""
     if frame.empty:
         return pd.DataFrame()
-    known = frame[frame["known"].astype(bool) & frame["judge"].notna()].copy()
+    known = frame[frame["judged"].astype(bool) & frame["judge"].notna()].copy()
     if known.empty:
         return pd.DataFrame()
     known["hit"] = known["offered"].astype(bool) & known["lifted"].fillna(False).astype(bool)
@@ -241,7 +243,7 @@ def refusal_table(frame: pd.DataFrame) -> pd.DataFrame:
     count per lifting grasp; ``""``, accepted, as ``accepted``), most frequent first."""
     if frame.empty or "analytic_refusals" not in frame:
         return pd.DataFrame()
-    decisions = frame[frame["known"].astype(bool)].drop_duplicates(["cell", "seed", "actions"])
+    decisions = frame[frame["judged"].astype(bool)].drop_duplicates(["cell", "seed", "actions"])
     reasons = decisions[["setup", "heap", "analytic_refusals"]].explode("analytic_refusals").dropna()
     if reasons.empty:
         return pd.DataFrame()
