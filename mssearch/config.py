@@ -213,12 +213,15 @@ class SetupConfig:
 @dataclass
 class OracleConfig:
     """The physics oracle of grasp decisions (``mssearch/eval/oracle.py``; validation and train heaps only): at each
-    decision on a visible target, ``candidates`` sampled top-down grasps of it executed from that state in a world of
-    the oracle's own (0: off), until one lifts the target (``exhaustive``: all of them); and the grasps that each
-    policy of ``grasps`` (grasp components) would offer there, executed the same way. ``every`` = n judges the
-    decisions after 0, n, 2n, ... executed actions only (each costs up to ``candidates`` grasps in physics)."""
+    decision on a visible target, the grasps that each policy of ``grasps`` (grasp components) would offer, then
+    ``candidates`` sampled top-down grasps and ``tilted`` sampled grasps tilted up to ``max_tilt_deg`` about and
+    across the closing axis, executed from that state in a world of the oracle's own (``candidates`` 0: off), until
+    one lifts the target (``exhaustive``: all of them). ``every`` = n judges the decisions after 0, n, 2n, ...
+    executed actions only (each costs up to ``candidates`` + ``tilted`` grasps in physics)."""
 
     candidates: int = 0
+    tilted: int = 32
+    max_tilt_deg: float = 30.0
     grasps: list[str] = field(default_factory=lambda: ["analytic", "learned"])
     exhaustive: bool = False
     every: int = 1

@@ -30,7 +30,7 @@ def _eval(tmp_path: Path, *overrides: str) -> EpisodeRunner:
 def test_the_oracle_leaves_the_episode_as_it_was_and_judges_each_decision(tmp_path: Path) -> None:
     seed = split_seeds("validation", 1)[0]
     plain = _eval(tmp_path / "plain")
-    judged = _eval(tmp_path / "judged", "eval.oracle.candidates=4", "eval.split=validation")
+    judged = _eval(tmp_path / "judged", "eval.oracle.candidates=4", "eval.oracle.tilted=4", "eval.split=validation")
     try:
         before, after = plain.run(seed), judged.run(seed)
         rows = judged.oracle.rows
@@ -49,8 +49,10 @@ def test_the_oracle_leaves_the_episode_as_it_was_and_judges_each_decision(tmp_pa
             assert entry["offered"] <= entry["planned"]
             assert (entry["lifted"] is None) == (not entry["planned"])
         lifted_by_judge = any(entry["lifted"] for entry in row["judges"].values())
-        assert row["graspable"] == (lifted_by_judge or row["lifting"] > 0)
-        assert row["tried"] <= 4 and len(row["analytic_refusals"]) == row["lifting"]
+        assert row["graspable_top_down"] == (lifted_by_judge or row["lifting"] > 0)
+        assert row["graspable"] == (row["graspable_top_down"] or row["lifting_tilted"] > 0)
+        assert row["tried"] <= 4 + 4 and len(row["analytic_refusals"]) == row["lifting"]
+        assert sum(row["not_executed"].values()) <= row["tried"]
     (written,) = (tmp_path / "judged" / "oracle").glob("oracle_seed*.jsonl")  # written with the episode
     assert [json.loads(line) for line in written.read_text().splitlines()] == rows
     table = read_oracle([tmp_path])
@@ -68,6 +70,35 @@ def test_every_nth_decision_is_judged(tmp_path: Path) -> None:
     assert [row["judged"] for row in rows] == [row["known"] and row["actions"] % 2 == 0 for row in rows]
     assert all(("graspable" in row) == row["judged"] for row in rows)
     assert len(rows) >= 3 and sum(row["judged"] for row in rows) >= 2
+
+
+def test_a_tilted_grasp_lifts_in_physics_and_one_out_of_reach_is_refused_before_anything_moves() -> None:
+    from mssearch.sim import primitives
+    from mssearch.sim.objects import builtin_kinds
+
+    spec = experiment_for(["command=render"])
+    world = make_world(spec.world)
+    try:
+        bottle = next(kind for kind in builtin_kinds() if kind.name == "mustard_bottle")
+        world.arrange([(bottle, [0.45, -0.05, 0.12], [0.0, 0.0, math.sin(0.2), math.cos(0.2)])])
+        scene = observe(world, world.render(), 50)
+        plan = AntipodalGraspPlanner(spec.setup.section("grasp")).plan(scene, world.target)
+        assert plan is not None
+        state = world.save_state()
+        world.restore_state(state)
+        poses = [world.pose(body)[0] for body in world.objects]
+        far = primitives.lift(world, plan.centre, plan.axis_angle, plan.width, plan.depth, True, (math.radians(80), 0))
+        assert (far.executed, far.reason, far.sim_steps) == (False, "unreachable", 0)
+        assert np.allclose([world.pose(body)[0] for body in world.objects], poses)
+        for tilt in ((math.radians(25), 0.0), (0.0, math.radians(25))):  # about and across the closing axis
+            world.restore_state(state)
+            outcome = primitives.lift(world, plan.centre, plan.axis_angle, plan.width, plan.depth, True, tilt)
+            assert outcome.executed and outcome.lifted and outcome.grasped == world.target, tilt
+            _, orientation = world.panda.tool_pose()
+            down = np.array(world.physics.p.getMatrixFromQuaternion(orientation.tolist())).reshape(3, 3)[:, 2]
+            assert math.isclose(math.degrees(math.acos(-down[2])), 25.0, abs_tol=1.0)  # the hand leans 25 degrees
+    finally:
+        world.close()
 
 
 def test_a_label_reproduces_from_the_same_saved_state_in_another_world(tmp_path: Path) -> None:
@@ -132,6 +163,7 @@ def test_the_table_counts_precision_and_recall_per_kind() -> None:
             "judged": True,
             "target": target,
             "graspable": graspable,
+            "graspable_top_down": graspable,
             "judge": "analytic",
             "offered": offered,
             "lifted": lifted,

@@ -97,7 +97,7 @@ def setup_preset(setup: SetupConfig, number: int) -> SetupConfig:
 def _counts(root: Config) -> dict[str, int]:
     """Every count that must not be negative, by its dotted key, of the sections this command has."""
     named = {
-        "eval": ("episodes", "workers", "record", "max_actions", "oracle.candidates"),
+        "eval": ("episodes", "workers", "record", "max_actions", "oracle.candidates", "oracle.tilted"),
         "bench": ("repeats", "episodes", "sweep_episodes"),
         "sac": ("episodes", "batch_size"),
         "dqn": ("episodes", "batch_size"),

@@ -13,6 +13,7 @@ The heaps are the first ``eval.episodes`` seeds of ``eval.split`` (``mssearch/se
 from __future__ import annotations
 
 import logging
+import math
 import multiprocessing
 import os
 from collections.abc import Callable
@@ -89,6 +90,8 @@ class EpisodeRunner:
                 oracle.candidates,
                 oracle.exhaustive,
                 max(1, oracle.every),
+                oracle.tilted,
+                math.radians(oracle.max_tilt_deg),
             )
 
     def run(self, seed: int) -> EpisodeRecord:

@@ -13,12 +13,15 @@ recorder (``eval.oracle.candidates=K`` in ``mssearch eval``). At every observed 
    the target, *offered* where its quality reaches the policy's own threshold (0 for the analytic planner, 0.5
    for the learned one's P(lift)), and executes every planned grasp there: approach, descent, squeeze and lift
    (``primitives.lift``, the benchmark's own motions in physics), lifted when the target came up;
-3. unless a judge's plan lifted it already, executes K grasp candidates sampled on the target's mask (centres half
+3. unless a judge's plan lifted it already, executes grasp candidates sampled on the target's mask (centres half
    on its edge, uniform axis angles, pad depths between ``grasp.min_depth`` and ``grasp.max_depth``:
    ``sample_candidates``, the learned grasp's candidates), each from the restored state, until one lifts the target
-   (all K, whatever the judges did, with ``exhaustive``). The decision is *graspable in physics* when any executed
-   grasp lifts the target. Where a sampled grasp lifts, the analytic planner's checks at its centre and angle say
-   which of them would have refused it (``AntipodalGraspPlanner.refusals_at``).
+   (all of them, whatever the judges did, with ``exhaustive``): first ``candidates`` top-down ones, then ``tilted``
+   ones whose hand leans up to ``max_tilt_deg`` about and across the closing axis, approaching along its own axis
+   (``primitives.lift(tilt=...)``; one the Panda cannot reach is refused by the primitive's kinematic check, not
+   executed). The decision is *graspable in physics* when any executed grasp lifts the target, *graspable top-down*
+   when a top-down one does. Where a sampled top-down grasp lifts, the analytic planner's checks at its centre and
+   angle say which of them would have refused it (``AntipodalGraspPlanner.refusals_at``).
 
 Each episode's rows go into ``oracle/oracle_seed<N>.jsonl`` beside the records (written atomically, once the
 episode ends), one row per judged decision; :func:`read_oracle` reads them back and :func:`oracle_table` gives per
@@ -26,14 +29,15 @@ target kind the decisions, how many were graspable in physics, and per policy ho
 (the offered grasp lifts) and recall (offered and lifting over graspable in physics). A decision counts whether or
 not the episode then acted on the target: the question is what the grasp layer offered to the layer above.
 
-What the oracle does not see: grasps other than the sampled top-down ones (tilted approaches, grasps from the
-side), so "not graspable in physics" means "none of K top-down candidates lifted it".
+What the oracle does not see: grasps other than the sampled ones (from the side, beyond the tilt, or that push a
+neighbour aside first), so "not graspable in physics" means "none of the sampled candidates lifted it".
 """
 
 from __future__ import annotations
 
 import json
 import tempfile
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,7 +50,7 @@ from mssearch.io import atomic_write_text
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.grasp import AntipodalGraspPlanner, PlannedGrasp
 from mssearch.policies.hierarchy import Decision, GraspPolicy
-from mssearch.policies.learned.grasp_candidates import Candidate, sample_candidates, world_grasp
+from mssearch.policies.learned.grasp_candidates import Candidate, sample_candidates, tilted_candidates, world_grasp
 from mssearch.sim import primitives
 from mssearch.sim.world import World
 
@@ -74,17 +78,26 @@ class Lift:
     reason: str
 
 
-def execute_from(world: World, state: str, centre: Any, axis_angle: float, width: float, depth: float) -> Lift:
+def execute_from(
+    world: World,
+    state: str,
+    centre: Any,
+    axis_angle: float,
+    width: float,
+    depth: float,
+    tilt: tuple[float, float] = (0.0, 0.0),
+) -> Lift:
     """Restore ``state`` in ``world`` and run the benchmark's approach, descent, squeeze and lift; lifted when what
     came up is the world's target."""
     world.restore_state(state)
-    outcome = primitives.lift(world, centre, axis_angle, width, depth, until_decided=True)
+    outcome = primitives.lift(world, centre, axis_angle, width, depth, until_decided=True, tilt=tilt)
     return Lift(bool(outcome.lifted and outcome.grasped == world.target), outcome.executed, outcome.reason)
 
 
 def execute_candidate(world: World, state: str, scene: SceneObservation, candidate: Candidate) -> Lift:
     centre, axis = world_grasp(scene, candidate)
-    return execute_from(world, state, centre, axis, candidate.opening, candidate.top - candidate.pad_height)
+    depth = candidate.top - candidate.pad_height
+    return execute_from(world, state, centre, axis, candidate.opening, depth, candidate.tilt)
 
 
 def execute_plan(world: World, state: str, plan: PlannedGrasp) -> Lift:
@@ -102,6 +115,8 @@ class GraspOracle:
     candidates: int
     exhaustive: bool = False
     every: int = 1
+    tilted: int = 0
+    max_tilt: float = 0.0
     rows: list[dict] = field(default_factory=list)
     _seed: int = 0
     _episode: dict = field(default_factory=dict)
@@ -160,24 +175,37 @@ class GraspOracle:
             judged[judge.name] = entry
         planned_lift = any(entry["lifted"] for entry in judged.values())
         rng = np.random.default_rng(np.random.SeedSequence(self._seed, spawn_key=(ORACLE_STREAM, self._actions)))
-        drawn = sample_candidates(scene, ooi, rng, self.candidates, self.grasp)
-        if planned_lift and not self.exhaustive:
-            drawn = []  # graspable already: a judge's grasp lifted the target
-        lifting, refused_before = [], 0
-        for index, candidate in enumerate(drawn):
-            lift = execute_candidate(self.world, state, scene, candidate)
-            refused_before += not lift.executed
-            if lift.lifted:
-                lifting.append(index)
-                if not self.exhaustive:
+        groups = {
+            "top_down": sample_candidates(scene, ooi, rng, self.candidates, self.grasp),
+            "tilted": tilted_candidates(
+                sample_candidates(scene, ooi, rng, self.tilted, self.grasp), rng, self.max_tilt
+            ),
+        }
+        lifting: dict[str, list[int]] = {"top_down": [], "tilted": []}
+        tried, refusals = 0, Counter()
+        for kind, drawn in groups.items():  # every top-down candidate before any tilted one
+            for index, candidate in enumerate(drawn):
+                if not self.exhaustive and (planned_lift or lifting["top_down"] or lifting["tilted"]):
                     break
-        tried = (lifting[-1] + 1) if lifting and not self.exhaustive else len(drawn)
-        reasons = self.planner.refusals_at(scene, ooi, [(drawn[i].centre_uv, drawn[i].angle) for i in lifting])
+                lift = execute_candidate(self.world, state, scene, candidate)
+                tried += 1
+                if not lift.executed:
+                    refusals[f"{kind}:{lift.reason}"] += 1
+                if lift.lifted:
+                    lifting[kind].append(index)
+        top_down = groups["top_down"]
+        reasons = self.planner.refusals_at(
+            scene, ooi, [(top_down[i].centre_uv, top_down[i].angle) for i in lifting["top_down"]]
+        )
+        graspable_top_down = planned_lift or bool(lifting["top_down"])
         return {
-            "graspable": bool(lifting) or planned_lift,
+            "graspable": graspable_top_down or bool(lifting["tilted"]),
+            "graspable_top_down": graspable_top_down,
             "tried": tried,
-            "not_executed": refused_before,
-            "lifting": len(lifting),
+            "not_executed": dict(sorted(refusals.items())),  # e.g. {"tilted:unreachable": 3}
+            "lifting": len(lifting["top_down"]),
+            "lifting_tilted": len(lifting["tilted"]),
+            "tilts": [list(groups["tilted"][i].tilt) for i in lifting["tilted"]],
             "analytic_refusals": reasons,
             "judges": judged,
         }
@@ -230,6 +258,7 @@ def oracle_table(frame: pd.DataFrame) -> pd.DataFrame:
     table = grouped.agg(
         decisions=("graspable", "size"),
         graspable=("graspable", "sum"),
+        graspable_top_down=("graspable_top_down", "sum"),
         offered=("offered", "sum"),
         offered_lifting=("hit", "sum"),
     )

@@ -32,6 +32,38 @@ def top_down(yaw: float) -> tuple[float, float, float, float]:
     return (sr * cy, sr * sy, cr * sy, cr * cy)
 
 
+def quaternion_product(first: Sequence[float], second: Sequence[float]) -> tuple[float, float, float, float]:
+    """The Hamilton product of two quaternions (xyzw): the rotation ``second`` then ``first``. (Four lines;
+    PyBullet's ``multiplyTransforms`` needs a client, and scipy is not a dependency.)"""
+    x1, y1, z1, w1 = first
+    x2, y2, z2, w2 = second
+    return (
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+    )
+
+
+def tilt_rotation(axis_angle: float, about: float, across: float) -> tuple[float, float, float, float]:
+    """The world-frame rotation (xyzw) that tilts a top-down hand whose fingers close along world angle
+    ``axis_angle``: by ``about`` (rad) about the closing axis (the fingers stay level, the hand leans sideways),
+    then by ``across`` (rad) about the horizontal axis across it (the hand leans along the closing direction)."""
+    c, s = math.cos(axis_angle), math.sin(axis_angle)
+    half_about, half_across = about / 2.0, across / 2.0
+    about_q = (c * math.sin(half_about), s * math.sin(half_about), 0.0, math.cos(half_about))
+    across_q = (-s * math.sin(half_across), c * math.sin(half_across), 0.0, math.cos(half_across))
+    return quaternion_product(across_q, about_q)
+
+
+def rotate_vector(quaternion: Sequence[float], vector: Sequence[float]) -> np.ndarray:
+    """``vector`` rotated by ``quaternion`` (xyzw)."""
+    x, y, z, w = quaternion
+    u = np.array([x, y, z])
+    v = np.asarray(vector, dtype=float)
+    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
+
+
 def hand_yaw_for_axis(axis_angle: float) -> float:
     """The top-down hand yaw whose fingers close along world angle ``axis_angle`` (rad)."""
     return axis_angle + math.pi / 2

@@ -23,7 +23,15 @@ import numpy as np
 
 from mssearch.sim.cell import WorkCell
 from mssearch.sim.gripper import FINGER_OPEN, PAD_GAP_OPEN
-from mssearch.sim.panda import HOME_JOINTS, hand_yaw_for_axis, top_down, wrap_angle
+from mssearch.sim.panda import (
+    HOME_JOINTS,
+    hand_yaw_for_axis,
+    quaternion_product,
+    rotate_vector,
+    tilt_rotation,
+    top_down,
+    wrap_angle,
+)
 from mssearch.sim.world import Box2D, World
 
 PUSH_DISTANCE = 0.10
@@ -77,12 +85,19 @@ class Motion:
         self.bin_contact = False
         # Steps the lift left out by ending early (0: it ran whole).
         self.left_out = 0
+        # A world-frame rotation applied to every top-down hand pose of this motion (a tilted grasp), or None.
+        self.tilt: tuple[float, float, float, float] | None = None
+
+    def orientation(self, yaw: float) -> tuple[float, float, float, float]:
+        """The hand's orientation at heading ``yaw``: top-down, tilted by :attr:`tilt` when set."""
+        return top_down(yaw) if self.tilt is None else quaternion_product(self.tilt, top_down(yaw))
 
     # ----------------------------------------------------------------- kinematics and checks
     def solve(self, position: Sequence[float], yaw: float, seed: Sequence[float] | None = None) -> np.ndarray | None:
-        """Joints for a top-down tool pose, or None when the pose is out of reach."""
+        """Joints for a tool pose (top-down at heading ``yaw``, or tilted: :meth:`orientation`), or None when the
+        pose is out of reach."""
         joints, error = self.panda.inverse_kinematics(
-            position, top_down(yaw), self.panda.joints() if seed is None else seed
+            position, self.orientation(yaw), self.panda.joints() if seed is None else seed
         )
         return joints if error < REACH_TOLERANCE else None
 
@@ -204,7 +219,7 @@ class Motion:
         for block_start in range(0, steps, every):
             block_end = min(steps, block_start + every)
             waypoint = start + (target - start) * (block_end / steps)
-            joints, _ = self.panda.inverse_kinematics(waypoint, top_down(yaw), seed)
+            joints, _ = self.panda.inverse_kinematics(waypoint, self.orientation(yaw), seed)
             seed = joints
             for index in range(block_start, block_end):
                 fraction = (index + 1 - block_start) / (block_end - block_start)
@@ -258,6 +273,38 @@ class Motion:
             z_from = self.scan_down(xy, z_from, z_to, yaw)
         if z_from - z_to > 1e-4:
             self.line([xy[0], xy[1], z_to], yaw, self.config.descend_speed)
+
+    def approach(self, start: Sequence[float], end: Sequence[float], yaw: float) -> None:
+        """A tilted hand's descent from ``start`` to ``end`` along the line between them (its approach axis): the
+        contact-free part kinematically when transit is (:meth:`scan_along`), the rest in physics at
+        ``sim.descend_speed``. (A top-down descent, :meth:`descend`, is this motion straight down; it keeps its own
+        arithmetic, on which the stored records depend bit for bit.)"""
+        start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+        reached = self.scan_along(start, end, yaw) if self.config.kinematic_transit else 0.0
+        if float(np.linalg.norm(end - start)) - reached > 1e-4:
+            self.line(end, yaw, self.config.descend_speed)
+
+    def scan_along(self, start: np.ndarray, end: np.ndarray, yaw: float) -> float:
+        """:meth:`scan_down` along the segment ``start`` -> ``end``: the tool moved kinematically in 1 cm, then 2 mm
+        steps while the robot stays ``sim.approach_clearance`` from everything; returns how far it got (m)."""
+        bodies = self.others()
+        length = float(np.linalg.norm(end - start))
+        direction = (end - start) / max(length, 1e-12)
+        travelled = 0.0
+        seed = self.panda.joints()
+        for step in SCAN_STEPS:
+            for _ in range(int(math.ceil((length - travelled) / step))):
+                candidate = min(length, travelled + step)
+                joints = self.solve(start + direction * candidate, yaw, seed)
+                if joints is None:
+                    break
+                saved = self.panda.joints()
+                self.jump(joints)
+                if self.touching(bodies, self.config.approach_clearance):
+                    self.jump(saved)
+                    break
+                seed, travelled = joints, candidate
+        return travelled
 
     def fingers(self, each: float, max_steps: int = 96) -> None:
         """Drive both fingers to ``each`` (m from the centre) in physics until they stop; bounded."""
@@ -344,13 +391,22 @@ def push(
     )
 
 
-def grasp(world: World, centre: Sequence[float], axis_angle: float, width: float, depth: float) -> Outcome:
-    """Top-down parallel-jaw grasp: open to ``width`` (m, pad gap), approach over ``centre`` (a world point on
-    the object's top surface, m), lower the pads' centre to ``depth`` (m) below it, close with
-    ``sim.finger_force`` along world angle ``axis_angle`` (rad), lift (:func:`lift`). A lifted object is carried to
-    the drop region if it is the world's target, into the secondary bin otherwise, and released there."""
+def grasp(
+    world: World,
+    centre: Sequence[float],
+    axis_angle: float,
+    width: float,
+    depth: float,
+    tilt: tuple[float, float] = (0.0, 0.0),
+) -> Outcome:
+    """Parallel-jaw grasp: open to ``width`` (m, pad gap), approach over ``centre`` (a world point on the object's
+    top surface, m), bring the pads' centre to ``depth`` (m) below it, close with ``sim.finger_force`` along world
+    angle ``axis_angle`` (rad), lift (:func:`lift`). Top-down, or tilted by ``tilt`` = (about, across) rad about
+    and across the closing axis (``panda.tilt_rotation``), the approach then along the tilted hand's axis. A lifted
+    object is carried to the drop region if it is the world's target, into the secondary bin otherwise, and
+    released there."""
     clock = time.perf_counter()
-    outcome, motion, chosen = _squeeze_and_lift(world, centre, axis_angle, width, depth)
+    outcome, motion, chosen = _squeeze_and_lift(world, centre, axis_angle, width, depth, tilt=tilt)
     if motion is None:
         outcome.wall_s = time.perf_counter() - clock
         return outcome
@@ -391,6 +447,7 @@ def lift(
     width: float,
     depth: float,
     until_decided: bool = False,
+    tilt: tuple[float, float] = (0.0, 0.0),
 ) -> Outcome:
     """The first half of :func:`grasp`, the same motions in the same physics: approach, descend, squeeze, lift by
     ``sim.lift_height``; the hand stays up holding whatever it lifted (``grasped``, ``lifted``). What a grasp
@@ -401,7 +458,7 @@ def lift(
     label differs from the full lift's about as often as one trial differs from the same trial run after others:
     a restored state is not bit-identical to the saved one once contacts were made in between.)"""
     clock = time.perf_counter()
-    outcome, motion, _ = _squeeze_and_lift(world, centre, axis_angle, width, depth, until_decided)
+    outcome, motion, _ = _squeeze_and_lift(world, centre, axis_angle, width, depth, until_decided, tilt)
     world.physics.set_solver_iterations(world.config.action_solver_iterations)
     if motion is not None:
         outcome.sim_steps = motion.steps
@@ -410,10 +467,19 @@ def lift(
 
 
 def _squeeze_and_lift(
-    world: World, centre: Sequence[float], axis_angle: float, width: float, depth: float, until_decided: bool = False
+    world: World,
+    centre: Sequence[float],
+    axis_angle: float,
+    width: float,
+    depth: float,
+    until_decided: bool = False,
+    tilt: tuple[float, float] = (0.0, 0.0),
 ) -> tuple[Outcome, Motion | None, float]:
     """Approach, descend, squeeze and lift; returns the outcome so far, the motion (None when refused before any
-    contact) and the hand's yaw. Leaves the solver at ``sim.grasp_solver_iterations`` when it moved."""
+    contact) and the hand's yaw. Leaves the solver at ``sim.grasp_solver_iterations`` when it moved. A tilted hand
+    (``tilt`` not zero) starts on its approach axis at transit height and descends along it (``Motion.approach``);
+    the heading check covers that line, so an approach the Panda cannot reach is refused (``unreachable``) before
+    anything moves."""
     clock = time.perf_counter()
     motion = Motion(world)
     config = world.config
@@ -421,7 +487,14 @@ def _squeeze_and_lift(
     grasp_point = centre - np.array([0.0, 0.0, depth])
     above = np.array([*centre[:2], config.transit_height])
     each = min(FINGER_OPEN, (min(width, PAD_GAP_OPEN) + (0.08 - PAD_GAP_OPEN)) / 2.0)
-    descent = [np.array([*centre[:2], z]) for z in np.linspace(config.transit_height, grasp_point[2], 6)]
+    tilted = any(angle != 0.0 for angle in tilt)
+    if tilted:
+        motion.tilt = tilt_rotation(axis_angle, *tilt)
+        down = rotate_vector(motion.tilt, (0.0, 0.0, -1.0))  # the tilted hand's approach direction
+        above = grasp_point - down * ((config.transit_height - grasp_point[2]) / -down[2])
+        descent = [above + (grasp_point - above) * t for t in np.linspace(0.0, 1.0, 6)]
+    else:
+        descent = [np.array([*centre[:2], z]) for z in np.linspace(config.transit_height, grasp_point[2], 6)]
     lift_point = grasp_point + np.array([0.0, 0.0, config.lift_height])
     world.panda.set_fingers(each)
     chosen, reason = _choose_heading(motion, hand_yaw_for_axis(axis_angle), [*descent, lift_point])
@@ -431,7 +504,10 @@ def _squeeze_and_lift(
     heights = {body: world.pose(body)[0][2] for body in world.objects}
     stop: Callable[[], bool] | None
     with world.in_phase("grasp.descend"):
-        motion.descend(centre[:2], config.transit_height, float(grasp_point[2]), chosen)
+        if tilted:
+            motion.approach(above, grasp_point, chosen)
+        else:
+            motion.descend(centre[:2], config.transit_height, float(grasp_point[2]), chosen)
     # The squeeze, lift and carry with more solver iterations (sim.grasp_solver_iterations): at the actions' 20, a
     # light object squeezed at 20 N per finger spins out between the pads.
     world.physics.set_solver_iterations(config.grasp_solver_iterations)

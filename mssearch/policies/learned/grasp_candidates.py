@@ -4,7 +4,7 @@ grasp data labels (``mssearch/rl/grasp/labels.py``), in one place so that both s
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -21,13 +21,15 @@ FLOOR_CLEARANCE = 0.012  # m: the pads' centre stays this far above the bin floo
 @dataclass
 class Candidate:
     """A planar grasp in the image: centre (u, v), closing-axis image angle (rad), opening (m, pad gap), the
-    pads' centre height (m, world z) and the object's top along the axis (m)."""
+    pads' centre height (m, world z) and the object's top along the axis (m); top-down, or tilted by ``tilt``
+    (about, across the closing axis, rad: ``primitives.grasp``)."""
 
     centre_uv: tuple[float, float]
     angle: float
     opening: float
     pad_height: float
     top: float
+    tilt: tuple[float, float] = (0.0, 0.0)
 
 
 def sample_candidates(
@@ -65,6 +67,15 @@ def sample_candidates(
         pad_height = max(float(top) - depth, scene.floor_height + FLOOR_CLEARANCE)
         candidates.append(Candidate((float(centre[0]), float(centre[1])), angle, opening, pad_height, float(top)))
     return candidates
+
+
+def tilted_candidates(candidates: list[Candidate], rng: np.random.Generator, max_tilt: float) -> list[Candidate]:
+    """``candidates`` with tilted approaches: about and across the closing axis, each uniform in
+    [-``max_tilt``, ``max_tilt``] (rad). Whether the Panda reaches one is for the primitive's kinematic check."""
+    tilts = rng.uniform(-max_tilt, max_tilt, size=(len(candidates), 2))
+    return [
+        replace(candidate, tilt=(float(about), float(across))) for candidate, (about, across) in zip(candidates, tilts)
+    ]
 
 
 def _extents(
