@@ -7,8 +7,8 @@ recorder (``eval.oracle.candidates=K`` in ``mssearch eval``). At every observed 
 (visible enough to be ranked first), it
 
 1. saves the episode world's physics state to a file (``World.save_state_file``) and restores it in a world of its
-   own that holds the same trial's bodies, so that the episode goes on from exactly the state it was in: the
-   records with the oracle are the records without it;
+   own that holds the same trial's bodies (then keeps it there in memory for every grasp of the decision), so that
+   the episode goes on from exactly the state it was in: the records with the oracle are the records without it;
 2. asks each judged grasp policy (``eval.oracle.grasps``: the analytic planner, the learned grasp) for its plan of
    the target, *offered* where its quality reaches the policy's own threshold (0 for the analytic planner, 0.5
    for the learned one's P(lift)), and executes every planned grasp there: approach, descent, squeeze and lift
@@ -80,7 +80,7 @@ class Lift:
 
 def execute_from(
     world: World,
-    state: str,
+    state: int | str,
     centre: Any,
     axis_angle: float,
     width: float,
@@ -94,13 +94,13 @@ def execute_from(
     return Lift(bool(outcome.lifted and outcome.grasped == world.target), outcome.executed, outcome.reason)
 
 
-def execute_candidate(world: World, state: str, scene: SceneObservation, candidate: Candidate) -> Lift:
+def execute_candidate(world: World, state: int | str, scene: SceneObservation, candidate: Candidate) -> Lift:
     centre, axis = world_grasp(scene, candidate)
     depth = candidate.top - candidate.pad_height
     return execute_from(world, state, centre, axis, candidate.opening, depth, candidate.tilt)
 
 
-def execute_plan(world: World, state: str, plan: PlannedGrasp) -> Lift:
+def execute_plan(world: World, state: int | str, plan: PlannedGrasp) -> Lift:
     return execute_from(world, state, plan.centre, plan.axis_angle, plan.width, plan.depth)
 
 
@@ -126,7 +126,7 @@ class GraspOracle:
     def __post_init__(self) -> None:
         self.planner = AntipodalGraspPlanner(self.grasp)
         self._directory = tempfile.TemporaryDirectory(prefix="mssearch-oracle-")
-        self.state_path = str(Path(self._directory.name) / "state.bullet")
+        self._saved = 0
 
     def begin(self, seed: int, heap: int, setup: int) -> None:
         """Build the episode's trial in the oracle's world too (the same bodies, so that states restore there)."""
@@ -163,7 +163,19 @@ class GraspOracle:
     def judge(self, world: World, scene: SceneObservation, ooi: int) -> dict:
         """One decision on object ``ooi`` of ``world`` (left as it was): each judge's offer and whether its plan
         lifts, and the sampled candidates until the first that lifts."""
-        state = world.save_state_file(self.state_path)
+        # The episode's state, by a file of its own (World.save_state_file), restored once into the oracle's world
+        # and kept there in memory for every grasp of this decision.
+        self._saved += 1
+        path = Path(self._directory.name) / f"state_{self._saved}.bullet"
+        self.world.restore_state(world.save_state_file(path))
+        path.unlink()
+        state = self.world.save_state()
+        try:
+            return self._judge(scene, ooi, state)
+        finally:
+            self.world.discard_state(state)
+
+    def _judge(self, scene: SceneObservation, ooi: int, state: int) -> dict:
         judged = {}
         for judge in self.judges:
             plan = judge.policy.plan(scene, ooi)

@@ -265,9 +265,15 @@ class World:
     def save_state_file(self, path: str | Path) -> str:
         """Save the physics state to a ``.bullet`` file (PyBullet ``saveBullet``, under a millisecond for a heap of
         20): another world holding the same bodies (the same trial built there) restores it with
-        :meth:`restore_state`, so that trials run there leave this world untouched."""
+        :meth:`restore_state`, so that trials run there leave this world untouched. Give every state a path of its
+        own: PyBullet keeps a restored file in memory by its name (about 0.2 MB for a heap of 20), and a second
+        restore from that name gives the first file's state, whatever the file holds now."""
         self.physics.p.saveBullet(str(path))
         return str(path)
+
+    def discard_state(self, state: int) -> None:
+        """Free a state of :meth:`save_state`."""
+        self.physics.p.removeState(state)
 
     def restore_state(self, state: int | str) -> None:
         """Return to a state of :meth:`save_state` (an id) or :meth:`save_state_file` (a path, possibly written by

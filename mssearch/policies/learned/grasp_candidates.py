@@ -39,7 +39,7 @@ def sample_candidates(
     uniform axis angles; the opening spans the mask along the axis plus ``grasp.width_margin`` a side (the open
     pads' full 77.8 mm where it is wider); the pads ``grasp.min_depth`` to ``grasp.max_depth`` below the top."""
     mask = scene.masks.get(ooi)
-    if mask is None or np.count_nonzero(mask) < MIN_PIXELS:
+    if count < 1 or mask is None or np.count_nonzero(mask) < MIN_PIXELS:
         return []
     # The mask's pixels, and its edge (mask pixels with a 4-neighbour off it) found in its bounding box: the same
     # pixels in the same (row-major) order as on the whole image, at a fraction of the cost.
