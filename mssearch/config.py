@@ -332,13 +332,17 @@ class GraspDataConfig:
     folder ``urdf_root`` instead of the built-in set (null: PyBullet's own ``random_urdfs``), so that the network
     is not tuned to the built-in primitive shapes. With ``policy`` (a grasp_policy.pt), that network also scores
     ``proposals`` sampled candidates per object and its ``best`` are labelled too: the grasps it would choose, where
-    its errors cost the most (play the states with ``grasp=learned`` to get the heaps it leaves behind)."""
+    its errors cost the most (play the states with ``grasp=learned`` to get the heaps it leaves behind). ``tilted``
+    more sampled candidates per object lean up to ``max_tilt_deg`` about and across the closing axis (stored as
+    ``tilt``, rad; the primitive refuses the approaches the Panda cannot reach)."""
 
     heaps: list[int] = field(default_factory=lambda: [10, 20])
     urdf_share: float = 0.0
     urdf_root: str | None = None
     max_actions: int = 10
     candidates: int = 8
+    tilted: int = 0
+    max_tilt_deg: float = 30.0
     policy: str | None = None
     proposals: int = 64
     best: int = 4

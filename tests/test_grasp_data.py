@@ -96,3 +96,14 @@ def test_a_share_of_the_heaps_comes_from_pybullets_random_urdfs(tmp_path: Path) 
     assert [entry["objects"] for entry in entries] == ["urdf", "urdf"]
     names = np.load(tmp_path / entries[0]["part"])["object"]
     assert len(names) and all(name.isdigit() for name in names)  # random_urdfs' folders are numbered
+
+
+def test_tilted_candidates_are_labelled_with_their_lean_beside_the_top_down_ones(tmp_path: Path) -> None:
+    cfg = experiment_for([*SMALL, "grasp_data.states=1", "grasp_data.tilted=2", "grasp_data.max_tilt_deg=25"])
+    (entry,) = listed_parts(collect_shard(cfg, tmp_path))
+    part = np.load(tmp_path / entry["part"])
+    tilted = part["source"] == "tilted"
+    assert tilted.any() and (part["source"] == "sampled").any()
+    assert part["tilt"].shape == (len(part["lifted"]), 2)
+    assert np.all(part["tilt"][~tilted] == 0.0)  # top-down
+    assert np.all(np.abs(part["tilt"][tilted]) <= np.radians(25) + 1e-6) and np.any(part["tilt"][tilted] != 0.0)

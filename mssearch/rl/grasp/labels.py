@@ -24,6 +24,7 @@ shard, part), so shards are independent jobs (a Hydra multirun over
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import replace
 from pathlib import Path
@@ -37,7 +38,13 @@ from mssearch.io import atomic_savez
 from mssearch.perception.scene import SceneObservation, observe
 from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.learned.grasp import LearnedGraspPolicy
-from mssearch.policies.learned.grasp_candidates import Candidate, planned_candidates, sample_candidates, world_grasp
+from mssearch.policies.learned.grasp_candidates import (
+    Candidate,
+    planned_candidates,
+    sample_candidates,
+    tilted_candidates,
+    world_grasp,
+)
 from mssearch.policies.learned.observations import GRASP_CROP, grasp_crops
 from mssearch.policies.setups import make_policy
 from mssearch.seeds import draw_train_seed
@@ -54,9 +61,8 @@ def label(world: World, state: int, scene: SceneObservation, candidate: Candidat
     """Restore ``state`` and execute ``candidate`` with the benchmark's approach, squeeze and lift."""
     world.restore_state(state)
     centre, axis = world_grasp(scene, candidate)
-    outcome = primitives.lift(
-        world, centre, axis, candidate.opening, candidate.top - candidate.pad_height, until_decided=True
-    )
+    depth = candidate.top - candidate.pad_height
+    outcome = primitives.lift(world, centre, axis, candidate.opening, depth, until_decided=True, tilt=candidate.tilt)
     grasped = world.objects.get(outcome.grasped) if outcome.grasped is not None else None
     return {"executed": outcome.executed, "lifted": outcome.lifted, "grasped": grasped, "reason": outcome.reason}
 
@@ -102,13 +108,15 @@ def collect_part(
 ) -> dict:
     """One state's labelled candidates as arrays (see the module docstring), in the world of the built-in set or,
     for a share ``grasp_data.urdf_share`` of the states, in the world of the URDF folder. ``source`` says where each
-    candidate came from: ``planned`` (the analytic planner's grasp and its perturbations), ``sampled`` or
-    ``proposed`` (the ``proposer`` network's best ``grasp_data.best`` of ``grasp_data.proposals``)."""
+    candidate came from: ``planned`` (the analytic planner's grasp and its perturbations), ``sampled``,
+    ``proposed`` (the ``proposer`` network's best ``grasp_data.best`` of ``grasp_data.proposals``) or ``tilted``
+    (``grasp_data.tilted`` sampled candidates leaning up to ``grasp_data.max_tilt_deg``; ``tilt`` holds each
+    candidate's (about, across) lean in rad, zero for the top-down ones)."""
     source = "urdf" if spec.grasp_data.urdf_share > 0 and rng.random() < spec.grasp_data.urdf_share else "builtin"
     world = worlds[source]
     state, scene, origin = build_state(world, spec, rng)
     origin["objects"] = source
-    rows: dict[str, list] = {key: [] for key in ("crop", "opening", "depth", "analytic", "executed", "lifted")}
+    rows: dict[str, list] = {key: [] for key in ("crop", "opening", "depth", "tilt", "analytic", "executed", "lifted")}
     rows.update({"object": [], "grasped": [], "is_target": [], "source": []})
     grasp = spec.setup.section("grasp")
     for ooi in sorted(scene.masks):
@@ -119,8 +127,13 @@ def collect_part(
         proposed = []
         if proposer is not None:
             proposed = propose(scene, ooi, proposer, rng, spec.grasp_data.proposals, spec.grasp_data.best, grasp)
-        candidates = planned + sampled + proposed
-        rows["source"] += ["planned"] * len(planned) + ["sampled"] * len(sampled) + ["proposed"] * len(proposed)
+        tilted = []
+        if spec.grasp_data.tilted:
+            drawn = sample_candidates(scene, ooi, rng, spec.grasp_data.tilted, grasp)
+            tilted = tilted_candidates(drawn, rng, math.radians(spec.grasp_data.max_tilt_deg))
+        candidates = planned + sampled + proposed + tilted
+        sources = [("planned", planned), ("sampled", sampled), ("proposed", proposed), ("tilted", tilted)]
+        rows["source"] += [name for name, group in sources for _ in group]
         # One object's crops and analytic qualities at once: the height map and the mask's context built once.
         rows["crop"] += list(
             grasp_crops(scene, scene.masks[ooi], [(c.centre_uv, c.angle, c.pad_height) for c in candidates])
@@ -130,6 +143,7 @@ def collect_part(
             outcome = label(world, state, scene, candidate)
             rows["opening"].append(candidate.opening)
             rows["depth"].append(candidate.top - candidate.pad_height)
+            rows["tilt"].append(candidate.tilt)
             rows["executed"].append(outcome["executed"])
             rows["lifted"].append(outcome["lifted"] and outcome["grasped"] == world.objects[ooi])
             rows["object"].append(world.objects[ooi])
@@ -139,6 +153,7 @@ def collect_part(
         "crop": np.asarray(rows["crop"], np.float16).reshape(-1, 2, GRASP_CROP, GRASP_CROP),
         "opening": np.asarray(rows["opening"], np.float32),
         "depth": np.asarray(rows["depth"], np.float32),
+        "tilt": np.asarray(rows["tilt"], np.float32).reshape(-1, 2),
         "analytic": np.asarray(rows["analytic"], np.float32),
         "executed": np.asarray(rows["executed"], bool),
         "lifted": np.asarray(rows["lifted"], bool),
