@@ -17,7 +17,7 @@ from mssearch.policies.learned.checkpoints import GRASP_KIND
 from mssearch.policies.learned.grasp import Float32Screen, LearnedGraspPolicy
 from mssearch.policies.learned.grasp_candidates import planned_candidates, sample_candidates
 from mssearch.policies.learned.networks import GraspQualityNetwork
-from mssearch.rl.grasp.supervised import _tensors, augment, fit, roc_auc
+from mssearch.rl.grasp.supervised import _tensors, augment, fit, fit_temperature, roc_auc
 from mssearch.sim.factory import make_world
 
 
@@ -217,6 +217,38 @@ def test_the_plug_in_returns_the_candidate_the_network_scores_highest(
     # With the network itself: deterministic, and the chosen candidate is the argmax of its scores.
     fresh = LearnedGraspPolicy(exported, cfg.setup.section("grasp"), samples=12)
     assert fresh.plan(scene, ooi) == fresh.plan(scene, ooi)
+
+
+def test_temperature_scaling_recovers_the_temperature_of_a_synthetic_overconfident_model() -> None:
+    rng = np.random.default_rng(0)
+    logits = rng.normal(0.0, 4.0, 20_000)
+    lifted = rng.random(len(logits)) < 1.0 / (1.0 + np.exp(-logits / 2.5))  # the truth: sigmoid(logit / 2.5)
+    assert fit_temperature(logits, lifted) == pytest.approx(2.5, rel=0.05)
+    calibrated = rng.random(len(logits)) < 1.0 / (1.0 + np.exp(-logits))
+    assert fit_temperature(logits, calibrated) == pytest.approx(1.0, rel=0.05)
+    assert fit_temperature(logits[:10], np.ones(10, bool)) == 1.0  # one class: nothing to fit
+
+
+def test_the_plug_in_reports_the_exported_temperatures_probability_and_picks_the_same_grasp(
+    exported: Path, heap77: tuple[Config, SceneObservation], tmp_path: Path
+) -> None:
+    cfg, scene = heap77
+    payload = torch.load(exported, weights_only=False)
+    payload["meta"] = {"temperature": 2.0}
+    scaled_path = tmp_path / "scaled.pt"
+    torch.save(payload, scaled_path)
+    ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
+    grasp = cfg.setup.section("grasp")
+    plain, scaled = (LearnedGraspPolicy(path, grasp, samples=12) for path in (exported, scaled_path))
+    candidates = sample_candidates(scene, ooi, np.random.default_rng(grasp.seed), 12, grasp)
+    chosen = np.full(12, -2.0)
+    chosen[5] = 3.0
+    for policy in (plain, scaled):
+        fake_network(policy, scene, ooi, candidates, chosen)
+    one, two = plain.plan(scene, ooi), scaled.plan(scene, ooi)
+    assert one is not None and two is not None and one.centre == two.centre and one.width == two.width
+    assert one.quality == pytest.approx(1.0 / (1.0 + np.exp(-3.0)), abs=1e-6)
+    assert two.quality == pytest.approx(1.0 / (1.0 + np.exp(-1.5)), abs=1e-6)
 
 
 def test_the_grasp_data_labels_the_candidates_the_proposing_network_ranks_first(

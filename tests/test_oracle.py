@@ -207,6 +207,25 @@ def test_the_table_counts_precision_and_recall_per_kind() -> None:
     assert table.loc[("analytic", "all")].decisions == 5  # the unknown target is no decision
 
 
+def test_the_reliability_table_bins_executed_plans_by_quality() -> None:
+    from mssearch.eval.oracle import reliability_table
+
+    def row(quality: float, lifted: bool, refused: str | None = None) -> dict:
+        return {
+            "judged": True,
+            "judge": "learned",
+            "planned": True,
+            "quality": quality,
+            "lifted": lifted,
+            "refused": refused,
+        }
+
+    frame = pd.DataFrame([row(0.91, True), row(0.95, False), row(0.97, True, "bin_collision"), row(0.12, False)])
+    table = reliability_table(frame).set_index("bin")
+    assert list(table.index) == [1, 9] and table.loc[9, "grasps"] == 2  # the refused plan has no outcome
+    assert table.loc[9, "lifted"] == 0.5 and table.loc[9, "quality"] == pytest.approx(0.93)
+
+
 @pytest.mark.parametrize("exhaustive", [False])
 def test_rows_round_trip_through_the_file(tmp_path: Path, exhaustive: bool) -> None:
     from mssearch.eval.oracle import write_oracle

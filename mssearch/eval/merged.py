@@ -38,7 +38,7 @@ from typing import Any
 import pandas as pd
 
 from mssearch.config import ConfigError
-from mssearch.eval.oracle import oracle_table, read_oracle, refusal_table
+from mssearch.eval.oracle import oracle_table, read_oracle, refusal_table, reliability_table
 from mssearch.eval.provenance import differing_keys, read_provenance
 from mssearch.eval.records import RECORDS, EpisodeRecord, read_records
 from mssearch.eval.report import (
@@ -339,6 +339,7 @@ def build_report(paths: list[str | Path], folder: Path) -> Path:
     if len(judged):
         frames["oracle"] = oracle_table(judged)
         frames["oracle_refusals"] = refusal_table(judged)
+        frames["oracle_reliability"] = reliability_table(judged)
     atomic_write_text(folder / "success_vs_actions.csv", drop_empty_config(curves).to_csv(index=False))
     atomic_write_text(folder / "success_vs_actions.md", wide.to_markdown(floatfmt=".2f") + "\n")
     for name, frame in frames.items():
@@ -444,6 +445,12 @@ def _markdown(
         if len(frames["oracle_refusals"]):
             lines += ["Which analytic check refuses the sampled grasps that lifted the target:", ""]
             lines += [frames["oracle_refusals"].to_markdown(index=False, floatfmt=".2f"), ""]
+        if len(frames["oracle_reliability"]):
+            lines += [
+                "Reliability: each policy's executed plans of the target by quality, and the share that lifted:",
+                "",
+            ]
+            lines += [frames["oracle_reliability"].to_markdown(index=False, floatfmt=".2f"), ""]
     lines += ["## Stops", ""]
     lines += [
         frames["summary"][[c for c in ("config", "setup", "heap", "stops") if c in frames["summary"]]].to_markdown(

@@ -279,6 +279,24 @@ def oracle_table(frame: pd.DataFrame) -> pd.DataFrame:
     return table.reset_index()
 
 
+def reliability_table(frame: pd.DataFrame, bins: int = 10) -> pd.DataFrame:
+    """Per judge and bin of its planned grasps' quality: how many were planned and executed, the mean quality and
+    the share that lifted the target (the learned grasp's quality is a P(lift): a calibrated one lies on the
+    diagonal). Refused plans are left out: they have no physics outcome."""
+    if frame.empty or "quality" not in frame:
+        return pd.DataFrame()
+    planned = frame[frame["judged"].astype(bool) & frame["judge"].notna()]
+    planned = planned[planned["planned"].astype(bool) & planned["refused"].isna()].copy()
+    if planned.empty:
+        return pd.DataFrame()
+    planned["bin"] = np.minimum((planned["quality"].clip(0.0, 1.0) * bins).astype(int), bins - 1)
+    planned["lifted"] = planned["lifted"].astype(bool)
+    table = planned.groupby(["judge", "bin"]).agg(
+        grasps=("lifted", "size"), quality=("quality", "mean"), lifted=("lifted", "mean")
+    )
+    return table.reset_index()
+
+
 def refusal_table(frame: pd.DataFrame) -> pd.DataFrame:
     """Per setup and heap: how often each analytic check refuses the sampled grasps that lifted the target (one
     count per lifting grasp; ``""``, accepted, as ``accepted``), most frequent first."""

@@ -81,6 +81,8 @@ class LearnedGraspPolicy:
         if planned < 0:
             raise ConfigError(f"learned_grasp.planned={planned} must be 0 or more (the analytic planner's candidates)")
         self.grasp, self.samples, self.meta = grasp, int(samples), payload.get("meta", {})
+        # P(lift) = sigmoid(logit / temperature): the temperature fitted at training (1: a network without one).
+        self.temperature = float(self.meta.get("temperature", 1.0))
         self.planned = int(planned)
         self.planner = AntipodalGraspPlanner(grasp) if planned else None
         self.screen = Float32Screen(self.network)
@@ -134,6 +136,6 @@ class LearnedGraspPolicy:
             axis_angle=axis,
             width=chosen.opening,
             depth=chosen.top - chosen.pad_height,
-            quality=logistic_quality(logit),
+            quality=logistic_quality(logit if self.temperature == 1.0 else logit / self.temperature),
             contacts=((float(u - offset[0]), float(v - offset[1])), (float(u + offset[0]), float(v + offset[1]))),
         )

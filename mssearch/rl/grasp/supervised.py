@@ -12,7 +12,9 @@ Writes ``grasp_policy.pt`` (weights and metadata, kind ``mssearch-grasp-policy``
 losses, held-out ROC AUC of the network and of the analytic planner's quality on the same candidates, and the lift
 rate of the candidate each ranks first per object and state: what a planner taking its best grasp would lift),
 ``calibration.csv`` and ``learning_curve.png``. The exported weights are those of the epoch marked ``selected`` in
-``metrics.csv`` (see :func:`fit`); ``calibration.csv`` is theirs.
+``metrics.csv`` (see :func:`fit`); ``calibration.csv`` is theirs, before and after temperature scaling
+(:func:`fit_temperature`, on the held-out candidates): the exported temperature makes the plug-in's quality a
+calibrated P(lift) (``meta.temperature``; a network exported without one keeps 1).
 """
 
 from __future__ import annotations
@@ -99,6 +101,28 @@ def calibration(probabilities: np.ndarray, labels: np.ndarray, bins: int = 10) -
     return table.reset_index()
 
 
+def fit_temperature(logits: np.ndarray, labels: np.ndarray) -> float:
+    """Temperature scaling (Guo et al. 2017): the T > 0 that minimises the binary cross-entropy of
+    ``sigmoid(logits / T)`` on held-out candidates, so that P(lift) means what it says; T is fitted as log T by
+    L-BFGS (torch). The ranking, hence the chosen grasp, is unchanged; 1.0 without both classes."""
+    labels = np.asarray(labels, bool)
+    if len(labels) == 0 or labels.all() or not labels.any():
+        return 1.0
+    z = torch.as_tensor(np.asarray(logits, np.float64))
+    y = torch.as_tensor(labels.astype(np.float64))
+    log_t = torch.zeros((), dtype=torch.float64, requires_grad=True)
+    optimizer = torch.optim.LBFGS([log_t], lr=0.5, max_iter=100, line_search_fn="strong_wolfe")
+
+    def closure() -> torch.Tensor:
+        optimizer.zero_grad()
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(z / log_t.exp(), y)
+        loss.backward()
+        return loss
+
+    optimizer.step(closure)
+    return float(log_t.detach().exp())
+
+
 def augment(crops: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
     """Each crop mirrored about the closing axis (its rows' order reversed) and/or turned by 180°, at random."""
     mirror = torch.rand(len(crops), generator=generator) < 0.5
@@ -181,14 +205,19 @@ def train_grasp(spec: Experiment) -> Path:
     held_out = data["seed"] % HOLD_OUT == 0
     crops, grasp, lifted = _tensors(data, np.flatnonzero(held_out))
     with torch.no_grad():
-        probabilities = torch.sigmoid(network(crops, grasp)).numpy() if len(lifted) else np.zeros(0)
-    atomic_write_text(folder / "calibration.csv", calibration(probabilities, lifted.numpy() > 0.5).to_csv(index=False))
+        logits = network(crops, grasp).numpy() if len(lifted) else np.zeros(0)
+    temperature = fit_temperature(logits, lifted.numpy() > 0.5)
+    raw = calibration(1.0 / (1.0 + np.exp(-logits)), lifted.numpy() > 0.5).assign(temperature=1.0)
+    scaled = calibration(1.0 / (1.0 + np.exp(-logits / temperature)), lifted.numpy() > 0.5)
+    table = pd.concat([raw, scaled.assign(temperature=temperature)])
+    atomic_write_text(folder / "calibration.csv", table.to_csv(index=False))
     plot_curve(history, folder / "learning_curve.png")
     last = history[history["selected"]].iloc[0].drop("selected").to_dict()
     meta = {
         "candidates": int(len(data["lifted"])),
         "positives": int(data["lifted"].sum()),
         "held_out": int(held_out.sum()),
+        "temperature": temperature,  # P(lift) = sigmoid(logit / temperature), fitted on the held-out candidates
         "metrics": {key: float(value) for key, value in last.items()},
         "config": spec.as_dict(),
     }
