@@ -135,7 +135,8 @@ class FspConfig:
 class LearnedGraspConfig:
     """The learned grasp plug-in (``grasp=learned``): ``checkpoint``, a grasp_policy.pt written by
     ``mssearch train grasp`` (none: the shipped one), ``samples`` candidates scored per object, and ``planned`` of
-    the analytic planner's (its grasp and perturbations of it; 0: none)."""
+    the analytic planner's (its grasp and perturbations of it; 0: none). A network that takes the approach
+    (``grasp_train.approach``) also scores the tilted candidates its export names (``meta.tilted``)."""
 
     checkpoint: str | None = None
     samples: int = 32
@@ -355,9 +356,13 @@ class GraspDataConfig:
 class GraspTrainConfig:
     """The grasp-quality network's supervised training (``mssearch/rl/grasp/supervised.py``): ``epochs`` over the
     candidates in batches of ``batch_size``, Adam at ``lr`` with ``weight_decay``; ``data`` names more shard
-    folders to train on beside the run's own."""
+    folders to train on beside the run's own. ``approach``: the network also takes each candidate's tilt (the
+    labels' ``tilt``; zero for data without one), and the exported plug-in scores ``tilted_samples`` tilted
+    candidates per object beside its top-down ones, as far tilted as ``grasp_data.max_tilt_deg``."""
 
     epochs: int = 30
+    approach: bool = False
+    tilted_samples: int = 16
     batch_size: int = 256
     lr: float = 1e-3
     weight_decay: float = 1e-4

@@ -17,7 +17,7 @@ from mssearch.policies.learned.checkpoints import GRASP_KIND
 from mssearch.policies.learned.grasp import Float32Screen, LearnedGraspPolicy
 from mssearch.policies.learned.grasp_candidates import planned_candidates, sample_candidates
 from mssearch.policies.learned.networks import GraspQualityNetwork
-from mssearch.rl.grasp.supervised import _tensors, augment, fit, fit_temperature, roc_auc
+from mssearch.rl.grasp.supervised import _tensors, augment, augment_grasps, fit, fit_temperature, roc_auc
 from mssearch.sim.factory import make_world
 
 
@@ -46,6 +46,24 @@ def test_augmentation_mirrors_about_the_axis_or_turns_by_half_a_turn() -> None:
     allowed = [crops, crops.flip(-2), crops.flip(-2, -1), crops.flip(-1)]
     for index in range(4):
         assert any(torch.equal(out[index], variant[index]) for variant in allowed)
+
+
+def test_augmentation_turns_the_approach_with_the_crop() -> None:
+    crops = torch.arange(64 * 2 * 3 * 3, dtype=torch.float32).reshape(64, 2, 3, 3)
+    grasp = torch.tensor([[0.05, 0.01, 0.3, 0.2]]).repeat(64, 1)
+    out, turned = augment_grasps(crops, grasp, torch.Generator().manual_seed(0))
+    assert torch.equal(out, augment(crops, torch.Generator().manual_seed(0)))  # the same draws as without it
+    for index in range(64):
+        about, across = float(turned[index, 2]), float(turned[index, 3])
+        if torch.equal(out[index], crops[index]):
+            assert (about, across) == pytest.approx((0.3, 0.2))
+        elif torch.equal(out[index], crops[index].flip(-2)):  # mirrored about the closing axis: leans the other side
+            assert (about, across) == pytest.approx((-0.3, 0.2))
+        elif torch.equal(out[index], crops[index].flip(-2, -1)):  # turned: both leans reversed
+            assert (about, across) == pytest.approx((-0.3, -0.2))
+        else:  # both: the closing axis reversed
+            assert torch.equal(out[index], crops[index].flip(-1)) and (about, across) == pytest.approx((0.3, -0.2))
+    assert torch.equal(turned[:, :2], grasp[:, :2])
 
 
 def test_the_network_fits_a_small_dataset_and_generalises_to_held_out_heaps() -> None:
@@ -84,6 +102,12 @@ def test_the_network_fits_a_small_dataset_and_generalises_to_held_out_heaps() ->
         held_crops, held_grasps, _ = _tensors(data, np.flatnonzero(held))
         auc = roc_auc(network(held_crops, held_grasps).numpy(), data["lifted"][held])
     assert auc == pytest.approx(selected["valid_auc"])
+    # With the approach among the inputs: lifted only when the hand leans little across the closing axis (a rule
+    # the hand's symmetries keep: a lean's sign flips with the crop); the network learns that too.
+    data["tilt"] = np.stack([rng.uniform(-0.5, 0.5, count), rng.uniform(-0.5, 0.5, count)], axis=1).astype(np.float32)
+    data["lifted"] = np.abs(data["tilt"][:, 1]) < 0.2
+    tilted, history = fit(data, GraspTrainConfig(epochs=8, batch_size=64, lr=3e-3, approach=True))
+    assert tilted.grasp_inputs == 4 and history["valid_auc"].iloc[-1] > 0.9
 
 
 @pytest.fixture(scope="module")
@@ -249,6 +273,41 @@ def test_the_plug_in_reports_the_exported_temperatures_probability_and_picks_the
     assert one is not None and two is not None and one.centre == two.centre and one.width == two.width
     assert one.quality == pytest.approx(1.0 / (1.0 + np.exp(-3.0)), abs=1e-6)
     assert two.quality == pytest.approx(1.0 / (1.0 + np.exp(-1.5)), abs=1e-6)
+
+
+def test_a_network_that_takes_the_approach_scores_tilted_candidates_and_plans_a_tilted_grasp(
+    heap77: tuple[Config, SceneObservation], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mssearch.eval.rollout import execute_decision
+    from mssearch.policies.hierarchy import Decision
+    from mssearch.policies.learned.grasp_candidates import tilted_candidates
+    from mssearch.sim import primitives
+
+    cfg, scene = heap77
+    grasp = cfg.setup.section("grasp")
+    path = tmp_path / "approach.pt"
+    torch.manual_seed(0)
+    meta = {"tilted": {"samples": 6, "max_deg": 30.0}}
+    torch.save({"kind": GRASP_KIND, "network": GraspQualityNetwork(grasp_inputs=4).state_dict(), "meta": meta}, path)
+    policy = LearnedGraspPolicy(path, grasp, samples=12)
+    assert policy.approach and policy.tilted == 6
+    ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
+    rng = np.random.default_rng(grasp.seed)
+    candidates = sample_candidates(scene, ooi, rng, 12, grasp)
+    candidates += tilted_candidates(sample_candidates(scene, ooi, rng, 6, grasp), rng, np.radians(30.0))
+    crops, grasps = policy.inputs(scene, ooi, candidates)
+    assert grasps.shape == (18, 4) and np.all(grasps[:12, 2:] == 0) and np.all(np.abs(grasps[12:, 2:]) <= 0.53)
+    chosen = np.full(18, -2.0)
+    chosen[15] = 2.0
+    fake_network(policy, scene, ooi, candidates, chosen)
+    plan = policy.plan(scene, ooi)
+    assert plan is not None and plan.tilt == candidates[15].tilt != (0.0, 0.0)
+    seen = {}
+    monkeypatch.setattr(
+        primitives, "grasp", lambda *args: seen.setdefault("args", args) and primitives.Outcome("grasp", False, "x")
+    )
+    execute_decision(None, Decision(ooi, "grasp", plan.quality, -1.0, plan, None, 0.0, 0.0, 0.0))
+    assert seen["args"][-1] == plan.tilt  # the rollout executes the grasp with its tilt
 
 
 def test_the_grasp_data_labels_the_candidates_the_proposing_network_ranks_first(

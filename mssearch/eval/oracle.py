@@ -101,7 +101,7 @@ def execute_candidate(world: World, state: int | str, scene: SceneObservation, c
 
 
 def execute_plan(world: World, state: int | str, plan: PlannedGrasp) -> Lift:
-    return execute_from(world, state, plan.centre, plan.axis_angle, plan.width, plan.depth)
+    return execute_from(world, state, plan.centre, plan.axis_angle, plan.width, plan.depth, plan.tilt)
 
 
 @dataclass

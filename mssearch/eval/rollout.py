@@ -214,7 +214,7 @@ def execute_decision(world: World, decision: Decision) -> primitives.Outcome:
     if decision.action == "grasp":
         grasp = decision.grasp
         assert grasp is not None
-        return primitives.grasp(world, grasp.centre, grasp.axis_angle, grasp.width, grasp.depth)
+        return primitives.grasp(world, grasp.centre, grasp.axis_angle, grasp.width, grasp.depth, grasp.tilt)
     push = decision.push
     assert push is not None
     return primitives.push(world, push.start, push.direction, push.yaw, push.distance)

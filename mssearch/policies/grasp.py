@@ -55,7 +55,7 @@ RIM_DEPTH = 0.01  # m: a cavity this deep below the OOI's rim is also grasped on
 @dataclass
 class PlannedGrasp:
     """A grasp for :func:`mssearch.sim.primitives.grasp` (world frame, m, rad), its quality, and for drawing
-    the contact pixels (u, v)."""
+    the contact pixels (u, v); ``tilt`` the hand's lean about and across the closing axis (rad; top-down: 0)."""
 
     centre: tuple[float, float, float]
     axis_angle: float
@@ -63,6 +63,7 @@ class PlannedGrasp:
     depth: float
     quality: float
     contacts: tuple[tuple[float, float], tuple[float, float]]
+    tilt: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass

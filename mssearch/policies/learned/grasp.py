@@ -31,8 +31,14 @@ from mssearch.config import ConfigError, GraspConfig
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.grasp import AntipodalGraspPlanner, PlannedGrasp
 from mssearch.policies.learned.checkpoints import GRASP_KIND, load_file, load_network
-from mssearch.policies.learned.grasp_candidates import Candidate, planned_candidates, sample_candidates, world_grasp
-from mssearch.policies.learned.networks import GraspQualityNetwork, MaxPool2x2
+from mssearch.policies.learned.grasp_candidates import (
+    Candidate,
+    planned_candidates,
+    sample_candidates,
+    tilted_candidates,
+    world_grasp,
+)
+from mssearch.policies.learned.networks import GraspQualityNetwork, MaxPool2x2, grasp_network_for
 from mssearch.policies.learned.numerics import ASP_VALUE_GRID, NETWORK_DTYPE, logistic_quality, on_grid
 from mssearch.policies.learned.observations import grasp_crops
 
@@ -72,10 +78,21 @@ def load_grasp_policy(path: str | Path) -> dict:
 class LearnedGraspPolicy:
     """See the module docstring."""
 
-    def __init__(self, path: str | Path, grasp: GraspConfig, samples: int, planned: int = 0) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        grasp: GraspConfig,
+        samples: int,
+        planned: int = 0,
+    ) -> None:
         payload = load_grasp_policy(path)
-        self.network = GraspQualityNetwork()
+        self.network = grasp_network_for(payload.get("network"))
         load_network(self.network, payload.get("network"), "learned_grasp.checkpoint", path, "the grasp network")
+        # A network that takes the approach (the tilt among its inputs) also scores tilted candidates: as many, and
+        # as far tilted, as its export says (mssearch train grasp with grasp_train.approach=true).
+        self.approach = self.network.grasp_inputs == 4
+        tilted = payload.get("meta", {}).get("tilted", {}) if self.approach else {}
+        self.tilted, self.max_tilt = int(tilted.get("samples", 0)), math.radians(float(tilted.get("max_deg", 0.0)))
         if samples < 1:
             raise ConfigError(f"learned_grasp.samples={samples} must be at least 1 (candidates scored per object)")
         if planned < 0:
@@ -112,17 +129,21 @@ class LearnedGraspPolicy:
         """The logits of P(lift) of ``candidates`` on object ``ooi``, in one batch, on their grid."""
         return self.scores(*self.inputs(scene, ooi, candidates))
 
-    @staticmethod
-    def inputs(scene: SceneObservation, ooi: int, candidates: list[Candidate]) -> tuple[np.ndarray, np.ndarray]:
-        """The network's inputs for ``candidates`` on object ``ooi``: crops (N, 2, 32, 32), (opening, depth) (N, 2)."""
+    def inputs(self, scene: SceneObservation, ooi: int, candidates: list[Candidate]) -> tuple[np.ndarray, np.ndarray]:
+        """The network's inputs for ``candidates`` on object ``ooi``: crops (N, 2, 32, 32) and (opening, depth) (N, 2),
+        or with the approach (opening, depth, tilt about, tilt across) (N, 4)."""
         crops = grasp_crops(scene, scene.masks[ooi], [(c.centre_uv, c.angle, c.pad_height) for c in candidates])
-        return crops, np.array([[c.opening, c.top - c.pad_height] for c in candidates], np.float32)
+        rows = [[c.opening, c.top - c.pad_height, *(c.tilt if self.approach else ())] for c in candidates]
+        return crops, np.array(rows, np.float32).reshape(len(candidates), 4 if self.approach else 2)
 
     def plan(self, scene: SceneObservation, ooi: int) -> PlannedGrasp | None:
         rng = np.random.default_rng(self.grasp.seed)
         candidates = sample_candidates(scene, ooi, rng, self.samples, self.grasp)
         if candidates and self.planner is not None:
             candidates += planned_candidates(scene, ooi, self.planner, rng, self.planned - 1)[: self.planned]
+        if candidates and self.tilted:
+            drawn = sample_candidates(scene, ooi, rng, self.tilted, self.grasp)
+            candidates += tilted_candidates(drawn, rng, self.max_tilt)
         if not candidates:
             return None
         best, logit = self.best(*self.inputs(scene, ooi, candidates))
@@ -138,4 +159,5 @@ class LearnedGraspPolicy:
             depth=chosen.top - chosen.pad_height,
             quality=logistic_quality(logit if self.temperature == 1.0 else logit / self.temperature),
             contacts=((float(u - offset[0]), float(v - offset[1])), (float(u + offset[0]), float(v + offset[1]))),
+            tilt=chosen.tilt,
         )

@@ -98,10 +98,12 @@ class MaxPool2x2(nn.Module):
 class GraspQualityNetwork(nn.Module):
     """A GQ-CNN-style grasp-quality network (Dex-Net 2.0): the (2, 32, 32) crop centred on a grasp and turned to its
     closing axis (heights relative to the pads' centre, the OOI's mask; ``observations.grasp_crop``) through
-    three convolutions, joined with the grasp's opening and pad depth (m); the logit of P(lift)."""
+    three convolutions, joined with the grasp's opening and pad depth (m) and, with ``grasp_inputs`` 4, its
+    approach: the hand's tilt about and across the closing axis (rad, 0 for top-down); the logit of P(lift)."""
 
-    def __init__(self, hidden: int = 128) -> None:
+    def __init__(self, hidden: int = 128, grasp_inputs: int = 2) -> None:
         super().__init__()
+        self.grasp_inputs = grasp_inputs
         self.convolutions = nn.Sequential(
             nn.Conv2d(2, 16, 5, padding=2),
             nn.ReLU(),
@@ -114,12 +116,24 @@ class GraspQualityNetwork(nn.Module):
             MaxPool2x2(),
             nn.Flatten(),
         )
-        self.head = nn.Sequential(nn.Linear(32 * 4 * 4 + 2, hidden), nn.ReLU(), nn.Linear(hidden, 1))
+        self.head = nn.Sequential(nn.Linear(GRASP_FEATURES + grasp_inputs, hidden), nn.ReLU(), nn.Linear(hidden, 1))
 
     def forward(self, crop: torch.Tensor, grasp: torch.Tensor) -> torch.Tensor:
-        """crop (B, 2, 32, 32), grasp (B, 2) = (opening, pad depth) in m -> logits (B,)."""
+        """crop (B, 2, 32, 32), grasp (B, 2) = (opening, pad depth) in m, or (B, 4) with the tilts in rad ->
+        logits (B,)."""
         return self.logits(self.convolutions(crop), grasp)
 
     def logits(self, features: torch.Tensor, grasp: torch.Tensor) -> torch.Tensor:
-        """The head on the convolutions' flat features (B, 512) and (opening, pad depth) (B, 2) -> logits (B,)."""
+        """The head on the convolutions' flat features (B, 512) and the grasp's inputs (B, 2 or 4) -> logits (B,)."""
         return self.head(torch.cat([features, grasp * 10.0], dim=-1))[:, 0]
+
+
+GRASP_FEATURES = 32 * 4 * 4  # the grasp network's flat convolution features
+
+
+def grasp_network_for(state: dict | None) -> GraspQualityNetwork:
+    """An untrained :class:`GraspQualityNetwork` of the shape of the weights ``state`` (with the approach among its
+    inputs or not); the plain one where ``state`` does not say (loading it then fails in one line)."""
+    weight = (state or {}).get("head.0.weight") if isinstance(state, dict) else None
+    inputs = int(weight.shape[1]) - GRASP_FEATURES if weight is not None and weight.ndim == 2 else 2
+    return GraspQualityNetwork(grasp_inputs=inputs if inputs in (2, 4) else 2)

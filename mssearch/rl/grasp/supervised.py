@@ -60,6 +60,9 @@ def load_shards(folders: list[Path]) -> dict[str, np.ndarray]:
                 keep = part["executed"]
                 for key in ("crop", "opening", "depth", "analytic", "lifted", "is_target", "object"):
                     columns.setdefault(key, []).append(part[key][keep])
+                # Parts written before tilted candidates existed hold top-down grasps only.
+                tilt = part["tilt"][keep] if "tilt" in part.files else np.zeros((int(keep.sum()), 2), np.float32)
+                columns.setdefault("tilt", []).append(tilt)
                 # Parts written before candidates had a source: say so rather than guess.
                 source = part["source"][keep] if "source" in part.files else np.full(int(keep.sum()), "unknown")
                 columns.setdefault("source", []).append(source.astype("<U8"))
@@ -125,15 +128,33 @@ def fit_temperature(logits: np.ndarray, labels: np.ndarray) -> float:
 
 def augment(crops: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
     """Each crop mirrored about the closing axis (its rows' order reversed) and/or turned by 180°, at random."""
+    return augment_grasps(crops, None, generator)[0]
+
+
+def augment_grasps(
+    crops: torch.Tensor, grasp: torch.Tensor | None, generator: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """:func:`augment`, and the grasps' approach with it (columns 2 and 3: the tilt about and across the closing
+    axis): the mirror negates the lean across the rows (about the closing axis), the half turn both leans."""
     mirror = torch.rand(len(crops), generator=generator) < 0.5
     turn = torch.rand(len(crops), generator=generator) < 0.5
     crops = torch.where(mirror[:, None, None, None], crops.flip(-2), crops)
-    return torch.where(turn[:, None, None, None], crops.flip(-2, -1), crops)
+    crops = torch.where(turn[:, None, None, None], crops.flip(-2, -1), crops)
+    if grasp is not None and grasp.shape[1] == 4:
+        about = torch.where(mirror ^ turn, -grasp[:, 2], grasp[:, 2])
+        across = torch.where(turn, -grasp[:, 3], grasp[:, 3])
+        grasp = torch.cat([grasp[:, :2], about[:, None], across[:, None]], dim=1)
+    return crops, grasp
 
 
-def _tensors(data: dict[str, np.ndarray], index: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def _tensors(
+    data: dict[str, np.ndarray], index: np.ndarray, approach: bool = False
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     crops = torch.from_numpy(data["crop"][index].astype(np.float32))
-    grasp = torch.from_numpy(np.stack([data["opening"][index], data["depth"][index]], axis=1).astype(np.float32))
+    columns = [data["opening"][index][:, None], data["depth"][index][:, None]]
+    if approach:
+        columns.append(data["tilt"][index])
+    grasp = torch.from_numpy(np.concatenate(columns, axis=1).astype(np.float32))
     return crops, grasp, torch.from_numpy(data["lifted"][index].astype(np.float32))
 
 
@@ -146,9 +167,9 @@ def fit(data: dict[str, np.ndarray], settings: GraspTrainConfig) -> tuple[GraspQ
     generator = torch.Generator().manual_seed(settings.seed)
     held_out = data["seed"] % HOLD_OUT == 0
     train_index, valid_index = np.flatnonzero(~held_out), np.flatnonzero(held_out)
-    crops, grasp, lifted = _tensors(data, train_index)
-    valid = _tensors(data, valid_index)
-    network = GraspQualityNetwork()
+    crops, grasp, lifted = _tensors(data, train_index, settings.approach)
+    valid = _tensors(data, valid_index, settings.approach)
+    network = GraspQualityNetwork(grasp_inputs=4 if settings.approach else 2)
     optimizer = torch.optim.Adam(network.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     loss_function = torch.nn.BCEWithLogitsLoss()
     analytic_auc = roc_auc(data["analytic"][valid_index], data["lifted"][valid_index])
@@ -160,7 +181,8 @@ def fit(data: dict[str, np.ndarray], settings: GraspTrainConfig) -> tuple[GraspQ
         order = torch.randperm(len(lifted), generator=generator)
         for start in range(0, len(order), settings.batch_size):
             batch = order[start : start + settings.batch_size]
-            loss = loss_function(network(augment(crops[batch], generator), grasp[batch]), lifted[batch])
+            augmented, grasps = augment_grasps(crops[batch], grasp[batch], generator)
+            loss = loss_function(network(augmented, grasps), lifted[batch])
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -203,7 +225,7 @@ def train_grasp(spec: Experiment) -> Path:
     network, history = fit(data, spec.grasp_train)
     atomic_write_text(folder / "metrics.csv", history.to_csv(index=False))
     held_out = data["seed"] % HOLD_OUT == 0
-    crops, grasp, lifted = _tensors(data, np.flatnonzero(held_out))
+    crops, grasp, lifted = _tensors(data, np.flatnonzero(held_out), spec.grasp_train.approach)
     with torch.no_grad():
         logits = network(crops, grasp).numpy() if len(lifted) else np.zeros(0)
     temperature = fit_temperature(logits, lifted.numpy() > 0.5)
@@ -218,6 +240,9 @@ def train_grasp(spec: Experiment) -> Path:
         "positives": int(data["lifted"].sum()),
         "held_out": int(held_out.sum()),
         "temperature": temperature,  # P(lift) = sigmoid(logit / temperature), fitted on the held-out candidates
+        "tilted": {"samples": spec.grasp_train.tilted_samples, "max_deg": spec.grasp_data.max_tilt_deg}
+        if spec.grasp_train.approach
+        else {},
         "metrics": {key: float(value) for key, value in last.items()},
         "config": spec.as_dict(),
     }
