@@ -264,6 +264,8 @@ def oracle_table(frame: pd.DataFrame) -> pd.DataFrame:
     if known.empty:
         return pd.DataFrame()
     known["hit"] = known["offered"].astype(bool) & known["lifted"].fillna(False).astype(bool)
+    for column in ("graspable", "graspable_top_down", "offered", "hit"):  # counts, also of a one-row group
+        known[column] = known[column].astype(bool).astype(int)
     everything = known.assign(target="all")
     groups = [column for column in GROUP if column in known] + ["target"]
     grouped = pd.concat([known, everything]).groupby(groups)
