@@ -13,7 +13,6 @@ The heaps are the first ``eval.episodes`` seeds of ``eval.split`` (``mssearch/se
 from __future__ import annotations
 
 import logging
-import math
 import multiprocessing
 import os
 from collections.abc import Callable
@@ -82,17 +81,7 @@ class EpisodeRunner:
         self.oracle: GraspOracle | None = None
         if spec.judges:
             judges = [Judge(judge.name, make_component(judge), own_grasp_threshold(judge)) for judge in spec.judges]
-            oracle = spec.eval.oracle
-            self.oracle = GraspOracle(
-                make_world(spec.world),
-                judges,
-                spec.setup.section("grasp"),
-                oracle.candidates,
-                oracle.exhaustive,
-                max(1, oracle.every),
-                oracle.tilted,
-                math.radians(oracle.max_tilt_deg),
-            )
+            self.oracle = GraspOracle(make_world(spec.world), judges, spec.setup.section("grasp"), spec.eval.oracle)
 
     def run(self, seed: int) -> EpisodeRecord:
         spec = self.spec

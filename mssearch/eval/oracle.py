@@ -36,6 +36,7 @@ neighbour aside first), so "not graspable in physics" means "none of the sampled
 from __future__ import annotations
 
 import json
+import math
 import tempfile
 from collections import Counter
 from dataclasses import dataclass, field
@@ -45,12 +46,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from mssearch.config import GraspConfig
+from mssearch.config import GraspConfig, OracleConfig
 from mssearch.io import atomic_write_text
 from mssearch.perception.scene import SceneObservation
 from mssearch.policies.grasp import AntipodalGraspPlanner, PlannedGrasp
 from mssearch.policies.hierarchy import Decision, GraspPolicy
-from mssearch.policies.learned.grasp_candidates import Candidate, sample_candidates, tilted_candidates, world_grasp
+from mssearch.policies.learned.grasp_candidates import Candidate, sample_candidates, sample_tilted, world_grasp
 from mssearch.sim import primitives
 from mssearch.sim.world import World
 
@@ -107,18 +108,14 @@ def execute_plan(world: World, state: int | str, plan: PlannedGrasp) -> Lift:
 @dataclass
 class GraspOracle:
     """See the module docstring: ``world`` is the oracle's own (built from the episode's world spec), ``judges``
-    the grasp policies whose offers it executes, ``grasp`` the candidates' settings."""
+    the grasp policies whose offers it executes, ``grasp`` the candidates' settings, ``settings`` its own
+    (``eval.oracle``)."""
 
     world: World
     judges: list[Judge]
     grasp: GraspConfig
-    candidates: int
-    exhaustive: bool = False
-    every: int = 1
-    tilted: int = 0
-    max_tilt: float = 0.0
+    settings: OracleConfig
     rows: list[dict] = field(default_factory=list)
-    _seed: int = 0
     _episode: dict = field(default_factory=dict)
     _actions: int = 0
     _directory: tempfile.TemporaryDirectory | None = field(default=None, repr=False)
@@ -131,7 +128,7 @@ class GraspOracle:
     def begin(self, seed: int, heap: int, setup: int) -> None:
         """Build the episode's trial in the oracle's world too (the same bodies, so that states restore there)."""
         self.world.new_trial(seed, heap)
-        self.rows, self._seed, self._actions = [], seed, 0
+        self.rows, self._actions = [], 0
         self._episode = {"setup": setup, "heap": heap, "seed": seed}
 
     # ------------------------------------------------------------------ the recorder protocol of play()
@@ -144,7 +141,7 @@ class GraspOracle:
             "known": target is not None,
             "pixels": int(np.count_nonzero(scene.masks[world.target])) if world.target in scene.masks else 0,
         }
-        row["judged"] = target is not None and self._actions % self.every == 0
+        row["judged"] = target is not None and self._actions % self.settings.every == 0
         if row["judged"]:
             row.update(self.judge(world, scene, target))
         self.rows.append(row)
@@ -186,18 +183,17 @@ class GraspOracle:
                 entry["refused"] = None if lift.executed else lift.reason
             judged[judge.name] = entry
         planned_lift = any(entry["lifted"] for entry in judged.values())
-        rng = np.random.default_rng(np.random.SeedSequence(self._seed, spawn_key=(ORACLE_STREAM, self._actions)))
+        settings, seed = self.settings, self._episode["seed"]
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(ORACLE_STREAM, self._actions)))
         groups = {
-            "top_down": sample_candidates(scene, ooi, rng, self.candidates, self.grasp),
-            "tilted": tilted_candidates(
-                sample_candidates(scene, ooi, rng, self.tilted, self.grasp), rng, self.max_tilt
-            ),
+            "top_down": sample_candidates(scene, ooi, rng, settings.candidates, self.grasp),
+            "tilted": sample_tilted(scene, ooi, rng, settings.tilted, self.grasp, math.radians(settings.max_tilt_deg)),
         }
         lifting: dict[str, list[int]] = {"top_down": [], "tilted": []}
         tried, refusals = 0, Counter()
         for kind, drawn in groups.items():  # every top-down candidate before any tilted one
             for index, candidate in enumerate(drawn):
-                if not self.exhaustive and (planned_lift or lifting["top_down"] or lifting["tilted"]):
+                if not settings.exhaustive and (planned_lift or lifting["top_down"] or lifting["tilted"]):
                     break
                 lift = execute_candidate(self.world, state, scene, candidate)
                 tried += 1

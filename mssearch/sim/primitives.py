@@ -255,16 +255,26 @@ class Motion:
         for step in SCAN_STEPS:
             for _ in range(int(math.ceil((z - z_to) / step))):
                 candidate = max(z_to, z - step)
-                joints = self.solve([xy[0], xy[1], candidate], yaw, seed)
+                joints = self._jump_if_free([xy[0], xy[1], candidate], yaw, seed, bodies)
                 if joints is None:
-                    break
-                saved = self.panda.joints()
-                self.jump(joints)
-                if self.touching(bodies, self.config.approach_clearance):
-                    self.jump(saved)
                     break
                 seed, z = joints, candidate
         return z
+
+    def _jump_if_free(
+        self, position: Sequence[float], yaw: float, seed: np.ndarray, bodies: Sequence[int]
+    ) -> np.ndarray | None:
+        """One step of a kinematic scan: jump to the tool pose at ``position`` if it is reachable and keeps the robot
+        ``sim.approach_clearance`` from ``bodies``; its joints, or None (the arm left where it was)."""
+        joints = self.solve(position, yaw, seed)
+        if joints is None:
+            return None
+        saved = self.panda.joints()
+        self.jump(joints)
+        if self.touching(bodies, self.config.approach_clearance):
+            self.jump(saved)
+            return None
+        return joints
 
     def descend(self, xy: Sequence[float], z_from: float, z_to: float, yaw: float) -> None:
         """Descend from ``z_from`` to ``z_to``: the contact-free part kinematically (when transit is), the rest
@@ -295,13 +305,8 @@ class Motion:
         for step in SCAN_STEPS:
             for _ in range(int(math.ceil((length - travelled) / step))):
                 candidate = min(length, travelled + step)
-                joints = self.solve(start + direction * candidate, yaw, seed)
+                joints = self._jump_if_free(start + direction * candidate, yaw, seed, bodies)
                 if joints is None:
-                    break
-                saved = self.panda.joints()
-                self.jump(joints)
-                if self.touching(bodies, self.config.approach_clearance):
-                    self.jump(saved)
                     break
                 seed, travelled = joints, candidate
         return travelled

@@ -35,7 +35,7 @@ from mssearch.policies.learned.grasp_candidates import (
     Candidate,
     planned_candidates,
     sample_candidates,
-    tilted_candidates,
+    sample_tilted,
     world_grasp,
 )
 from mssearch.policies.learned.networks import GraspQualityNetwork, MaxPool2x2, grasp_network_for
@@ -142,8 +142,7 @@ class LearnedGraspPolicy:
         if candidates and self.planner is not None:
             candidates += planned_candidates(scene, ooi, self.planner, rng, self.planned - 1)[: self.planned]
         if candidates and self.tilted:
-            drawn = sample_candidates(scene, ooi, rng, self.tilted, self.grasp)
-            candidates += tilted_candidates(drawn, rng, self.max_tilt)
+            candidates += sample_tilted(scene, ooi, rng, self.tilted, self.grasp, self.max_tilt)
         if not candidates:
             return None
         best, logit = self.best(*self.inputs(scene, ooi, candidates))

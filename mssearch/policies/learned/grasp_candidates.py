@@ -78,6 +78,13 @@ def tilted_candidates(candidates: list[Candidate], rng: np.random.Generator, max
     ]
 
 
+def sample_tilted(
+    scene: SceneObservation, ooi: int, rng: np.random.Generator, count: int, grasp: GraspConfig, max_tilt: float
+) -> list[Candidate]:
+    """``count`` candidates of :func:`sample_candidates`, then tilted (:func:`tilted_candidates`), from ``rng``."""
+    return tilted_candidates(sample_candidates(scene, ooi, rng, count, grasp), rng, max_tilt)
+
+
 def _extents(
     scene: SceneObservation, mask: np.ndarray, centres: np.ndarray, angles: list[float]
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -42,7 +42,7 @@ from mssearch.policies.learned.grasp_candidates import (
     Candidate,
     planned_candidates,
     sample_candidates,
-    tilted_candidates,
+    sample_tilted,
     world_grasp,
 )
 from mssearch.policies.learned.observations import GRASP_CROP, grasp_crops
@@ -129,8 +129,8 @@ def collect_part(
             proposed = propose(scene, ooi, proposer, rng, spec.grasp_data.proposals, spec.grasp_data.best, grasp)
         tilted = []
         if spec.grasp_data.tilted:
-            drawn = sample_candidates(scene, ooi, rng, spec.grasp_data.tilted, grasp)
-            tilted = tilted_candidates(drawn, rng, math.radians(spec.grasp_data.max_tilt_deg))
+            lean = math.radians(spec.grasp_data.max_tilt_deg)
+            tilted = sample_tilted(scene, ooi, rng, spec.grasp_data.tilted, grasp, lean)
         candidates = planned + sampled + proposed + tilted
         sources = [("planned", planned), ("sampled", sampled), ("proposed", proposed), ("tilted", tilted)]
         rows["source"] += [name for name, group in sources for _ in group]
