@@ -218,7 +218,8 @@ class OracleConfig:
     ``candidates`` sampled top-down grasps and ``tilted`` sampled grasps tilted up to ``max_tilt_deg`` about and
     across the closing axis, executed from that state in a world of the oracle's own (``candidates`` 0: off), until
     one lifts the target (``exhaustive``: all of them). ``every`` = n judges the decisions after 0, n, 2n, ...
-    executed actions only (each costs up to ``candidates`` + ``tilted`` grasps in physics)."""
+    executed actions only (each costs up to ``candidates`` + ``tilted`` grasps in physics). ``networks`` judges more
+    grasp networks beside them, by name: each the learned grasp with that checkpoint (``{new: PATH}``)."""
 
     candidates: int = 0
     tilted: int = 32
@@ -226,6 +227,7 @@ class OracleConfig:
     grasps: list[str] = field(default_factory=lambda: ["analytic", "learned"])
     exhaustive: bool = False
     every: int = 1
+    networks: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass

@@ -108,7 +108,8 @@ class Experiment:
     """One command's experiment; see the module docstring. ``seed`` picks ``render``'s scene and seeds the rest;
     ``heap`` is the heap size of an evaluation or a render; ``seeds`` the evaluation's heaps; ``setups`` (for
     ``mssearch bench``, which measures several) every setup preset ``conf/setup/N.yaml`` on the same sections;
-    ``judges`` the grasp components whose offers the physics oracle judges (``eval.oracle.grasps``)."""
+    ``judges`` the grasp components whose offers the physics oracle judges, by name (``eval.oracle.grasps``, then
+    ``eval.oracle.networks``: the learned grasp with another checkpoint)."""
 
     command: str
     seed: int
@@ -117,7 +118,7 @@ class Experiment:
     setup: SetupSpec
     seeds: tuple[int, ...] = ()
     setups: Mapping[int, SetupSpec] = field(default_factory=dict)
-    judges: tuple[ComponentSpec, ...] = ()
+    judges: tuple[tuple[str, ComponentSpec], ...] = ()
     eval: EvalConfig | None = None
     report: ReportConfig | None = None
     bench: BenchConfig | None = None

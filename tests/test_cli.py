@@ -40,6 +40,8 @@ from mssearch.cli import USAGE_ERROR, main
         (["eval", "eval.oracle.candidates=8", "eval.seeds=[5,3000001]"], "seed 3000001"),
         (["eval", "eval.oracle.candidates=8", "eval.split=validation", "eval.oracle.grasps=[magic]"], "magic"),
         (["eval", "eval.oracle.candidates=-1"], "eval.oracle.candidates=-1"),
+        (["eval", "eval.oracle.candidates=8", "eval.split=validation", "+eval.oracle.networks.learned=a"], "already"),
+        (["eval", "eval.oracle.candidates=8", "eval.split=validation", "+eval.oracle.networks.new=/no"], "new=/no"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv: list[str], fragment: str, capsys: pytest.CaptureFixture) -> None:

@@ -59,15 +59,38 @@ def test_the_oracle_leaves_the_episode_as_it_was_and_judges_each_decision(tmp_pa
     assert len(table) == sum(2 if row["known"] else 1 for row in rows)  # ... one row per decision and judge
 
 
+RUN1 = Path(__file__).parents[1] / "docs" / "grasp_training" / "run1" / "grasp_policy.pt"
+
+
+def test_more_networks_are_judged_by_name_each_with_its_own_checkpoint() -> None:
+    from mssearch.policies.learned import checkpoints
+
+    spec = experiment_for(
+        ["command=eval", "eval.split=validation", "eval.oracle.candidates=2", f"+eval.oracle.networks.run1={RUN1}"]
+    )
+    assert [name for name, _ in spec.judges] == ["analytic", "learned", "run1"]
+    (_, shipped), (_, run1) = spec.judges[1:]
+    assert run1.name == "learned" and run1.checkpoint == str(RUN1)
+    assert run1.sha256 == checkpoints.sha256(RUN1) != shipped.sha256
+
+
 def test_every_nth_decision_is_judged(tmp_path: Path) -> None:
     seed = split_seeds("validation", 2)[1]  # three actions, the target known throughout
-    runner = _eval(tmp_path, "eval.oracle.candidates=2", "eval.oracle.every=2", "eval.split=validation")
+    runner = _eval(
+        tmp_path,
+        "eval.oracle.candidates=2",
+        "eval.oracle.every=2",
+        "eval.split=validation",
+        "eval.oracle.grasps=[analytic]",
+        f"+eval.oracle.networks.run1={RUN1}",
+    )
     try:
         runner.run(seed)
         rows = runner.oracle.rows
     finally:
         runner.close()
     assert [row["judged"] for row in rows] == [row["known"] and row["actions"] % 2 == 0 for row in rows]
+    assert all(set(row["judges"]) == {"analytic", "run1"} for row in rows if row["judged"])
     assert all(("graspable" in row) == row["judged"] for row in rows)
     assert len(rows) >= 3 and sum(row["judged"] for row in rows) >= 2
 
@@ -224,6 +247,36 @@ def test_the_reliability_table_bins_executed_plans_by_quality() -> None:
     table = reliability_table(frame).set_index("bin")
     assert list(table.index) == [1, 9] and table.loc[9, "grasps"] == 2  # the refused plan has no outcome
     assert table.loc[9, "lifted"] == 0.5 and table.loc[9, "quality"] == pytest.approx(0.93)
+
+
+def test_the_threshold_table_offers_each_plan_from_its_quality() -> None:
+    from mssearch.eval.oracle import threshold_table
+
+    def row(quality: float | None, lifted: bool | None, graspable: bool) -> dict:
+        planned = quality is not None
+        return {
+            "judged": True,
+            "judge": "new",
+            "planned": planned,
+            "quality": quality,
+            "lifted": lifted,
+            "graspable": graspable,
+        }
+
+    frame = pd.DataFrame(
+        [
+            row(0.95, True, True),
+            row(0.85, False, True),
+            row(0.55, True, True),
+            row(None, None, True),
+            row(0.35, False, False),
+        ]
+    )
+    table = threshold_table(frame, (0.5, 0.9)).set_index("threshold")
+    assert list(table["offered"]) == [3, 1] and list(table["offered_lifting"]) == [2, 1]
+    assert table.loc[0.5, "precision"] == pytest.approx(2 / 3) and table.loc[0.5, "recall"] == pytest.approx(2 / 4)
+    assert table.loc[0.9, "precision"] == 1.0 and table.loc[0.9, "recall"] == pytest.approx(1 / 4)
+    assert set(table["graspable"]) == {4}
 
 
 @pytest.mark.parametrize("exhaustive", [False])

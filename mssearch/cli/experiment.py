@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib.resources
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf, open_dict
@@ -69,7 +70,8 @@ def experiment(cfg: Config | DictConfig) -> Experiment:
             from mssearch.policies.setups import resolve_components
 
             names = [str(name) for name in root.eval.oracle.grasps]
-            judges = resolve_components("grasp", names, lambda name: getattr(root, name), "eval.oracle.grasps")
+            specs = resolve_components("grasp", names, lambda name: getattr(root, name), "eval.oracle.grasps")
+            judges = tuple(zip(names, specs)) + network_judges(root, names)
     return Experiment(
         command=root.command,
         seed=int(root.seed),
@@ -92,6 +94,25 @@ def setup_preset(setup: SetupConfig, number: int) -> SetupConfig:
         for key, value in item.items():  # {"override /push": "learned"}
             chosen[str(key).split("/")[-1]] = str(value)
     return replace(setup, **chosen)
+
+
+def network_judges(root: Config, names: list[str]) -> tuple:
+    """``eval.oracle.networks`` as judges: by name, the learned grasp (its ``learned_grasp`` section) with that
+    checkpoint (``+eval.oracle.networks.NAME=PATH``: Hydra adds a key with ``+``); a name already among
+    ``eval.oracle.grasps``, or a file that does not exist, is a one-line ConfigError."""
+    from mssearch.policies.setups import resolve_components
+
+    judges = []
+    for name, path in root.eval.oracle.networks.items():
+        if name in names:
+            raise ConfigError(f"eval.oracle.networks: {name} is already judged (eval.oracle.grasps={names}); rename it")
+        key = f"eval.oracle.networks.{name}"
+        if not Path(path).is_file():
+            raise ConfigError(f"{key}={path} does not exist; give a grasp_policy.pt written by 'mssearch train grasp'")
+        section = replace(root.learned_grasp, checkpoint=str(path))
+        sections = {"learned_grasp": section, "grasp": root.grasp}
+        judges.append((str(name), resolve_components("grasp", ["learned"], sections.__getitem__, key)[0]))
+    return tuple(judges)
 
 
 def _counts(root: Config) -> dict[str, int]:
@@ -220,7 +241,7 @@ def check_experiment(cfg: Config | DictConfig) -> Experiment:
         from mssearch.policies.setups import check_checkpoints, check_component
 
         check_checkpoints(spec.setup)  # loads each file once, builds no network
-        for judge in spec.judges:
+        for _, judge in spec.judges:
             check_component(judge)
     if spec.command.startswith("train_"):
         _check_training_data(spec)

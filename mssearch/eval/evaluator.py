@@ -80,7 +80,7 @@ class EpisodeRunner:
         self.commit = git_commit()
         self.oracle: GraspOracle | None = None
         if spec.judges:
-            judges = [Judge(judge.name, make_component(judge), own_grasp_threshold(judge)) for judge in spec.judges]
+            judges = [Judge(name, make_component(judge), own_grasp_threshold(judge)) for name, judge in spec.judges]
             self.oracle = GraspOracle(make_world(spec.world), judges, spec.setup.section("grasp"), spec.eval.oracle)
 
     def run(self, seed: int) -> EpisodeRecord:

@@ -17,7 +17,9 @@ Writes into one folder:
   episodes only one retrieved within 17 actions, McNemar's exact test, and the difference those heaps detect;
 - ``oracle.{csv,md}`` and ``oracle_refusals.{csv,md}``, where the records have physics-oracle rows (``eval.oracle``,
   ``mssearch/eval/oracle.py``): per setup, heap, grasp policy and target kind, the decisions graspable in physics,
-  offered, precision and recall, and which analytic check refuses the grasps that lift;
+  offered, precision and recall, and which analytic check refuses the grasps that lift; ``oracle_reliability``
+  (the lift rate of each policy's plans by quality) and ``oracle_thresholds`` (precision and recall had each
+  policy offered from quality t);
 - ``runs.csv`` (one row per records folder: what produced it) and ``report.md`` putting it all together.
 
 Records of differing configurations are kept apart: each folder's ``provenance.json`` holds its comparable
@@ -38,7 +40,7 @@ from typing import Any
 import pandas as pd
 
 from mssearch.config import ConfigError
-from mssearch.eval.oracle import oracle_table, read_oracle, refusal_table, reliability_table
+from mssearch.eval.oracle import oracle_table, read_oracle, refusal_table, reliability_table, threshold_table
 from mssearch.eval.provenance import differing_keys, read_provenance
 from mssearch.eval.records import RECORDS, EpisodeRecord, read_records
 from mssearch.eval.report import (
@@ -340,6 +342,7 @@ def build_report(paths: list[str | Path], folder: Path) -> Path:
         frames["oracle"] = oracle_table(judged)
         frames["oracle_refusals"] = refusal_table(judged)
         frames["oracle_reliability"] = reliability_table(judged)
+        frames["oracle_thresholds"] = threshold_table(judged)
     atomic_write_text(folder / "success_vs_actions.csv", drop_empty_config(curves).to_csv(index=False))
     atomic_write_text(folder / "success_vs_actions.md", wide.to_markdown(floatfmt=".2f") + "\n")
     for name, frame in frames.items():
@@ -435,8 +438,8 @@ def _markdown(
     if "oracle" in frames and len(frames["oracle"]):
         lines += ["## Grasp decisions against the physics oracle (target decisions)", ""]
         lines += [
-            "graspable: a sampled top-down grasp or a judged policy's own grasp lifted the target from the",
-            "decision's state; offered: the policy planned a grasp at or above its own threshold; precision:",
+            "graspable: a sampled grasp (top-down or tilted) or a judged policy's own grasp lifted the target from",
+            "the decision's state; offered: the policy planned a grasp at or above its own threshold; precision:",
             "offered grasps that lift / offered; recall: offered and lifting / graspable.",
             "",
             frames["oracle"].to_markdown(index=False, floatfmt=".2f"),
@@ -451,6 +454,9 @@ def _markdown(
                 "",
             ]
             lines += [frames["oracle_reliability"].to_markdown(index=False, floatfmt=".2f"), ""]
+        if len(frames["oracle_thresholds"]):
+            lines += ["Each policy's precision and recall had it offered its plan from quality t:", ""]
+            lines += [frames["oracle_thresholds"].to_markdown(index=False, floatfmt=".2f"), ""]
     lines += ["## Stops", ""]
     lines += [
         frames["summary"][[c for c in ("config", "setup", "heap", "stops") if c in frames["summary"]]].to_markdown(

@@ -295,6 +295,43 @@ def reliability_table(frame: pd.DataFrame, bins: int = 10) -> pd.DataFrame:
     return table.reset_index()
 
 
+THRESHOLDS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+
+
+def threshold_table(frame: pd.DataFrame, thresholds: tuple[float, ...] = THRESHOLDS) -> pd.DataFrame:
+    """Per setup, heap, judge and threshold t: the target decisions on which the judge's plan would be offered at
+    quality >= t, their precision and recall as in :func:`oracle_table`: where a policy's own threshold should lie
+    (chosen on validation decisions). The plan and its outcome do not depend on t (every plan is executed), only
+    whether it is offered; the decisions themselves are those the episode's own policy reached."""
+    if frame.empty or "quality" not in frame:
+        return pd.DataFrame()
+    known = frame[frame["judged"].astype(bool) & frame["judge"].notna()].copy()
+    if known.empty:
+        return pd.DataFrame()
+    known["quality"] = known["quality"].where(known["planned"].astype(bool))  # no plan: never offered
+    known["lifting"] = known["lifted"].fillna(False).astype(bool)
+    groups = [column for column in GROUP if column in known]
+    rows = []
+    for keys, group in known.groupby(groups):
+        graspable = int(group["graspable"].astype(bool).sum())
+        for threshold in thresholds:
+            offered = group["quality"].fillna(-np.inf) >= threshold
+            hits = int((offered & group["lifting"]).sum())
+            rows.append(
+                {
+                    **dict(zip(groups, keys)),
+                    "threshold": threshold,
+                    "decisions": len(group),
+                    "graspable": graspable,
+                    "offered": int(offered.sum()),
+                    "offered_lifting": hits,
+                    "precision": hits / offered.sum() if offered.any() else float("nan"),
+                    "recall": hits / graspable if graspable else float("nan"),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
 def refusal_table(frame: pd.DataFrame) -> pd.DataFrame:
     """Per setup and heap: how often each analytic check refuses the sampled grasps that lifted the target (one
     count per lifting grasp; ``""``, accepted, as ``accepted``), most frequent first."""
