@@ -288,6 +288,19 @@ def test_success_vs_actions_by_hand() -> None:
     assert rates[25] == 0.75 and list(curves["k"]) == list(range(1, 26))
 
 
+def test_the_summary_counts_lifts_per_grasp_of_the_target_only() -> None:
+    record = _record(9, 1, True, [])
+    record.actions = [
+        _action("grasp", is_target=True, lifted=False),
+        _action("grasp", is_target=False, lifted=True),  # an occluder: not the target's
+        _action("grasp", is_target=True, lifted=True),
+        _action("push", is_target=True),
+        _action("grasp", is_target=True, lifted=True),
+    ]
+    row = summary([record]).iloc[0]
+    assert row["target_grasps"] == 3 and row["target_lifts_per_grasp"] == pytest.approx(2 / 3)
+
+
 def test_summary_by_hand() -> None:
     row = summary(FIXTURE).iloc[0]
     assert row["episodes"] == 4 and row["success_rate"] == 0.75 and row["success_within_17"] == 0.5

@@ -2,8 +2,9 @@
 
 - ``success_vs_actions``: for k = 1..25, the share of episodes that succeeded within k executed actions.
 - ``summary``: success rate with a 95% Wilson interval, success within 17 actions, mean and std of the actions of
-  successful retrievals (Table I; sample std, ddof=1), the shares of executed grasps and pushes (Table III), and
-  median / 95th-percentile planning times (ms) per primitive.
+  successful retrievals (Table I; sample std, ddof=1), the shares of executed grasps and pushes (Table III), the
+  executed grasps of the target and the share of them that lifted it, and median / 95th-percentile planning times
+  (ms) per primitive.
 - ``paired``: every two groups at the same heap size compared on the heaps (seeds) both ran: the episodes that
   only one of them retrieved within 17 actions, and McNemar's exact test on those.
 Groups are (config, setup, heap): ``config`` is the label ``mssearch report`` gives records of differing
@@ -96,6 +97,7 @@ def summary(records: list[EpisodeRecord]) -> pd.DataFrame:
         within = {k: int((group["success"] & (group["n_actions"] <= k)).sum()) for k in (17, 25)}
         mine = actions[(actions["config"] == config) & (actions["setup"] == setup) & (actions["heap"] == heap)]
         grasps, pushes = mine[mine["type"] == "grasp"], mine[mine["type"] == "push"]
+        on_target = grasps[grasps["is_target"].astype(bool)] if "is_target" in grasps else grasps.iloc[:0]
         bands = {k: wilson_interval(within[k], total) for k in within}
         rows.append(
             {
@@ -116,6 +118,10 @@ def summary(records: list[EpisodeRecord]) -> pd.DataFrame:
                 "std_actions_success": float(successful.std(ddof=1)) if len(successful) > 1 else float("nan"),
                 "grasp_share": len(grasps) / len(mine) if len(mine) else float("nan"),
                 "push_share": len(pushes) / len(mine) if len(mine) else float("nan"),
+                "target_grasps": len(on_target),
+                "target_lifts_per_grasp": float(on_target["lifted"].astype(bool).mean())
+                if len(on_target)
+                else float("nan"),
                 "grasp_planning_ms_median": _quantile(mine, "grasp_planning_ms", 0.5),
                 "grasp_planning_ms_p95": _quantile(mine, "grasp_planning_ms", 0.95),
                 "push_planning_ms_median": _quantile(mine, "push_planning_ms", 0.5),
