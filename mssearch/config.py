@@ -337,7 +337,8 @@ class GraspDataConfig:
     ``proposals`` sampled candidates per object and its ``best`` are labelled too: the grasps it would choose, where
     its errors cost the most (play the states with ``grasp=learned`` to get the heaps it leaves behind). ``tilted``
     more sampled candidates per object lean up to ``max_tilt_deg`` about and across the closing axis (stored as
-    ``tilt``, rad; the primitive refuses the approaches the Panda cannot reach)."""
+    ``tilt``, rad; the primitive refuses the approaches the Panda cannot reach). The visible target gets
+    ``target_candidates`` more sampled candidates, and as many more tilted ones where ``tilted`` > 0."""
 
     heaps: list[int] = field(default_factory=lambda: [10, 20])
     urdf_share: float = 0.0
@@ -346,6 +347,7 @@ class GraspDataConfig:
     candidates: int = 8
     tilted: int = 0
     max_tilt_deg: float = 30.0
+    target_candidates: int = 0
     policy: str | None = None
     proposals: int = 64
     best: int = 4

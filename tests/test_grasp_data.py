@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from mssearch.cli import experiment_for
@@ -107,3 +108,17 @@ def test_tilted_candidates_are_labelled_with_their_lean_beside_the_top_down_ones
     assert part["tilt"].shape == (len(part["lifted"]), 2)
     assert np.all(part["tilt"][~tilted] == 0.0)  # top-down
     assert np.all(np.abs(part["tilt"][tilted]) <= np.radians(25) + 1e-6) and np.any(part["tilt"][tilted] != 0.0)
+
+
+def test_the_visible_target_gets_its_extra_candidates(tmp_path: Path) -> None:
+    cfg = experiment_for(
+        [*SMALL, "grasp_data.states=1", "grasp_data.tilted=1", "grasp_data.target_candidates=3", "grasp_data.seed=2"]
+    )
+    (entry,) = listed_parts(collect_shard(cfg, tmp_path))
+    part = np.load(tmp_path / entry["part"])
+    drawn = np.isin(part["source"], ["sampled", "tilted"])
+    assert part["is_target"].any(), "a fresh heap of 6 shows its target"
+    per_object = pd.Series(drawn).groupby(part["object"]).sum()
+    (target,) = set(part["object"][part["is_target"]])
+    assert per_object[target] == 2 + 1 + 2 * 3  # candidates, tilted, and 3 more of each
+    assert set(per_object.drop(target)) <= {2 + 1}  # every other object: its 2 sampled and 1 tilted

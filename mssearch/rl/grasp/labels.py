@@ -120,7 +120,10 @@ def collect_part(
     rows.update({"object": [], "grasped": [], "is_target": [], "source": []})
     grasp = spec.setup.section("grasp")
     for ooi in sorted(scene.masks):
-        sampled = sample_candidates(scene, ooi, rng, spec.grasp_data.candidates, grasp)
+        # The target's grasps are the ones an episode turns on, and it is seldom visible in a heap of 20: it gets
+        # ``target_candidates`` more sampled ones (and as many more tilted ones where tilted ones are drawn).
+        extra = spec.grasp_data.target_candidates if ooi == world.target else 0
+        sampled = sample_candidates(scene, ooi, rng, spec.grasp_data.candidates + extra, grasp)
         if not sampled:
             continue
         planned = planned_candidates(scene, ooi, planner, rng, 2)
@@ -130,7 +133,7 @@ def collect_part(
         tilted = []
         if spec.grasp_data.tilted:
             lean = math.radians(spec.grasp_data.max_tilt_deg)
-            tilted = sample_tilted(scene, ooi, rng, spec.grasp_data.tilted, grasp, lean)
+            tilted = sample_tilted(scene, ooi, rng, spec.grasp_data.tilted + extra, grasp, lean)
         candidates = planned + sampled + proposed + tilted
         sources = [("planned", planned), ("sampled", sampled), ("proposed", proposed), ("tilted", tilted)]
         rows["source"] += [name for name, group in sources for _ in group]
