@@ -17,7 +17,7 @@ from mssearch.policies.learned.checkpoints import GRASP_KIND
 from mssearch.policies.learned.grasp import Float32Screen, LearnedGraspPolicy
 from mssearch.policies.learned.grasp_candidates import planned_candidates, sample_candidates
 from mssearch.policies.learned.networks import GraspQualityNetwork
-from mssearch.rl.grasp.supervised import _tensors, augment, augment_grasps, fit, fit_temperature, roc_auc
+from mssearch.rl.grasp.supervised import _tensors, augment, augment_grasps, fit, fit_calibration, roc_auc
 from mssearch.sim.factory import make_world
 
 
@@ -243,22 +243,24 @@ def test_the_plug_in_returns_the_candidate_the_network_scores_highest(
     assert fresh.plan(scene, ooi) == fresh.plan(scene, ooi)
 
 
-def test_temperature_scaling_recovers_the_temperature_of_a_synthetic_overconfident_model() -> None:
+def test_platt_scaling_recovers_the_temperature_and_bias_of_a_synthetic_miscalibrated_model() -> None:
     rng = np.random.default_rng(0)
     logits = rng.normal(0.0, 4.0, 20_000)
-    lifted = rng.random(len(logits)) < 1.0 / (1.0 + np.exp(-logits / 2.5))  # the truth: sigmoid(logit / 2.5)
-    assert fit_temperature(logits, lifted) == pytest.approx(2.5, rel=0.05)
+    lifted = rng.random(len(logits)) < 1.0 / (1.0 + np.exp(-(logits / 2.5 - 0.7)))  # the truth
+    temperature, bias = fit_calibration(logits, lifted)
+    assert temperature == pytest.approx(2.5, rel=0.08) and bias == pytest.approx(-0.7, abs=0.08)
     calibrated = rng.random(len(logits)) < 1.0 / (1.0 + np.exp(-logits))
-    assert fit_temperature(logits, calibrated) == pytest.approx(1.0, rel=0.05)
-    assert fit_temperature(logits[:10], np.ones(10, bool)) == 1.0  # one class: nothing to fit
+    temperature, bias = fit_calibration(logits, calibrated)
+    assert temperature == pytest.approx(1.0, rel=0.05) and bias == pytest.approx(0.0, abs=0.05)
+    assert fit_calibration(logits[:10], np.ones(10, bool)) == (1.0, 0.0)  # one class: nothing to fit
 
 
-def test_the_plug_in_reports_the_exported_temperatures_probability_and_picks_the_same_grasp(
+def test_the_plug_in_reports_the_exported_calibrated_probability_and_picks_the_same_grasp(
     exported: Path, heap77: tuple[Config, SceneObservation], tmp_path: Path
 ) -> None:
     cfg, scene = heap77
     payload = torch.load(exported, weights_only=False)
-    payload["meta"] = {"temperature": 2.0}
+    payload["meta"] = {"temperature": 2.0, "bias": -0.5}
     scaled_path = tmp_path / "scaled.pt"
     torch.save(payload, scaled_path)
     ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
@@ -272,7 +274,7 @@ def test_the_plug_in_reports_the_exported_temperatures_probability_and_picks_the
     one, two = plain.plan(scene, ooi), scaled.plan(scene, ooi)
     assert one is not None and two is not None and one.centre == two.centre and one.width == two.width
     assert one.quality == pytest.approx(1.0 / (1.0 + np.exp(-3.0)), abs=1e-6)
-    assert two.quality == pytest.approx(1.0 / (1.0 + np.exp(-1.5)), abs=1e-6)
+    assert two.quality == pytest.approx(1.0 / (1.0 + np.exp(-(3.0 / 2.0 - 0.5))), abs=1e-6)
 
 
 def test_a_network_that_takes_the_approach_scores_tilted_candidates_and_plans_a_tilted_grasp(

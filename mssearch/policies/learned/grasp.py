@@ -98,13 +98,20 @@ class LearnedGraspPolicy:
         if planned < 0:
             raise ConfigError(f"learned_grasp.planned={planned} must be 0 or more (the analytic planner's candidates)")
         self.grasp, self.samples, self.meta = grasp, int(samples), payload.get("meta", {})
-        # P(lift) = sigmoid(logit / temperature): the temperature fitted at training (1: a network without one).
+        # P(lift) = sigmoid(logit / temperature + bias), fitted at training (1 and 0: a network without them).
         self.temperature = float(self.meta.get("temperature", 1.0))
+        self.bias = float(self.meta.get("bias", 0.0))
         self.planned = int(planned)
         self.planner = AntipodalGraspPlanner(grasp) if planned else None
         self.screen = Float32Screen(self.network)
 
     @torch.no_grad()
+    def calibrated(self, logit: float) -> float:
+        """The logit of P(lift) after the export's calibration (the raw logit where it has none: the same float)."""
+        if self.temperature == 1.0 and self.bias == 0.0:
+            return logit
+        return logit / self.temperature + self.bias
+
     def scores(self, crops: np.ndarray, grasps: np.ndarray) -> np.ndarray:
         """The logits of P(lift) for crops (N, 2, 32, 32) and (opening, depth) (N, 2), on their grid."""
         logits = self.network(torch.from_numpy(crops).to(NETWORK_DTYPE), torch.from_numpy(grasps).to(NETWORK_DTYPE))
@@ -156,7 +163,7 @@ class LearnedGraspPolicy:
             axis_angle=axis,
             width=chosen.opening,
             depth=chosen.top - chosen.pad_height,
-            quality=logistic_quality(logit if self.temperature == 1.0 else logit / self.temperature),
+            quality=logistic_quality(self.calibrated(logit)),
             contacts=((float(u - offset[0]), float(v - offset[1])), (float(u + offset[0]), float(v + offset[1]))),
             tilt=chosen.tilt,
         )

@@ -12,9 +12,9 @@ Writes ``grasp_policy.pt`` (weights and metadata, kind ``mssearch-grasp-policy``
 losses, held-out ROC AUC of the network and of the analytic planner's quality on the same candidates, and the lift
 rate of the candidate each ranks first per object and state: what a planner taking its best grasp would lift),
 ``calibration.csv`` and ``learning_curve.png``. The exported weights are those of the epoch marked ``selected`` in
-``metrics.csv`` (see :func:`fit`); ``calibration.csv`` is theirs, before and after temperature scaling
-(:func:`fit_temperature`, on the held-out candidates): the exported temperature makes the plug-in's quality a
-calibrated P(lift) (``meta.temperature``; a network exported without one keeps 1).
+``metrics.csv`` (see :func:`fit`); ``calibration.csv`` is theirs, before and after Platt scaling
+(:func:`fit_calibration`, on the held-out candidates): the exported temperature and bias make the plug-in's quality
+a calibrated P(lift) (``meta.temperature``, ``meta.bias``; a network exported without them keeps 1 and 0).
 """
 
 from __future__ import annotations
@@ -104,26 +104,29 @@ def calibration(probabilities: np.ndarray, labels: np.ndarray, bins: int = 10) -
     return table.reset_index()
 
 
-def fit_temperature(logits: np.ndarray, labels: np.ndarray) -> float:
-    """Temperature scaling (Guo et al. 2017): the T > 0 that minimises the binary cross-entropy of
-    ``sigmoid(logits / T)`` on held-out candidates, so that P(lift) means what it says; T is fitted as log T by
-    L-BFGS (torch). The ranking, hence the chosen grasp, is unchanged; 1.0 without both classes."""
+def fit_calibration(logits: np.ndarray, labels: np.ndarray) -> tuple[float, float]:
+    """Platt scaling (Platt 1999; temperature scaling, Guo et al. 2017, with a bias): the T > 0 and b that minimise
+    the binary cross-entropy of ``sigmoid(logits / T + b)`` on held-out candidates, so that P(lift) means what it
+    says; fitted as (log T, b) by L-BFGS (torch). The bias corrects a network that over- or under-predicts at every
+    confidence, which a temperature alone cannot. The ranking, hence the chosen grasp, is unchanged; (1.0, 0.0)
+    without both classes."""
     labels = np.asarray(labels, bool)
     if len(labels) == 0 or labels.all() or not labels.any():
-        return 1.0
+        return 1.0, 0.0
     z = torch.as_tensor(np.asarray(logits, np.float64))
     y = torch.as_tensor(labels.astype(np.float64))
     log_t = torch.zeros((), dtype=torch.float64, requires_grad=True)
-    optimizer = torch.optim.LBFGS([log_t], lr=0.5, max_iter=100, line_search_fn="strong_wolfe")
+    bias = torch.zeros((), dtype=torch.float64, requires_grad=True)
+    optimizer = torch.optim.LBFGS([log_t, bias], lr=0.5, max_iter=200, line_search_fn="strong_wolfe")
 
     def closure() -> torch.Tensor:
         optimizer.zero_grad()
-        loss = torch.nn.functional.binary_cross_entropy_with_logits(z / log_t.exp(), y)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(z / log_t.exp() + bias, y)
         loss.backward()
         return loss
 
     optimizer.step(closure)
-    return float(log_t.detach().exp())
+    return float(log_t.detach().exp()), float(bias.detach())
 
 
 def augment(crops: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
@@ -228,10 +231,10 @@ def train_grasp(spec: Experiment) -> Path:
     crops, grasp, lifted = _tensors(data, np.flatnonzero(held_out), spec.grasp_train.approach)
     with torch.no_grad():
         logits = network(crops, grasp).numpy() if len(lifted) else np.zeros(0)
-    temperature = fit_temperature(logits, lifted.numpy() > 0.5)
-    raw = calibration(1.0 / (1.0 + np.exp(-logits)), lifted.numpy() > 0.5).assign(temperature=1.0)
-    scaled = calibration(1.0 / (1.0 + np.exp(-logits / temperature)), lifted.numpy() > 0.5)
-    table = pd.concat([raw, scaled.assign(temperature=temperature)])
+    temperature, bias = fit_calibration(logits, lifted.numpy() > 0.5)
+    raw = calibration(1.0 / (1.0 + np.exp(-logits)), lifted.numpy() > 0.5).assign(temperature=1.0, bias=0.0)
+    scaled = calibration(1.0 / (1.0 + np.exp(-(logits / temperature + bias))), lifted.numpy() > 0.5)
+    table = pd.concat([raw, scaled.assign(temperature=temperature, bias=bias)])
     atomic_write_text(folder / "calibration.csv", table.to_csv(index=False))
     plot_curve(history, folder / "learning_curve.png")
     last = history[history["selected"]].iloc[0].drop("selected").to_dict()
@@ -239,7 +242,9 @@ def train_grasp(spec: Experiment) -> Path:
         "candidates": int(len(data["lifted"])),
         "positives": int(data["lifted"].sum()),
         "held_out": int(held_out.sum()),
-        "temperature": temperature,  # P(lift) = sigmoid(logit / temperature), fitted on the held-out candidates
+        # P(lift) = sigmoid(logit / temperature + bias), fitted on the held-out candidates
+        "temperature": temperature,
+        "bias": bias,
         "tilted": {"samples": spec.grasp_train.tilted_samples, "max_deg": spec.grasp_data.max_tilt_deg}
         if spec.grasp_train.approach
         else {},
