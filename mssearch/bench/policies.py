@@ -37,11 +37,12 @@ def bench_policies(spec: Experiment) -> list[Row]:
     grasp_planner, push_policy = AntipodalGraspPlanner(grasp), FreeSpacePushPolicy(sections.get("fsp", FspConfig()))
     timings: dict[str, list[float]] = {"grasp": [], "learned_grasp": [], "fsp": []}
     feasible = {"grasp": 0, "learned_grasp": 0, "fsp": 0}
-    # The learned grasp plug-in with the shipped network (its cost depends on the weights: the float32 screen
-    # rescores in float64 only the candidates near its best, and an untrained network's logits all lie near 0);
-    # an untrained one where none ships.
+    # The learned grasp plug-in with learned_grasp.checkpoint, else the shipped network (its cost depends on the
+    # weights: the float32 screen rescores in float64 only the candidates near its best, and an untrained
+    # network's logits all lie near 0); an untrained one where none ships.
     folder = tempfile.TemporaryDirectory()
-    path = shipped(GRASP_FILE) or Path(folder.name) / "grasp_policy.pt"
+    given = Path(samples.checkpoint) if samples.checkpoint else None
+    path = given or shipped(GRASP_FILE) or Path(folder.name) / "grasp_policy.pt"
     if not path.is_file():
         torch.save({"kind": GRASP_KIND, "network": GraspQualityNetwork().state_dict()}, path)
     learned = LearnedGraspPolicy(path, grasp, samples.samples, samples.planned)
@@ -65,7 +66,9 @@ def bench_policies(spec: Experiment) -> list[Row]:
         ("grasp", "grasp planning"),
         (
             "learned_grasp",
-            f"learned grasp planning ({samples.samples} samples + {samples.planned} planned, 1 thread)",
+            f"learned grasp planning ({samples.samples} samples + {samples.planned} planned"
+            + (f" + {learned.tilted} tilted" if learned.tilted else "")
+            + ", 1 thread)",
         ),
         ("fsp", "FSP planning"),
     )
