@@ -71,15 +71,16 @@ def atomic_savez(path: Path, **arrays: object) -> None:
     os.replace(temporary, path)
 
 
-def require_data(setting: str, folders: Sequence[str], pattern: str, what: str) -> None:
-    """Each folder a user named as training data exists and holds a file matching ``pattern`` below it: a path that
-    holds nothing is a one-line :class:`ConfigError`, not a fit on nothing."""
+def require_data(setting: str, folders: Sequence[str], pattern: str | tuple[str, ...], what: str) -> None:
+    """Each folder a user named as training data exists and holds a file matching ``pattern`` (or one of them)
+    below it: a path that holds nothing is a one-line :class:`ConfigError`, not a fit on nothing."""
+    patterns = (pattern,) if isinstance(pattern, str) else pattern
     for folder in folders:
         path = Path(folder)
         if not path.exists():
             raise ConfigError(f"{setting}: {folder} does not exist; valid: folders holding {what}")
-        if not path.is_dir() or next(path.rglob(pattern), None) is None:
-            raise ConfigError(f"{setting}: {folder} holds no {what} ({pattern} below it)")
+        if not path.is_dir() or not any(next(path.rglob(each), None) for each in patterns):
+            raise ConfigError(f"{setting}: {folder} holds no {what} ({' or '.join(patterns)} below it)")
 
 
 def writable_folder(path: Path) -> str | None:

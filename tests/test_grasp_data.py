@@ -15,9 +15,12 @@ from mssearch.policies.grasp import AntipodalGraspPlanner
 from mssearch.policies.learned.grasp_candidates import planned_candidates, sample_candidates
 from mssearch.rl.grasp.labels import (
     MANIFEST,
+    PACKED,
     collect_shard,
     label,
     listed_parts,
+    packed_files,
+    unpack_shard,
 )
 from mssearch.sim.factory import make_world
 
@@ -122,3 +125,33 @@ def test_the_visible_target_gets_its_extra_candidates(tmp_path: Path) -> None:
     (target,) = set(part["object"][part["is_target"]])
     assert per_object[target] == 2 + 1 + 2 * 3  # candidates, tilted, and 3 more of each
     assert set(per_object.drop(target)) <= {2 + 1}  # every other object: its 2 sampled and 1 tilted
+
+
+def test_a_packed_shard_unpacks_to_the_same_parts_and_a_moved_state_is_left_out(tmp_path: Path) -> None:
+    cfg = experiment_for([*SMALL, "grasp_data.states=2", "grasp_data.tilted=1"])
+    shard = collect_shard(cfg, tmp_path / "shard")
+    packed = shard / PACKED
+    assert packed.is_file() and packed_files([tmp_path]) == []  # beside its manifest: its parts are there
+    copy = tmp_path / "kept" / "shard_0.labels.npz"
+    copy.parent.mkdir()
+    copy.write_bytes(packed.read_bytes())
+    assert packed_files([tmp_path]) == [copy.resolve()]
+    assert copy.stat().st_size * 5 < sum(path.stat().st_size for path in shard.glob("part_*.npz"))
+    rebuilt = unpack_shard(cfg, copy, tmp_path / "rebuilt")
+    assert listed_parts(rebuilt) == listed_parts(shard)
+    for entry in listed_parts(shard):
+        ours, theirs = np.load(shard / entry["part"]), np.load(rebuilt / entry["part"])
+        assert sorted(ours.files) == sorted(theirs.files)
+        assert all(np.array_equal(ours[key], theirs[key]) for key in ours.files if key != "crop"), entry["part"]
+        # The crops to float16 rounding: a pose set again differs from the settled one by about 1e-16 m.
+        assert np.allclose(ours["crop"], theirs["crop"], atol=1e-3, rtol=0)
+    # A state whose stored poses no longer give its crops (an object it has candidates on moved 3 mm) is left
+    # out, the rest kept.
+    with np.load(copy) as pack:
+        arrays = {key: pack[key] for key in pack.files}
+    body = arrays["body"][arrays["part"] == 0][0]
+    (row,) = np.flatnonzero((arrays["pose_part"] == 0) & (arrays["poses"][:, 0] == body))
+    arrays["poses"][row, 1] += 0.003
+    np.savez_compressed(tmp_path / "moved.labels.npz", **arrays)
+    moved = unpack_shard(cfg, tmp_path / "moved.labels.npz", tmp_path / "moved")
+    assert [entry["part"] for entry in listed_parts(moved)] == ["part_000001.npz"]

@@ -360,6 +360,14 @@ def test_train_grasp_smoke_writes_every_artefact_and_the_plug_in_runs_an_episode
     for name in ("grasp_policy.pt", "metrics.csv", "calibration.csv", "learning_curve.png", "train_grasp.log"):
         assert (run / name).stat().st_size > 0, name
     assert (run / "data" / "shard_0" / "manifest.jsonl").is_file()
+    # Its labels packed, kept elsewhere and trained on again: the crops rendered again, the same candidates.
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    (kept / "shard_0.labels.npz").write_bytes((run / "data" / "shard_0" / "labels.npz").read_bytes())
+    again = ["train", "grasp", "+experiment=smoke", "grasp_data.states=0", f"grasp_train.data=[{kept}]"]
+    assert main([*again, f"hydra.run.dir={tmp_path / 'again'}"]) == 0
+    meta = [torch.load(path / "grasp_policy.pt", weights_only=False)["meta"] for path in (run, tmp_path / "again")]
+    assert meta[1]["candidates"] == meta[0]["candidates"] > 0 and meta[1]["positives"] == meta[0]["positives"]
     overrides = ["eval.episodes=1", "eval.workers=1", "eval.progress=false", f"hydra.run.dir={tmp_path / 'eval'}"]
     checkpoint = f"learned_grasp.checkpoint={run / 'grasp_policy.pt'}"
     assert main(["eval", "--setup", "1", "--heap", "5", "setup.grasp=learned", checkpoint, *overrides]) == 0

@@ -260,9 +260,9 @@ def _check_training_data(spec: Experiment) -> None:
 
     episodes = f"{PREFIX}*.npz"
     if spec.grasp_train is not None:
-        from mssearch.rl.grasp.labels import MANIFEST
+        from mssearch.rl.grasp.labels import MANIFEST, PACKED
 
-        require_data("grasp_train.data", spec.grasp_train.data, MANIFEST, "grasp label shards")
+        require_data("grasp_train.data", spec.grasp_train.data, (MANIFEST, f"*{PACKED}"), "grasp label shards")
     if spec.selection_train is not None:
         require_data("selection_train.data", spec.selection_train.data, episodes, "stored episodes")
     if spec.dqn is not None:

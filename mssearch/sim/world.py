@@ -401,6 +401,20 @@ class World:
         position, orientation = self.physics.p.getBasePositionAndOrientation(body)
         return np.array(position), np.array(orientation)
 
+    def poses(self) -> np.ndarray:
+        """Every object's pose as rows (body, x, y, z, qx, qy, qz, qw): what :meth:`show_poses` takes."""
+        return np.array([[body, *self.pose(body)[0], *self.pose(body)[1]] for body in self.objects], np.float64)
+
+    def show_poses(self, poses: np.ndarray) -> None:
+        """Put each object at a pose of :meth:`poses`, for a stored state to be rendered again (the grasp labels'
+        crops rebuilt from their compact form, ``mssearch/rl/grasp/labels.py``). No physics runs; a trial never
+        calls it, and nothing is executed from the posed heap: it is a picture of a state, not a state."""
+        for row in np.asarray(poses, np.float64):
+            body = int(row[0])
+            if body not in self.objects:
+                raise ValueError(f"body {body} is not an object of this trial (objects: {sorted(self.objects)})")
+            self.physics.p.resetBasePositionAndOrientation(body, row[1:4].tolist(), row[4:8].tolist())
+
     def object_states(self) -> list[ObjectState]:
         states = []
         for body, name in self.objects.items():

@@ -15,6 +15,10 @@ the hand against the bin walls) skip execution.
 Data go into a shard folder, one ``part_<n>.npz`` per state (crops, grasp parameters, labels) written atomically,
 then one line in ``manifest.jsonl``; a shard resumes after its last listed part (a part written but not listed,
 after a kill, is written again, the same), and readers take only listed parts: no loss, no double counting.
+A finished shard is also *packed* into ``labels.npz`` (:func:`pack_shard`): the labels without their crops, with
+every state's object poses: about 70 bytes a candidate where a part takes 1.3 kB (a heap of 20: 293 candidates,
+372 kB of parts, 20 kB packed). :func:`unpack_shard` renders the crops again (1.7 s for that state, whose labels
+took 100 s), so that the physics labels, the costly part, can live in git and pool across sessions and machines.
 A share ``grasp_data.urdf_share`` of the heaps comes from a URDF folder (by default PyBullet's ``random_urdfs``), so
 that the network is not tuned to the built-in set's primitive shapes. States are seeded by (``grasp_data.seed``,
 shard, part), so shards are independent jobs (a Hydra multirun over
@@ -24,6 +28,7 @@ shard, part), so shards are independent jobs (a Hydra multirun over
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 from dataclasses import replace
@@ -31,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mssearch.config import GraspConfig, LearnedGraspConfig, ObjectSource
+from mssearch.config import ConfigError, GraspConfig, LearnedGraspConfig, ObjectSource
 from mssearch.eval.records import drop_partial_line
 from mssearch.eval.rollout import play
 from mssearch.io import atomic_savez
@@ -54,7 +59,14 @@ from mssearch.sim.factory import make_world
 from mssearch.sim.world import World
 from mssearch.spec import Experiment
 
+log = logging.getLogger(__name__)
 MANIFEST = "manifest.jsonl"
+PACKED = "labels.npz"  # a shard's labels without their crops (:func:`pack_shard`); copies end in ``.labels.npz``
+# Each candidate's columns in a part (beside ``crop``, which a packed shard leaves out, and the state's ``poses``).
+COLUMNS = (
+    "opening", "depth", "tilt", "analytic", "executed", "lifted", "is_target", "object", "grasped", "source",
+    "centre_uv", "angle", "pad_height", "body",
+)  # fmt: skip
 
 
 def label(world: World, state: int, scene: SceneObservation, candidate: Candidate) -> dict:
@@ -116,7 +128,9 @@ def collect_part(
     world = worlds[source]
     state, scene, origin = build_state(world, spec, rng)
     origin["objects"] = source
+    poses = world.poses()  # the saved state's, before any label moves the heap: what rebuilds the crops
     rows: dict[str, list] = {key: [] for key in ("crop", "opening", "depth", "tilt", "analytic", "executed", "lifted")}
+    rows.update({key: [] for key in ("centre_uv", "angle", "pad_height", "body")})
     rows.update({"object": [], "grasped": [], "is_target": [], "source": []})
     grasp = spec.setup.section("grasp")
     for ooi in sorted(scene.masks):
@@ -145,6 +159,10 @@ def collect_part(
         for candidate in candidates:
             outcome = label(world, state, scene, candidate)
             rows["opening"].append(candidate.opening)
+            rows["centre_uv"].append(candidate.centre_uv)
+            rows["angle"].append(candidate.angle)
+            rows["pad_height"].append(candidate.pad_height)
+            rows["body"].append(ooi)
             rows["depth"].append(candidate.top - candidate.pad_height)
             rows["tilt"].append(candidate.tilt)
             rows["executed"].append(outcome["executed"])
@@ -164,6 +182,13 @@ def collect_part(
         "object": np.asarray(rows["object"], str),
         "grasped": np.asarray(rows["grasped"], str),
         "source": np.asarray(rows["source"], str),
+        # What rebuilds the crops from a packed shard (:func:`unpack_shard`): each candidate's centre, axis angle
+        # and pad height as sampled, the object it grasps, and every object's pose in the saved state.
+        "centre_uv": np.asarray(rows["centre_uv"], np.float64).reshape(-1, 2),
+        "angle": np.asarray(rows["angle"], np.float64),
+        "pad_height": np.asarray(rows["pad_height"], np.float64),
+        "body": np.asarray(rows["body"], np.int64),
+        "poses": poses,
     }
     return {"arrays": arrays, "origin": origin}
 
@@ -182,6 +207,16 @@ def listed_parts(folder: Path) -> list[dict]:
     return entries
 
 
+def _labelling_world(spec: Experiment, source: str) -> World:
+    """The world of a part's ``objects``: ``builtin`` (the world's object set) or ``urdf`` (``grasp_data.urdf_root``,
+    by default PyBullet's ``random_urdfs``)."""
+    if source == "builtin":
+        return make_world(spec.world)
+    root = spec.grasp_data.urdf_root or str(DATA_PATH / "random_urdfs")
+    objects = replace(spec.world.objects, source=ObjectSource.urdf_dir, root=root)
+    return make_world(replace(spec.world, objects=objects))
+
+
 def collect_shard(spec: Experiment, folder: Path) -> Path:
     """Fill ``folder`` with the ``grasp_data.states`` parts of shard ``grasp_data.shard``, resuming after the parts
     its manifest lists."""
@@ -189,11 +224,9 @@ def collect_shard(spec: Experiment, folder: Path) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     drop_partial_line(folder / MANIFEST)  # a line cut by a kill: its part is collected again
     done = len(listed_parts(folder))
-    worlds = {"builtin": make_world(spec.world)}
+    worlds = {"builtin": _labelling_world(spec, "builtin")}
     if spec.grasp_data.urdf_share > 0:
-        root = spec.grasp_data.urdf_root or str(DATA_PATH / "random_urdfs")
-        objects = replace(spec.world.objects, source=ObjectSource.urdf_dir, root=root)
-        worlds["urdf"] = make_world(replace(spec.world, objects=objects))
+        worlds["urdf"] = _labelling_world(spec, "urdf")
     grasp = spec.setup.section("grasp")
     planner = AntipodalGraspPlanner(grasp)
     proposer = None
@@ -214,4 +247,103 @@ def collect_shard(spec: Experiment, folder: Path) -> Path:
     finally:
         for world in worlds.values():
             world.close()
+    pack_shard(folder)
+    return folder
+
+
+FINGERPRINT_TOLERANCE = 0.05  # per crop and channel, on sums over 1,024 pixels of values in [-1, 1]
+
+
+def fingerprint(crops: np.ndarray) -> np.ndarray:
+    """Each crop's sum per channel (N, 2): what an unpacked crop must reproduce within
+    ``FINGERPRINT_TOLERANCE``. Not a digest: a pose set again (``World.show_poses``) differs from the settled one
+    by about 1e-16 m, and the render by as much, which moves a few float16 values by one step (about 3e-5); an
+    object moved by a millimetre moves the sums of the crops that see it by far more than the tolerance."""
+    return np.asarray(crops, np.float32).sum(axis=(2, 3))
+
+
+def pack_shard(folder: Path) -> Path:
+    """Write ``folder/labels.npz``: every listed part's labels and candidates without their crops, the states'
+    poses, the manifest and each crop's :func:`fingerprint`, in about 1/20 of the parts' size (a shard's physics
+    labels are what costs; its crops are a render of the saved state, rebuilt by :func:`unpack_shard` in seconds a
+    state). Parts written before they held
+    their state's poses cannot be packed: a one-line error names the first."""
+    folder = Path(folder)
+    entries = listed_parts(folder)
+    columns: dict[str, list[np.ndarray]] = {key: [] for key in (*COLUMNS, "part", "poses", "pose_part")}
+    sums = []
+    for index, entry in enumerate(entries):
+        with np.load(folder / entry["part"]) as part:
+            if "poses" not in part.files:
+                raise ConfigError(f"{folder / entry['part']}: a part without its state's poses cannot be packed")
+            for key in COLUMNS:
+                columns[key].append(part[key])
+            columns["part"].append(np.full(len(part["lifted"]), index, np.int64))
+            columns["poses"].append(part["poses"])
+            columns["pose_part"].append(np.full(len(part["poses"]), index, np.int64))
+            sums.append(fingerprint(part["crop"]))
+    arrays = {key: np.concatenate(values) for key, values in columns.items() if values}
+    arrays["manifest"] = np.asarray([json.dumps(entry) for entry in entries], str)
+    if sums:
+        arrays["fingerprint"] = np.concatenate(sums)
+    atomic_savez(folder / PACKED, **arrays)
+    return folder / PACKED
+
+
+def packed_files(folders: list[str] | list[Path]) -> list[Path]:
+    """The packed shards (``*labels.npz``) below ``folders``, but for those beside a manifest (a shard folder's
+    own pack: its parts are there)."""
+    found = {path.resolve() for folder in map(Path, folders) for path in folder.rglob(f"*{PACKED}")}
+    return sorted(path for path in found if not (path.parent / MANIFEST).is_file())
+
+
+def unpack_shard(spec: Experiment, packed: Path, folder: Path) -> Path:
+    """Rebuild the shard folder of a :func:`pack_shard` file: per state, its heap built again (``World.new_trial``,
+    the same bodies), each object put at its stored pose and the scene rendered, then each candidate's crop from its
+    stored centre, angle and pad height (the same crops to float16 rounding); a part is written only where every
+    crop's :func:`fingerprint` matches the stored one (another renderer, camera or object set would not: those
+    parts are left out and logged). Resumable like a collection: parts already listed in ``folder`` are kept."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    drop_partial_line(folder / MANIFEST)
+    done = {entry["part"] for entry in listed_parts(folder)}
+    with np.load(packed) as pack:
+        data = {key: pack[key] for key in pack.files}
+    worlds: dict[str, World] = {}
+    mismatched = []
+    try:
+        with open(folder / MANIFEST, "a", encoding="utf-8") as manifest:
+            for index, line in enumerate(data["manifest"]):
+                entry = json.loads(str(line))
+                if entry["part"] in done:
+                    continue
+                if entry["objects"] not in worlds:
+                    worlds[entry["objects"]] = _labelling_world(spec, entry["objects"])
+                world = worlds[entry["objects"]]
+                world.new_trial(int(entry["seed"]), int(entry["heap"]))
+                poses = data["poses"][data["pose_part"] == index]
+                world.show_poses(poses)
+                scene = observe(world, world.render(), spec.world.min_target_pixels)
+                rows = data["part"] == index
+                part = {key: data[key][rows] for key in COLUMNS}
+                crops = np.zeros((int(rows.sum()), 2, GRASP_CROP, GRASP_CROP), np.float16)
+                for body in np.unique(part["body"]):
+                    select = np.flatnonzero(part["body"] == body)
+                    if int(body) not in scene.masks:
+                        break
+                    grasps = [(tuple(part["centre_uv"][i]), part["angle"][i], part["pad_height"][i]) for i in select]
+                    crops[select] = grasp_crops(scene, scene.masks[int(body)], grasps).astype(np.float16)
+                if np.abs(fingerprint(crops) - data["fingerprint"][rows]).max(initial=0.0) > FINGERPRINT_TOLERANCE:
+                    mismatched.append(entry["part"])
+                    continue
+                atomic_savez(folder / entry["part"], crop=crops, poses=poses, **part)
+                manifest.write(json.dumps(entry) + "\n")
+                manifest.flush()
+                os.fsync(manifest.fileno())
+    finally:
+        for world in worlds.values():
+            world.close()
+    if mismatched:
+        log.warning("%s: %d of %d states rendered other crops and were left out (%s, ...)",
+                    packed, len(mismatched), len(data["manifest"]), mismatched[0])  # fmt: skip
     return folder

@@ -3,7 +3,8 @@ fitted to them (plain PyTorch supervised learning: binary cross-entropy on P(lif
 
 The run collects shard ``grasp_data.shard`` into ``<run dir>/data/shard_<n>`` (resumable: run again into the same
 ``hydra.run.dir``) and trains on it and on every shard below ``grasp_train.data`` (more shards, e.g. from a Hydra
-multirun of ``mssearch train grasp grasp_train.epochs=0 grasp_data.shard=0,1,...``). Candidates of every fifth heap
+multirun of ``mssearch train grasp grasp_train.epochs=0 grasp_data.shard=0,1,...``, or packed shards,
+``*labels.npz``, whose crops are rendered again first: ``labels.py``). Candidates of every fifth heap
 seed are held out (``seed % 5 == 0``), so validation heaps are never trained on. Only executed candidates count (a
 grasp the primitive refused for reach or the bin walls has no physics outcome). Augmentation: a crop mirrored
 about the closing axis, or turned by 180° (the hand is symmetric), is the same grasp.
@@ -20,6 +21,7 @@ a calibrated P(lift) (``meta.temperature``, ``meta.bias``; a network exported wi
 from __future__ import annotations
 
 import copy
+import hashlib
 import logging
 from pathlib import Path
 
@@ -34,7 +36,7 @@ from mssearch.policies.learned.networks import GraspQualityNetwork
 from mssearch.rl.common.curves import plot_fit
 from mssearch.rl.common.files import save_atomic
 from mssearch.rl.common.offline import FitLog
-from mssearch.rl.grasp.labels import MANIFEST, collect_shard, listed_parts
+from mssearch.rl.grasp.labels import MANIFEST, collect_shard, listed_parts, packed_files, unpack_shard
 from mssearch.seeds import Split, split_of
 from mssearch.spec import Experiment
 
@@ -221,7 +223,13 @@ def train_grasp(spec: Experiment) -> Path:
     """Collect this run's shard, then fit and export the network (see the module docstring)."""
     folder = output_dir()
     shard = collect_shard(spec, folder / "data" / f"shard_{spec.grasp_data.shard}")
-    data = load_shards([shard, *map(Path, spec.grasp_train.data)])
+    # Packed shards (kept in git, or brought back from another machine) are unpacked into the run dir first, each
+    # into a folder named by its content (resumable: a second run renders nothing again).
+    unpacked = [
+        unpack_shard(spec, path, folder / "data" / "unpacked" / hashlib.sha256(path.read_bytes()).hexdigest()[:12])
+        for path in packed_files(spec.grasp_train.data)
+    ]
+    data = load_shards([shard, *map(Path, spec.grasp_train.data), *unpacked])
     if not data or spec.grasp_train.epochs == 0:
         log.info("collected %s; no network trained (grasp_train.epochs=0 or no data)", shard)
         return folder
