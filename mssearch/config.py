@@ -338,7 +338,11 @@ class GraspDataConfig:
     its errors cost the most (play the states with ``grasp=learned`` to get the heaps it leaves behind). ``tilted``
     more sampled candidates per object lean up to ``max_tilt_deg`` about and across the closing axis (stored as
     ``tilt``, rad; the primitive refuses the approaches the Panda cannot reach). The visible target gets
-    ``target_candidates`` more sampled candidates, and as many more tilted ones where ``tilted`` > 0."""
+    ``target_candidates`` more sampled candidates, and as many more tilted ones where ``tilted`` > 0; with ``policy``
+    and ``target_best`` > 0, the network's best ``target_best`` on the target instead of ``best``, of a pool as much
+    larger (``proposals * target_best / best``: the same share of it), where the episodes are decided and its errors
+    cost the most. A network that
+    takes the approach proposes tilted candidates too, in the share its plug-in scores them."""
 
     heaps: list[int] = field(default_factory=lambda: [10, 20])
     urdf_share: float = 0.0
@@ -351,6 +355,7 @@ class GraspDataConfig:
     policy: str | None = None
     proposals: int = 64
     best: int = 4
+    target_best: int = 0
     states: int = 100
     shard: int = 0
     seed: int = 0

@@ -155,3 +155,15 @@ def test_a_packed_shard_unpacks_to_the_same_parts_and_a_moved_state_is_left_out(
     np.savez_compressed(tmp_path / "moved.labels.npz", **arrays)
     moved = unpack_shard(cfg, tmp_path / "moved.labels.npz", tmp_path / "moved")
     assert [entry["part"] for entry in listed_parts(moved)] == ["part_000001.npz"]
+
+
+def test_the_target_gets_the_proposing_networks_best_of_its_own_pool(tmp_path: Path) -> None:
+    run1 = Path(__file__).parents[1] / "docs" / "grasp_training" / "run1" / "grasp_policy.pt"
+    proposer = [f"grasp_data.policy={run1}", "grasp_data.proposals=8", "grasp_data.best=1"]
+    target = ["grasp_data.target_best=5", "grasp_data.seed=2"]  # of a pool of 40
+    cfg = experiment_for([*SMALL, "grasp_data.states=1", *proposer, *target])
+    (entry,) = listed_parts(collect_shard(cfg, tmp_path))
+    part = np.load(tmp_path / entry["part"])
+    per_object = pd.Series(part["source"] == "proposed").groupby(part["object"]).sum()
+    (name,) = set(part["object"][part["is_target"]])
+    assert per_object[name] == 5 and set(per_object.drop(name)) == {1}

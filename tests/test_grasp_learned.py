@@ -329,6 +329,21 @@ def test_the_grasp_data_labels_the_candidates_the_proposing_network_ranks_first(
     assert len(set(ranks)) == 3
 
 
+def test_a_network_that_takes_the_approach_proposes_tilted_candidates_too(
+    heap77: tuple[Config, SceneObservation],
+) -> None:
+    from mssearch.rl.grasp.labels import propose
+
+    cfg, scene = heap77
+    ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
+    run4 = Path(__file__).parents[1] / "docs" / "grasp_training" / "run4" / "grasp_policy.pt"
+    policy = LearnedGraspPolicy(run4, cfg.setup.section("grasp"), samples=32)
+    assert policy.tilted == 16 and policy.samples == 32
+    every = propose(scene, ooi, policy, np.random.default_rng(5), 16, 100, cfg.setup.section("grasp"))
+    tilted = [c for c in every if c.tilt != (0.0, 0.0)]
+    assert len(every) == 16 + 8 and len(tilted) == 8  # the plug-in's share: 16 tilted per 32 top-down
+
+
 def test_a_bad_grasp_checkpoint_is_a_one_line_error(
     tmp_path: Path, exported: Path, capsys, monkeypatch: pytest.MonkeyPatch
 ) -> None:

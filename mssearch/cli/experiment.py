@@ -123,7 +123,7 @@ def _counts(root: Config) -> dict[str, int]:
         "sac": ("episodes", "batch_size"),
         "dqn": ("episodes", "batch_size"),
         "train": ("workers",),
-        "grasp_data": ("states", "candidates", "tilted", "target_candidates"),
+        "grasp_data": ("states", "candidates", "tilted", "target_candidates", "target_best"),
         "selection_data": ("episodes",),
         "selection_train": ("updates",),
     }

@@ -112,6 +112,7 @@ class LearnedGraspPolicy:
             return logit
         return logit / self.temperature + self.bias
 
+    @torch.no_grad()
     def scores(self, crops: np.ndarray, grasps: np.ndarray) -> np.ndarray:
         """The logits of P(lift) for crops (N, 2, 32, 32) and (opening, depth) (N, 2), on their grid."""
         logits = self.network(torch.from_numpy(crops).to(NETWORK_DTYPE), torch.from_numpy(grasps).to(NETWORK_DTYPE))

@@ -103,10 +103,14 @@ def propose(
     grasp: GraspConfig,
 ) -> list[Candidate]:
     """The ``best`` of ``pool`` candidates sampled on ``ooi`` as ``proposer`` ranks them (highest first, ties in
-    draw order): the grasps that network would choose."""
+    draw order): the grasps that network would choose. A proposer that scores tilted candidates (it takes the
+    approach) draws them too, as many per top-down one as its plug-in does."""
     drawn = sample_candidates(scene, ooi, rng, pool, grasp)
     if not drawn:
         return []
+    if proposer.tilted:
+        count = max(1, round(pool * proposer.tilted / proposer.samples))
+        drawn += sample_tilted(scene, ooi, rng, count, grasp, proposer.max_tilt)
     ranked = np.argsort(-proposer.score(scene, ooi, drawn), kind="stable")
     return [drawn[index] for index in ranked[:best]]
 
@@ -143,7 +147,11 @@ def collect_part(
         planned = planned_candidates(scene, ooi, planner, rng, 2)
         proposed = []
         if proposer is not None:
-            proposed = propose(scene, ooi, proposer, rng, spec.grasp_data.proposals, spec.grasp_data.best, grasp)
+            settings = spec.grasp_data
+            pool, best = settings.proposals, settings.best
+            if ooi == world.target and settings.target_best:
+                pool, best = max(1, round(pool * settings.target_best / max(best, 1))), settings.target_best
+            proposed = propose(scene, ooi, proposer, rng, pool, best, grasp)
         tilted = []
         if spec.grasp_data.tilted:
             lean = math.radians(spec.grasp_data.max_tilt_deg)
