@@ -266,7 +266,7 @@ def fingerprint(crops: np.ndarray) -> np.ndarray:
     """Each crop's sum per channel (N, 2): what an unpacked crop must reproduce within
     ``FINGERPRINT_TOLERANCE``. Not a digest: a pose set again (``World.show_poses``) differs from the settled one
     by about 1e-16 m, and the render by as much, which moves a few float16 values by one step (about 3e-5); an
-    object moved by a millimetre moves the sums of the crops that see it by far more than the tolerance."""
+    object moved by 3 mm (a test) moves the sums of the crops that see it by far more than the tolerance."""
     return np.asarray(crops, np.float32).sum(axis=(2, 3))
 
 
