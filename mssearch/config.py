@@ -136,11 +136,15 @@ class LearnedGraspConfig:
     """The learned grasp plug-in (``grasp=learned``): ``checkpoint``, a grasp_policy.pt written by
     ``mssearch train grasp`` (none: the shipped one), ``samples`` candidates scored per object, and ``planned`` of
     the analytic planner's (its grasp and perturbations of it; 0: none). A network that takes the approach
-    (``grasp_train.approach``) also scores the tilted candidates its export names (``meta.tilted``)."""
+    (``grasp_train.approach``) also scores the tilted candidates its export names (``meta.tilted``). ``reach``
+    > 0: the chosen grasp is the best-scored one the grasp primitive would execute, its kinematic pre-check (the
+    Panda's reach and the two bins) asked of the candidates in the order of their scores, at most ``reach`` of
+    them (none passing: the best-scored, as with 0)."""
 
     checkpoint: str | None = None
     samples: int = 32
     planned: int = 3
+    reach: int = 0
 
 
 @dataclass
@@ -215,15 +219,14 @@ class SetupConfig:
 class OracleConfig:
     """The physics oracle of grasp decisions (``mssearch/eval/oracle.py``; validation and train heaps only): at each
     decision on a visible target, the grasps that each policy of ``grasps`` (grasp components) would offer, then
-    ``candidates`` sampled top-down grasps and ``tilted`` sampled grasps tilted up to ``max_tilt_deg`` about and
-    across the closing axis, executed from that state in a world of the oracle's own (``candidates`` 0: off), until
+    ``candidates`` sampled top-down grasps and ``tilted`` sampled grasps tilted up to 30 degrees about and across
+    the closing axis, executed from that state in a world of the oracle's own (``candidates`` 0: off), until
     one lifts the target (``exhaustive``: all of them). ``every`` = n judges the decisions after 0, n, 2n, ...
     executed actions only (each costs up to ``candidates`` + ``tilted`` grasps in physics). ``networks`` judges more
     grasp networks beside them, by name: each the learned grasp with that checkpoint (``{new: PATH}``)."""
 
     candidates: int = 0
     tilted: int = 32
-    max_tilt_deg: float = 30.0
     grasps: list[str] = field(default_factory=lambda: ["analytic", "learned"])
     exhaustive: bool = False
     every: int = 1
@@ -302,7 +305,8 @@ class DqnConfig:
 
     ``demonstrations``: folders of stored episodes (``eval.observations=true`` runs, ``mssearch train selection``
     data) to pretrain on first, DQfD-style (``mssearch/rl/asp/demonstrations.py``): ``pretrain_updates`` updates
-    of ``n_step`` TD and the large-margin loss (``margin``, weighted ``margin_weight``) towards the heuristic ASP;
+    of ``n_step`` TD and the large-margin loss (``margin``, weighted ``margin_weight``) towards the heuristic ASP,
+    logged and checked on the held-out episodes 15 times;
     ``episodes`` 0 then trains offline only."""
 
     episodes: int = 300
@@ -321,7 +325,6 @@ class DqnConfig:
     eval_every: int = 1000
     demonstrations: list[str] = field(default_factory=list)
     pretrain_updates: int = 3000
-    pretrain_log_every: int = 200
     n_step: int = 3
     margin: float = 0.8
     margin_weight: float = 1.0
@@ -367,7 +370,8 @@ class GraspTrainConfig:
     candidates in batches of ``batch_size``, Adam at ``lr`` with ``weight_decay``; ``data`` names more shard
     folders to train on beside the run's own. ``approach``: the network also takes each candidate's tilt (the
     labels' ``tilt``; zero for data without one), and the exported plug-in scores ``tilted_samples`` tilted
-    candidates per object beside its top-down ones, as far tilted as ``grasp_data.max_tilt_deg``."""
+    candidates per object beside its top-down ones, as far tilted as ``grasp_data.max_tilt_deg``. The weights'
+    initialisation and the batches' order are seeded by ``train.seed``."""
 
     epochs: int = 30
     approach: bool = False
@@ -375,7 +379,6 @@ class GraspTrainConfig:
     batch_size: int = 256
     lr: float = 1e-3
     weight_decay: float = 1e-4
-    seed: int = 0
     data: list[str] = field(default_factory=list)
 
 

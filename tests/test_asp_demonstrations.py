@@ -98,7 +98,7 @@ def _graspable_target_episodes(count: int) -> list[dict]:
 
 def test_pretraining_learns_the_returns_over_the_heuristic_margin(tmp_path: Path) -> None:
     _write(tmp_path / "data", _graspable_target_episodes(40))
-    overrides = ["dqn.pretrain_updates=150", "dqn.batch_size=16", "dqn.lr=2e-3", "dqn.pretrain_log_every=50"]
+    overrides = ["dqn.pretrain_updates=150", "dqn.batch_size=16", "dqn.lr=2e-3"]
     cfg = experiment_for(["command=train_asp", "asp.grasp_threshold=0.5", *overrides])
     data = Demonstrations([tmp_path / "data"], cfg.dqn, heuristic_asp(cfg.setup.heuristic), cfg.asp_env.max_steps)
     assert data.held_out is not None and len(data.held_out) == 8  # seeds 0, 5, ..., 35: one grasp each
@@ -111,7 +111,7 @@ def test_pretraining_learns_the_returns_over_the_heuristic_margin(tmp_path: Path
         updater = SoftUpdate(loss, tau=0.05)
 
     history = pretrain(_Algorithm, data, cfg.dqn)
-    assert len(history) == 3 and history["selected"].sum() == 1
+    assert len(history) == 15 and history["selected"].sum() == 1  # every 10 updates
     assert history["valid_loss_td"].min() < 0.2 * history["valid_loss_td"].iloc[0]
     batch = data.held_out
     with torch.no_grad():
@@ -122,9 +122,9 @@ def test_pretraining_learns_the_returns_over_the_heuristic_margin(tmp_path: Path
 def test_train_asp_offline_writes_a_policy_that_setup_4_loads(tmp_path: Path) -> None:
     _write(tmp_path / "data", _graspable_target_episodes(10))
     run = tmp_path / "run"
-    overrides = ["dqn.episodes=0", "dqn.pretrain_updates=20", "dqn.pretrain_log_every=10", f"hydra.run.dir={run}"]
+    overrides = ["dqn.episodes=0", "dqn.pretrain_updates=20", f"hydra.run.dir={run}"]
     assert main(["train", "asp", f"dqn.demonstrations=[{tmp_path / 'data'}]", *overrides]) == 0
-    assert (run / "pretrain_metrics.csv").read_text().count("\n") == 3
+    assert (run / "pretrain_metrics.csv").read_text().count("\n") == 11  # every 2 updates
     policy = LearnedAsp(run / "asp_policy.pt")
     assert torch.load(run / "asp_policy.pt", weights_only=False)["meta"]["pretrained"]["episodes"] == 10
     assert policy.network is not None

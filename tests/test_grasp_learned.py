@@ -3,6 +3,7 @@ the network scores highest, and a bad checkpoint is a one-line error."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -241,6 +242,36 @@ def test_the_plug_in_returns_the_candidate_the_network_scores_highest(
     # With the network itself: deterministic, and the chosen candidate is the argmax of its scores.
     fresh = LearnedGraspPolicy(exported, cfg.setup.section("grasp"), samples=12)
     assert fresh.plan(scene, ooi) == fresh.plan(scene, ooi)
+
+
+def test_with_reach_the_plug_in_returns_the_best_scored_grasp_the_primitive_would_execute(
+    exported: Path, heap77: tuple[Config, SceneObservation]
+) -> None:
+    """``learned_grasp.reach``: the candidates are asked for reach best-scored first, and the first that passes is
+    the grasp; with none passing among those checked (or reach 0) the argmax, as before."""
+    cfg, scene = heap77
+    ooi = max(scene.masks, key=lambda body: scene.masks[body].sum())
+    settings = cfg.setup.section("grasp")
+    candidates = sample_candidates(scene, ooi, np.random.default_rng(settings.seed), 12, settings)
+    logits = np.random.default_rng(5).permutation(np.linspace(-2.0, 2.0, 12))
+    order = np.argsort(-logits)
+    probe = LearnedGraspPolicy(exported, settings, samples=12)
+    key = {i: tuple(np.round(probe.planned_grasp(scene, c, 0.0).centre, 6)) for i, c in enumerate(candidates)}
+    assert len({key[i] for i in order[:4]}) == 4  # the four best are told apart by their centres
+
+    for reach, refused, expected, asked in ((8, 3, order[3], 4), (2, 3, order[0], 2), (0, 3, order[0], 0)):
+        policy = LearnedGraspPolicy(exported, settings, samples=12, reach=reach)
+        fake_network(policy, scene, ooi, candidates, logits)
+        calls: list[tuple] = []
+
+        def reach_check(centre, axis, width, depth, tilt, calls=calls, refused=refused) -> str:
+            calls.append(tuple(np.round(centre, 6)))
+            return "bin_collision" if calls[-1] in {key[i] for i in order[:refused]} else "ok"
+
+        plan = policy.plan(replace(scene, reach=reach_check), ooi)
+        assert plan is not None and tuple(np.round(plan.centre, 6)) == key[expected], reach
+        assert plan.quality == pytest.approx(1.0 / (1.0 + np.exp(-logits[expected])), abs=1e-6)
+        assert calls == [key[i] for i in order[:asked]]  # best-scored first, each asked once
 
 
 def test_platt_scaling_recovers_the_temperature_and_bias_of_a_synthetic_miscalibrated_model() -> None:

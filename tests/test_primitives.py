@@ -127,6 +127,30 @@ def test_push_into_a_wall_is_refused_by_the_precheck(world: World) -> None:
     assert outcome.sim_steps == 0
 
 
+def test_the_grasp_reach_check_answers_what_the_primitive_would_and_moves_nothing(world: World) -> None:
+    """``grasp_reach`` (what a grasp policy may ask through ``SceneObservation.reach``) gives the reason the grasp
+    primitive refuses a grasp before it moves, and ``ok`` for one it executes; arm and fingers are left as found."""
+    world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0))])
+    p, body = world.physics.p, world.panda.body
+    joints = [p.getJointState(body, joint)[:2] for joint in range(p.getNumJoints(body))]
+    low = world.bin.floor_top + 0.03
+    wall_x = world.bin.inner.high[0]
+    cases = {
+        "ok": ([0.5, 0.0, low], 0.0, (0.0, 0.0)),
+        "bin_collision": ([wall_x - 0.02, 0.0, low], 0.0, (0.0, 0.0)),  # a finger in the wall
+        "unreachable": ([0.5, 0.0, low], 0.0, (math.radians(80), 0.0)),
+    }
+    for expected, (centre, axis, tilt) in cases.items():
+        assert primitives.grasp_reach(world, centre, axis, 0.07, 0.015, tilt) == expected
+        assert [p.getJointState(body, joint)[:2] for joint in range(p.getNumJoints(body))] == joints
+    for expected in ("bin_collision", "unreachable"):
+        centre, axis, tilt = cases[expected]
+        outcome = primitives.grasp(world, centre, axis, 0.07, 0.015, tilt)
+        assert (outcome.executed, outcome.reason, outcome.sim_steps) == (False, expected, 0)
+    centre, axis, tilt = cases["ok"]
+    assert primitives.grasp(world, centre, axis, 0.07, 0.015, tilt).executed
+
+
 def test_primitive_loops_are_bounded(world: World) -> None:
     """A push that starts inside an object still ends within its step budget."""
     world.arrange([(KINDS["cracker_box"], [0.5, 0.0, 0.12], _yaw(0.0))])

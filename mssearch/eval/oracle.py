@@ -17,7 +17,7 @@ recorder (``eval.oracle.candidates=K`` in ``mssearch eval``). At every observed 
    on its edge, uniform axis angles, pad depths between ``grasp.min_depth`` and ``grasp.max_depth``:
    ``sample_candidates``, the learned grasp's candidates), each from the restored state, until one lifts the target
    (all of them, whatever the judges did, with ``exhaustive``): first ``candidates`` top-down ones, then ``tilted``
-   ones whose hand leans up to ``max_tilt_deg`` about and across the closing axis, approaching along its own axis
+   ones whose hand leans up to ``MAX_TILT_DEG`` about and across the closing axis, approaching along its own axis
    (``primitives.lift(tilt=...)``; one the Panda cannot reach is refused by the primitive's kinematic check, not
    executed). The decision is *graspable in physics* when any executed grasp lifts the target, *graspable top-down*
    when a top-down one does. Where a sampled top-down grasp lifts, the analytic planner's checks at its centre and
@@ -59,6 +59,9 @@ FOLDER = "oracle"
 PREFIX = "oracle_"
 # The stream of an episode seed from which the oracle draws its candidates (a heap's are (heap,), (heap, rebuild)).
 ORACLE_STREAM = 104_729
+# The tilted candidates lean up to this far (degrees) about and across the closing axis, as far as the labels'
+# default (grasp_data.max_tilt_deg).
+MAX_TILT_DEG = 30.0
 
 
 @dataclass
@@ -187,7 +190,7 @@ class GraspOracle:
         rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(ORACLE_STREAM, self._actions)))
         groups = {
             "top_down": sample_candidates(scene, ooi, rng, settings.candidates, self.grasp),
-            "tilted": sample_tilted(scene, ooi, rng, settings.tilted, self.grasp, math.radians(settings.max_tilt_deg)),
+            "tilted": sample_tilted(scene, ooi, rng, settings.tilted, self.grasp, math.radians(MAX_TILT_DEG)),
         }
         lifting: dict[str, list[int]] = {"top_down": [], "tilted": []}
         tried, refusals = 0, Counter()

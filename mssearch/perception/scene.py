@@ -1,12 +1,16 @@
 """One observation of the bin as the policies see it: depth, masks, the known target, and image geometry.
 
-Built from a rendered frame by :func:`observe`; policies read only this (no physics handle, no pybullet).
+Built from a rendered frame by :func:`observe`; policies read only this (no physics handle, no pybullet). Beside
+the images it carries one question a policy may ask of the robot's own model: whether the grasp primitive would
+refuse a grasp before moving (``reach``: the Panda's kinematics against the two bins, no object consulted).
 The camera looks straight down, so the height of a pixel above the table is ``camera_height - depth`` and one
 pixel spans ``depth / fx`` metres on a surface at that depth.
 """
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +35,9 @@ class SceneObservation:
     bin_low: np.ndarray
     bin_high: np.ndarray
     deproject: object
+    # reach(centre, axis_angle, width, depth, tilt) -> "ok" | "unreachable" | "bin_collision": the grasp primitive's
+    # kinematic pre-check (mssearch.sim.primitives.grasp_reach) in the observed world; None where there is none.
+    reach: Callable[..., str] | None = None
 
     @property
     def masks(self) -> dict[int, np.ndarray]:
@@ -58,6 +65,8 @@ class SceneObservation:
 
 def observe(world: object, frame: object, min_target_pixels: int) -> SceneObservation:
     """The :class:`SceneObservation` of ``frame`` rendered from ``world`` (objects in the main bin only)."""
+    from mssearch.sim.primitives import grasp_reach  # the simulation's, imported only where there is a world
+
     objects = world.objects_in_bin()
     perception = perceive(frame.segmentation, objects, world.target, min_target_pixels)
     camera = world.camera
@@ -74,4 +83,5 @@ def observe(world: object, frame: object, min_target_pixels: int) -> SceneObserv
         bin_low=world.bin.inner.low,
         bin_high=world.bin.inner.high,
         deproject=camera.deproject,
+        reach=functools.partial(grasp_reach, world),
     )

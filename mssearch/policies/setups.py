@@ -127,7 +127,7 @@ def heuristic_asp(settings: AspConfig) -> HeuristicAsp:
 
 def _learned_grasp(spec: ComponentSpec) -> LearnedGraspPolicy:
     own = spec.section("learned_grasp")
-    return LearnedGraspPolicy(spec.checkpoint, spec.section("grasp"), own.samples, own.planned)
+    return LearnedGraspPolicy(spec.checkpoint, spec.section("grasp"), own.samples, own.planned, own.reach)
 
 
 REGISTRY: dict[tuple[str, str], Component] = {
@@ -141,7 +141,7 @@ REGISTRY: dict[tuple[str, str], Component] = {
             "learned",
             ("learned_grasp", "grasp"),  # the analytic planner's grasps are among its candidates
             _learned_grasp,
-            ("grasp", "learned_grasp.samples", "learned_grasp.planned"),
+            ("grasp", "learned_grasp.samples", "learned_grasp.planned", "learned_grasp.reach"),
             description="the learned grasp",
             shipped=checkpoints.GRASP_FILE,
             load=load_grasp_policy,

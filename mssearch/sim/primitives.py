@@ -21,9 +21,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from mssearch.config import SimConfig
 from mssearch.sim.cell import WorkCell
 from mssearch.sim.gripper import FINGER_OPEN, PAD_GAP_OPEN
 from mssearch.sim.panda import (
+    FINGER_JOINTS,
     HOME_JOINTS,
     hand_yaw_for_axis,
     quaternion_product,
@@ -471,6 +473,70 @@ def lift(
     return outcome
 
 
+@dataclass
+class _GraspPath:
+    """The tool waypoints of a grasp's approach and lift, as :func:`_squeeze_and_lift` moves along them."""
+
+    grasp_point: np.ndarray  # the pads' centre at the bottom of the descent
+    above: np.ndarray  # the start of the descent, at transit height
+    lift_point: np.ndarray
+    each: float  # each finger's opening (m from the centre)
+    rotation: tuple[float, float, float, float] | None  # the tilted hand's rotation; None: top-down
+    waypoints: list[np.ndarray]  # the descent and the lift, what the heading check covers
+
+
+def _grasp_path(
+    config: SimConfig,
+    centre: Sequence[float],
+    axis_angle: float,
+    width: float,
+    depth: float,
+    tilt: tuple[float, float],
+) -> _GraspPath:
+    centre = np.asarray(centre, dtype=float)
+    grasp_point = centre - np.array([0.0, 0.0, depth])
+    above = np.array([*centre[:2], config.transit_height])
+    each = min(FINGER_OPEN, (min(width, PAD_GAP_OPEN) + (0.08 - PAD_GAP_OPEN)) / 2.0)
+    rotation = None
+    if any(angle != 0.0 for angle in tilt):
+        rotation = tilt_rotation(axis_angle, *tilt)
+        down = rotate_vector(rotation, (0.0, 0.0, -1.0))  # the tilted hand's approach direction
+        above = grasp_point - down * ((config.transit_height - grasp_point[2]) / -down[2])
+        descent = [above + (grasp_point - above) * t for t in np.linspace(0.0, 1.0, 6)]
+    else:
+        descent = [np.array([*centre[:2], z]) for z in np.linspace(config.transit_height, grasp_point[2], 6)]
+    lift_point = grasp_point + np.array([0.0, 0.0, config.lift_height])
+    return _GraspPath(grasp_point, above, lift_point, each, rotation, [*descent, lift_point])
+
+
+def grasp_reach(
+    world: World,
+    centre: Sequence[float],
+    axis_angle: float,
+    width: float,
+    depth: float,
+    tilt: tuple[float, float] = (0.0, 0.0),
+) -> str:
+    """The grasp primitive's kinematic pre-check alone, with nothing simulated: ``ok`` when :func:`grasp` with these
+    arguments would start moving, else the reason it would refuse (``unreachable``, ``bin_collision``). It reads the
+    robot's own model only (the Panda's kinematics, its open hand and the two bins, no object), so a grasp policy
+    may ask it of its candidates (``SceneObservation.reach``). The arm's and fingers' joints are as they were after
+    it."""
+    path = _grasp_path(world.config, centre, axis_angle, width, depth, tilt)
+    motion = Motion(world)
+    motion.tilt = path.rotation
+    body, p = world.panda.body, world.physics.p
+    # Every joint's (position, velocity), put back afterwards (the heading check restores the arm's positions only).
+    saved = [p.getJointState(body, joint)[:2] for joint in range(p.getNumJoints(body))]
+    for joint in FINGER_JOINTS:  # placed, not commanded: the motors' targets stay as they were
+        p.resetJointState(body, joint, path.each, 0.0)
+    try:
+        return _choose_heading(motion, hand_yaw_for_axis(axis_angle), path.waypoints)[1]
+    finally:
+        for joint, (position, velocity) in enumerate(saved):
+            p.resetJointState(body, joint, position, velocity)
+
+
 def _squeeze_and_lift(
     world: World,
     centre: Sequence[float],
@@ -488,31 +554,21 @@ def _squeeze_and_lift(
     clock = time.perf_counter()
     motion = Motion(world)
     config = world.config
-    centre = np.asarray(centre, dtype=float)
-    grasp_point = centre - np.array([0.0, 0.0, depth])
-    above = np.array([*centre[:2], config.transit_height])
-    each = min(FINGER_OPEN, (min(width, PAD_GAP_OPEN) + (0.08 - PAD_GAP_OPEN)) / 2.0)
-    tilted = any(angle != 0.0 for angle in tilt)
-    if tilted:
-        motion.tilt = tilt_rotation(axis_angle, *tilt)
-        down = rotate_vector(motion.tilt, (0.0, 0.0, -1.0))  # the tilted hand's approach direction
-        above = grasp_point - down * ((config.transit_height - grasp_point[2]) / -down[2])
-        descent = [above + (grasp_point - above) * t for t in np.linspace(0.0, 1.0, 6)]
-    else:
-        descent = [np.array([*centre[:2], z]) for z in np.linspace(config.transit_height, grasp_point[2], 6)]
-    lift_point = grasp_point + np.array([0.0, 0.0, config.lift_height])
-    world.panda.set_fingers(each)
-    chosen, reason = _choose_heading(motion, hand_yaw_for_axis(axis_angle), [*descent, lift_point])
+    path = _grasp_path(config, centre, axis_angle, width, depth, tilt)
+    grasp_point, above, lift_point = path.grasp_point, path.above, path.lift_point
+    motion.tilt = path.rotation
+    world.panda.set_fingers(path.each)
+    chosen, reason = _choose_heading(motion, hand_yaw_for_axis(axis_angle), path.waypoints)
     if chosen is None or not motion.transit(above, chosen):
         world.panda.set_fingers(FINGER_OPEN)
         return _refused("grasp", reason if chosen is None else "blocked", clock), None, 0.0
     heights = {body: world.pose(body)[0][2] for body in world.objects}
     stop: Callable[[], bool] | None
     with world.in_phase("grasp.descend"):
-        if tilted:
+        if path.rotation is not None:
             motion.approach(above, grasp_point, chosen)
         else:
-            motion.descend(centre[:2], config.transit_height, float(grasp_point[2]), chosen)
+            motion.descend(grasp_point[:2], config.transit_height, float(grasp_point[2]), chosen)
     # The squeeze, lift and carry with more solver iterations (sim.grasp_solver_iterations): at the actions' 20, a
     # light object squeezed at 20 N per finger spins out between the pads.
     world.physics.set_solver_iterations(config.grasp_solver_iterations)

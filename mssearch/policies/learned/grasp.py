@@ -14,6 +14,12 @@ Speed without another answer: a float32 copy of the network scores every candida
 cheaper on a CPU), and only those within ``SCREEN_MARGIN`` of its best are scored again in float64. float32 and
 float64 logits differ by ~1e-5, far inside the margin, so every candidate that can tie the float64 best is among
 them and the pick (ties: the first) and its quality are those of scoring all of them in float64 (a test).
+
+Executable grasps (``reach`` > 0): the candidates are asked, best-scored first, whether the grasp primitive would
+execute them (``SceneObservation.reach``: the Panda's kinematics against the bins, the check the primitive makes
+before it moves), and the first that passes is the grasp. Without it the argmax may be a grasp the primitive
+refuses: on validation heaps of 20 in setup 2, where the learned push leaves the target against a wall, 31 of 52
+plans on the target were refused (``bin_collision``), 14 of them on decisions where a sampled grasp lifted it.
 """
 
 from __future__ import annotations
@@ -84,6 +90,7 @@ class LearnedGraspPolicy:
         grasp: GraspConfig,
         samples: int,
         planned: int = 0,
+        reach: int = 0,
     ) -> None:
         payload = load_grasp_policy(path)
         self.network = grasp_network_for(payload.get("network"))
@@ -97,6 +104,9 @@ class LearnedGraspPolicy:
             raise ConfigError(f"learned_grasp.samples={samples} must be at least 1 (candidates scored per object)")
         if planned < 0:
             raise ConfigError(f"learned_grasp.planned={planned} must be 0 or more (the analytic planner's candidates)")
+        if reach < 0:
+            raise ConfigError(f"learned_grasp.reach={reach} must be 0 or more (candidates checked for reach; 0: none)")
+        self.reach = int(reach)
         self.grasp, self.samples, self.meta = grasp, int(samples), payload.get("meta", {})
         # P(lift) = sigmoid(logit / temperature + bias), fitted at training (1 and 0: a network without them).
         self.temperature = float(self.meta.get("temperature", 1.0))
@@ -124,10 +134,15 @@ class LearnedGraspPolicy:
         return self.screen(torch.from_numpy(crops).float(), torch.from_numpy(grasps).float()).numpy()
 
     @torch.no_grad()
-    def best(self, crops: np.ndarray, grasps: np.ndarray) -> tuple[int, float]:
+    def best(
+        self, crops: np.ndarray, grasps: np.ndarray, rough: np.ndarray | None = None, alive: np.ndarray | None = None
+    ) -> tuple[int, float]:
         """The index of the highest-scored candidate and its logit, as ``argmax(scores(crops, grasps))`` gives them
-        (the first of ties), with the float32 screen in front (module docstring)."""
-        rough = self.rough_scores(crops, grasps)
+        (the first of ties), with the float32 screen in front (module docstring): of those where ``alive`` (all
+        where None), given the screen's ``rough`` logits where they are already known."""
+        rough = self.rough_scores(crops, grasps) if rough is None else rough
+        if alive is not None:
+            rough = np.where(alive, rough, -np.inf)
         contenders = np.flatnonzero(rough >= rough.max() - SCREEN_MARGIN)
         exact = self.scores(crops[contenders], grasps[contenders])
         pick = int(np.argmax(exact))
@@ -153,8 +168,25 @@ class LearnedGraspPolicy:
             candidates += sample_tilted(scene, ooi, rng, self.tilted, self.grasp, self.max_tilt)
         if not candidates:
             return None
-        best, logit = self.best(*self.inputs(scene, ooi, candidates))
-        chosen = candidates[best]
+        crops, grasps = self.inputs(scene, ooi, candidates)
+        rough = self.rough_scores(crops, grasps)
+        best, logit = self.best(crops, grasps, rough)
+        first = plan = self.planned_grasp(scene, candidates[best], logit)
+        if not self.reach or scene.reach is None:
+            return plan
+        alive = np.ones(len(candidates), bool)
+        for tried in range(1, min(self.reach, len(candidates)) + 1):
+            if scene.reach(plan.centre, plan.axis_angle, plan.width, plan.depth, plan.tilt) == "ok":
+                return plan
+            alive[best] = False
+            if tried == self.reach or not alive.any():
+                break
+            best, logit = self.best(crops, grasps, rough, alive)
+            plan = self.planned_grasp(scene, candidates[best], logit)
+        return first  # none of those checked is executable: the best-scored, which the primitive will refuse
+
+    def planned_grasp(self, scene: SceneObservation, chosen: Candidate, logit: float) -> PlannedGrasp:
+        """The grasp of candidate ``chosen`` with network logit ``logit`` (its quality the calibrated P(lift))."""
         centre, axis = world_grasp(scene, chosen)
         half = chosen.opening / 2.0 / scene.metres_per_pixel(scene.camera_height - chosen.top)
         offset = half * np.array([math.cos(chosen.angle), math.sin(chosen.angle)])

@@ -28,6 +28,7 @@ and how often the greedy action is the heuristic's, and keeps the weights of the
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,8 @@ from mssearch.rl.common.offline import FitLog
 
 log = logging.getLogger(__name__)
 HOLD_OUT = 5  # episodes of heap seeds divisible by this are held out
+# Pretraining is logged, and the held-out TD loss checked, this many times (every 200 of the default 3,000 updates).
+PRETRAIN_LOGS = 15
 FAILED_STOPS = ("target_left_bin", "no_action", "sim_fault")
 SKIP, GRASP, PUSH = (ACTIONS.index(name) for name in ("skip", "grasp", "push"))
 
@@ -218,12 +221,14 @@ def margin_loss(network: torch.nn.Module, batch: TensorDictBase, margin: float) 
 def pretrain(dqn_algorithm: object, data: Demonstrations, dqn: DqnConfig) -> pd.DataFrame:
     """``dqn.pretrain_updates`` updates of ``dqn_algorithm``'s loss (TorchRL ``DQNLoss``) plus the margin on the
     demonstrations; the online network ends with the weights of the logged update of the lowest held-out TD loss
-    (and the target network with them). Returns the logged history (``selected`` marks that update)."""
+    (and the target network with them), logged ``PRETRAIN_LOGS`` times. Returns the logged history (``selected``
+    marks that update)."""
     loss, optimizer, updater = dqn_algorithm.loss, dqn_algorithm.optimizer, dqn_algorithm.updater
     network = dqn_algorithm.modules["network"]
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(len(data.train)), batch_size=dqn.batch_size)
     buffer.extend(data.train)
     history = FitLog("updates", prefix="pretrain ")
+    log_every = max(1, math.ceil(dqn.pretrain_updates / PRETRAIN_LOGS))
     for update in range(dqn.pretrain_updates):
         batch = as_float(buffer.sample())
         td = loss(batch)["loss"]
@@ -237,7 +242,7 @@ def pretrain(dqn_algorithm: object, data: Demonstrations, dqn: DqnConfig) -> pd.
             {"loss_td": float(td.detach()), "loss_margin": float(margin.detach()), "agreement": float(agreement)}
         )
         done = update + 1
-        if done % dqn.pretrain_log_every == 0 or done == dqn.pretrain_updates:
+        if done % log_every == 0 or done == dqn.pretrain_updates:
             history.log(
                 done,
                 held_out_metrics(loss, network, data, dqn.margin),

@@ -163,13 +163,15 @@ def _tensors(
     return crops, grasp, torch.from_numpy(data["lifted"][index].astype(np.float32))
 
 
-def fit(data: dict[str, np.ndarray], settings: GraspTrainConfig) -> tuple[GraspQualityNetwork, pd.DataFrame]:
+def fit(
+    data: dict[str, np.ndarray], settings: GraspTrainConfig, seed: int = 0
+) -> tuple[GraspQualityNetwork, pd.DataFrame]:
     """Fit a network to the held-in candidates of ``data``; per epoch the losses and the held-out ROC AUC of the
     network beside the analytic quality's. Returns the weights of the epoch whose first-ranked held-out candidates
     lift most often (``valid_best_lift``, ties: the earlier epoch): that rate, not the AUC, is what the plug-in,
     which takes its best-scored grasp, turns into lifts."""
-    torch.manual_seed(settings.seed)
-    generator = torch.Generator().manual_seed(settings.seed)
+    torch.manual_seed(seed)
+    generator = torch.Generator().manual_seed(seed)
     held_out = data["seed"] % HOLD_OUT == 0
     train_index, valid_index = np.flatnonzero(~held_out), np.flatnonzero(held_out)
     crops, grasp, lifted = _tensors(data, train_index, settings.approach)
@@ -233,7 +235,7 @@ def train_grasp(spec: Experiment) -> Path:
     if not data or spec.grasp_train.epochs == 0:
         log.info("collected %s; no network trained (grasp_train.epochs=0 or no data)", shard)
         return folder
-    network, history = fit(data, spec.grasp_train)
+    network, history = fit(data, spec.grasp_train, spec.train.seed)
     atomic_write_text(folder / "metrics.csv", history.to_csv(index=False))
     held_out = data["seed"] % HOLD_OUT == 0
     crops, grasp, lifted = _tensors(data, np.flatnonzero(held_out), spec.grasp_train.approach)
