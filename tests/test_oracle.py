@@ -217,17 +217,19 @@ def test_the_table_counts_precision_and_recall_per_kind() -> None:
             row("mug", True, True, False),  # offered, did not lift, another grasp would have
             row("mug", False, True, False),  # offered, nothing lifts
             row("mug", True, False, True),  # planned below its threshold: not offered, though it lifts
+            {**row("mug", True, True, False), "refused": "bin_collision"},  # offered, refused before it moved
             row("banana", False, False, None),
             {"judged": False, "target": "banana", "judge": None},
         ]
     )
     table = oracle_table(frame).set_index(["judge", "target"])
     mug = table.loc[("analytic", "mug")]
-    assert (mug.decisions, mug.graspable, mug.offered, mug.offered_lifting) == (4, 3, 3, 1)
-    assert math.isclose(mug.precision, 1 / 3) and math.isclose(mug.recall, 1 / 3)
+    assert (mug.decisions, mug.graspable, mug.offered, mug.offered_lifting) == (5, 4, 4, 1)
+    assert mug.offered_refused == 1
+    assert math.isclose(mug.precision, 1 / 4) and math.isclose(mug.recall, 1 / 4)
     banana = table.loc[("analytic", "banana")]
     assert banana.decisions == 1 and np.isnan(banana.precision) and np.isnan(banana.recall)
-    assert table.loc[("analytic", "all")].decisions == 5  # the unknown target is no decision
+    assert table.loc[("analytic", "all")].decisions == 6  # the unknown target is no decision
 
 
 def test_the_reliability_table_bins_executed_plans_by_quality() -> None:

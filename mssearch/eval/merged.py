@@ -17,9 +17,9 @@ Writes into one folder:
   episodes only one retrieved within 17 actions, McNemar's exact test, and the difference those heaps detect;
 - ``oracle.{csv,md}`` and ``oracle_refusals.{csv,md}``, where the records have physics-oracle rows (``eval.oracle``,
   ``mssearch/eval/oracle.py``): per setup, heap, grasp policy and target kind, the decisions graspable in physics,
-  offered, precision and recall, and which analytic check refuses the grasps that lift; ``oracle_reliability``
-  (the lift rate of each policy's plans by quality) and ``oracle_thresholds`` (precision and recall had each
-  policy offered from quality t);
+  offered, offered but refused by the primitive before it moved, precision and recall, and which analytic check
+  refuses the grasps that lift; ``oracle_reliability`` (the lift rate of each policy's plans by quality) and
+  ``oracle_thresholds`` (precision and recall had each policy offered from quality t);
 - ``runs.csv`` (one row per records folder: what produced it) and ``report.md`` putting it all together.
 
 Records of differing configurations are kept apart: each folder's ``provenance.json`` holds its comparable

@@ -255,15 +255,18 @@ GROUP = ["setup", "heap", "judge"]
 
 def oracle_table(frame: pd.DataFrame) -> pd.DataFrame:
     """Per setup, heap, judge and target kind (and all kinds): known target decisions, graspable in physics,
-    offered, offered and lifting, precision (offered and lifting / offered) and recall (offered and lifting /
-    graspable)."""
+    offered, offered and refused by the primitive before it moved (out of reach, or its path hits a bin: an offered
+    grasp that cannot lift), offered and lifting, precision (offered and lifting / offered) and recall (offered and
+    lifting / graspable)."""
     if frame.empty:
         return pd.DataFrame()
     known = frame[frame["judged"].astype(bool) & frame["judge"].notna()].copy()
     if known.empty:
         return pd.DataFrame()
     known["hit"] = known["offered"].astype(bool) & known["lifted"].fillna(False).astype(bool)
-    for column in ("graspable", "graspable_top_down", "offered", "hit"):  # counts, also of a one-row group
+    refused = known["refused"].notna() if "refused" in known else pd.Series(False, index=known.index)
+    known["refused_offer"] = known["offered"].astype(bool) & refused
+    for column in ("graspable", "graspable_top_down", "offered", "hit", "refused_offer"):  # counts, also of one row
         known[column] = known[column].astype(bool).astype(int)
     everything = known.assign(target="all")
     groups = [column for column in GROUP if column in known] + ["target"]
@@ -273,6 +276,7 @@ def oracle_table(frame: pd.DataFrame) -> pd.DataFrame:
         graspable=("graspable", "sum"),
         graspable_top_down=("graspable_top_down", "sum"),
         offered=("offered", "sum"),
+        offered_refused=("refused_offer", "sum"),
         offered_lifting=("hit", "sum"),
     )
     table["precision"] = table["offered_lifting"] / table["offered"].where(table["offered"] > 0)
