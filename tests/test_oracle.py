@@ -59,6 +59,26 @@ def test_the_oracle_leaves_the_episode_as_it_was_and_judges_each_decision(tmp_pa
     assert len(table) == sum(2 if row["known"] else 1 for row in rows)  # ... one row per decision and judge
 
 
+def test_judges_that_check_reach_leave_the_episode_as_it_was(tmp_path: Path) -> None:
+    """``learned_grasp.reach`` asks the robot's own model (the IK twin and its bins), never the world: an episode
+    whose judges check the reach of their candidates is the episode without the oracle. (Asked in the world, the
+    joint resets, though undone, reorder its broadphase: on this heap the first grasp then moved the target 1.3 mm
+    further.)"""
+    seed = split_seeds("validation", 5)[4]
+    settings = ["command=eval", "setup='2'", "heap=20", "eval.max_actions=1", "learned_grasp.reach=8"]
+    plain = EpisodeRunner(experiment_for(settings), tmp_path / "plain")
+    oracle = ["eval.oracle.candidates=1", "eval.oracle.tilted=0", "eval.split=validation"]
+    judged = EpisodeRunner(experiment_for([*settings, *oracle]), tmp_path / "judged")
+    try:
+        before, after = plain.run(seed), judged.run(seed)
+        rows = judged.oracle.rows
+    finally:
+        plain.close()
+        judged.close()
+    assert outcome_of(before.to_dict()) == outcome_of(after.to_dict())
+    assert rows[0]["judged"] and rows[0]["judges"]["learned"]["planned"]
+
+
 RUN1 = Path(__file__).parents[1] / "docs" / "grasp_training" / "run1" / "grasp_policy.pt"
 
 

@@ -129,7 +129,7 @@ def test_push_into_a_wall_is_refused_by_the_precheck(world: World) -> None:
 
 def test_the_grasp_reach_check_answers_what_the_primitive_would_and_moves_nothing(world: World) -> None:
     """``grasp_reach`` (what a grasp policy may ask through ``SceneObservation.reach``) gives the reason the grasp
-    primitive refuses a grasp before it moves, and ``ok`` for one it executes; arm and fingers are left as found."""
+    primitive refuses a grasp before it moves, and ``ok`` for one it executes; the world's joints are left alone."""
     world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0))])
     p, body = world.physics.p, world.panda.body
     joints = [p.getJointState(body, joint)[:2] for joint in range(p.getNumJoints(body))]
@@ -149,6 +149,32 @@ def test_the_grasp_reach_check_answers_what_the_primitive_would_and_moves_nothin
         assert (outcome.executed, outcome.reason, outcome.sim_steps) == (False, expected, 0)
     centre, axis, tilt = cases["ok"]
     assert primitives.grasp(world, centre, axis, 0.07, 0.015, tilt).executed
+
+
+def test_the_reach_check_on_the_robots_model_agrees_with_the_primitives_check_in_the_world(world: World) -> None:
+    """Over grasps spread across the bin and its walls, top-down and tilted, the model's answer (the IK twin and its
+    bins) is the one the primitive's own check gives in the world, with the hand opened as the primitive opens it."""
+    from mssearch.sim.gripper import FINGER_OPEN
+    from mssearch.sim.panda import hand_yaw_for_axis
+
+    world.arrange([(KINDS["tomato_soup_can"], [0.5, 0.0, 0.1], _yaw(0.0))])
+    rng = np.random.default_rng(0)
+    low, high = world.bin.inner.low - 0.03, world.bin.inner.high + 0.03
+    answers = []
+    for _ in range(60):
+        centre = [*rng.uniform(low, high), world.bin.floor_top + rng.uniform(0.01, 0.12)]
+        axis, width, depth = rng.uniform(-math.pi, math.pi), rng.uniform(0.02, 0.078), rng.uniform(0.006, 0.03)
+        tilt = (0.0, 0.0) if rng.random() < 0.5 else tuple(rng.uniform(-0.7, 0.7, 2))
+        model = primitives.grasp_reach(world, centre, axis, width, depth, tilt)
+        path = primitives._grasp_path(world.config, centre, axis, width, depth, tilt)
+        motion = primitives.Motion(world)
+        motion.tilt = path.rotation
+        world.panda.set_fingers(path.each)
+        in_world = primitives._choose_heading(motion, hand_yaw_for_axis(axis), path.waypoints)[1]
+        world.panda.set_fingers(FINGER_OPEN)
+        assert model == in_world, (centre, axis, width, depth, tilt)
+        answers.append(model)
+    assert {"ok", "bin_collision", "unreachable"} <= set(answers)
 
 
 def test_primitive_loops_are_bounded(world: World) -> None:

@@ -338,13 +338,20 @@ def _yaw_candidates(yaw: float) -> list[float]:
     return [wrap_angle(yaw), wrap_angle(yaw + math.pi)]
 
 
-def _choose_heading(motion: Motion, hand_yaw: float, waypoints: list[np.ndarray]) -> tuple[float | None, str]:
+def _choose_heading(
+    motion: Motion,
+    hand_yaw: float,
+    waypoints: list[np.ndarray],
+    path_hits: Callable[[Sequence[Sequence[float]], float, Sequence[int]], bool | None] | None = None,
+) -> tuple[float | None, str]:
     """The first hand heading (``hand_yaw`` or its half turn) whose tool waypoints reach and miss both bins,
-    checked kinematically; else None and why (``unreachable`` or ``bin_collision``)."""
+    checked kinematically (``path_hits``: :meth:`Motion.path_hits` in the world); else None and why
+    (``unreachable`` or ``bin_collision``)."""
     bins = [motion.world.bin.body, motion.world.secondary_bin.body]
+    path_hits = motion.path_hits if path_hits is None else path_hits
     reason = "unreachable"
     for candidate in _yaw_candidates(hand_yaw):
-        hits = motion.path_hits(waypoints, candidate, bins)
+        hits = path_hits(waypoints, candidate, bins)
         if hits is None:
             continue
         if not hits:
@@ -517,24 +524,42 @@ def grasp_reach(
     depth: float,
     tilt: tuple[float, float] = (0.0, 0.0),
 ) -> str:
-    """The grasp primitive's kinematic pre-check alone, with nothing simulated: ``ok`` when :func:`grasp` with these
-    arguments would start moving, else the reason it would refuse (``unreachable``, ``bin_collision``). It reads the
-    robot's own model only (the Panda's kinematics, its open hand and the two bins, no object), so a grasp policy
-    may ask it of its candidates (``SceneObservation.reach``). The arm's and fingers' joints are as they were after
-    it."""
+    """The grasp primitive's kinematic pre-check alone: ``ok`` when :func:`grasp` with these arguments would start
+    moving, else the reason it would refuse (``unreachable``, ``bin_collision``). Asked of the robot's own model,
+    the IK twin with the two bins built in it and no object (``World.twin_bins``), with the arm's current joints as
+    the IK seed: the same waypoints, solutions and contact queries as the primitive's check in the world, and
+    nothing in the world is touched (a joint reset there, even one undone at once, reorders the broadphase and
+    with it later contacts). A grasp policy asks it through ``SceneObservation.reach``."""
     path = _grasp_path(world.config, centre, axis_angle, width, depth, tilt)
     motion = Motion(world)
     motion.tilt = path.rotation
-    body, p = world.panda.body, world.physics.p
-    # Every joint's (position, velocity), put back afterwards (the heading check restores the arm's positions only).
-    saved = [p.getJointState(body, joint)[:2] for joint in range(p.getNumJoints(body))]
-    for joint in FINGER_JOINTS:  # placed, not commanded: the motors' targets stay as they were
-        p.resetJointState(body, joint, path.each, 0.0)
+    panda = world.panda
+    twin, body = panda.twin.p, panda.twin_body
+    saved = [twin.getJointState(body, joint)[:2] for joint in range(twin.getNumJoints(body))]
+
+    def hits(waypoints: Sequence[Sequence[float]], yaw: float, _: Sequence[int]) -> bool | None:
+        seed = panda.joints()
+        for waypoint in waypoints:
+            joints = motion.solve(waypoint, yaw, seed)  # on the twin, its fingers as they were
+            if joints is None:
+                return None
+            seed = joints
+            for joint, value in enumerate(joints):
+                twin.resetJointState(body, joint, float(value))
+            for joint in FINGER_JOINTS:  # the hand opened as the primitive opens it, for the contact query only
+                twin.resetJointState(body, joint, path.each, 0.0)
+            touching = any(twin.getClosestPoints(body, other, 0.0) for other in world.twin_bins)
+            for joint in FINGER_JOINTS:
+                twin.resetJointState(body, joint, *saved[joint])
+            if touching:
+                return True
+        return False
+
     try:
-        return _choose_heading(motion, hand_yaw_for_axis(axis_angle), path.waypoints)[1]
-    finally:
+        return _choose_heading(motion, hand_yaw_for_axis(axis_angle), path.waypoints, hits)[1]
+    finally:  # the twin as it was: IK starts from its finger joints too
         for joint, (position, velocity) in enumerate(saved):
-            p.resetJointState(body, joint, position, velocity)
+            twin.resetJointState(body, joint, position, velocity)
 
 
 def _squeeze_and_lift(

@@ -192,6 +192,11 @@ class World:
             p.changeDynamics(body, -1, lateralFriction=0.6)
         statics = [*solid, drop_marker]
         self.panda = Panda(physics, self.twin)
+        # The bins again in the IK twin, which holds the Panda and nothing else: the robot's own model of the cell,
+        # where a grasp's kinematic pre-check can be asked without touching this world (primitives.grasp_reach).
+        self.twin_bins = [
+            build_bin(self.twin, bin_config).body for bin_config in (self.config.bin, self.config.secondary_bin)
+        ]
         for finger in (9, 10):
             p.changeDynamics(self.panda.body, finger, lateralFriction=self.config.finger_friction)
         self._colors = {body: _colors(p, body) for body in (*statics, self.panda.body)}
