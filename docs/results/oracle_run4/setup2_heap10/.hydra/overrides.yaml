@@ -1,0 +1,10 @@
+- eval.split=validation
+- eval.episodes=20
+- eval.workers=1
+- eval.oracle.candidates=48
+- eval.oracle.tilted=16
+- eval.oracle.every=2
+- +eval.oracle.networks.run4=docs/grasp_training/run4/grasp_policy.pt
+- setup='2'
+- heap=10
+- command=eval
