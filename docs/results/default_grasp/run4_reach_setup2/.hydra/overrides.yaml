@@ -1,0 +1,9 @@
+- eval.split=validation
+- eval.episodes=200
+- eval.workers=1
+- setup.grasp=learned
+- learned_grasp.checkpoint=docs/grasp_training/run4/grasp_policy.pt
+- learned_grasp.reach=8
+- setup='2'
+- heap=20
+- command=eval
