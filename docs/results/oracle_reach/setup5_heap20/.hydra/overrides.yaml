@@ -1,0 +1,11 @@
+- eval.episodes=20
+- eval.split=validation
+- eval.workers=1
+- eval.oracle.candidates=48
+- eval.oracle.tilted=16
+- eval.oracle.every=2
+- +eval.oracle.networks.run4=docs/grasp_training/run4/grasp_policy.pt
+- learned_grasp.reach=8
+- setup='5'
+- heap=20
+- command=eval
