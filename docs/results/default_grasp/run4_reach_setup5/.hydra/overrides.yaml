@@ -1,0 +1,8 @@
+- eval.split=validation
+- eval.episodes=200
+- eval.workers=1
+- learned_grasp.checkpoint=docs/grasp_training/run4/grasp_policy.pt
+- learned_grasp.reach=8
+- setup='5'
+- heap=20
+- command=eval

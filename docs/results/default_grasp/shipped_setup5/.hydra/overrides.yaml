@@ -1,0 +1,6 @@
+- eval.split=validation
+- eval.episodes=200
+- eval.workers=1
+- setup='5'
+- heap=20
+- command=eval
