@@ -45,7 +45,7 @@ def bench_policies(spec: Experiment) -> list[Row]:
     path = given or shipped(GRASP_FILE) or Path(folder.name) / "grasp_policy.pt"
     if not path.is_file():
         torch.save({"kind": GRASP_KIND, "network": GraspQualityNetwork().state_dict()}, path)
-    learned = LearnedGraspPolicy(path, grasp, samples.samples, samples.planned)
+    learned = LearnedGraspPolicy(path, grasp, samples.samples, samples.planned, samples.reach)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
@@ -68,6 +68,7 @@ def bench_policies(spec: Experiment) -> list[Row]:
             "learned_grasp",
             f"learned grasp planning ({samples.samples} samples + {samples.planned} planned"
             + (f" + {learned.tilted} tilted" if learned.tilted else "")
+            + (f", reach checked on up to {learned.reach}" if learned.reach else "")
             + ", 1 thread)",
         ),
         ("fsp", "FSP planning"),
