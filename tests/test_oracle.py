@@ -27,16 +27,22 @@ def _eval(tmp_path: Path, *overrides: str) -> EpisodeRunner:
     return EpisodeRunner(spec, tmp_path)
 
 
-def test_the_oracle_leaves_the_episode_as_it_was_and_judges_each_decision(tmp_path: Path) -> None:
-    seed = split_seeds("validation", 1)[0]
-    plain = _eval(tmp_path / "plain")
-    judged = _eval(tmp_path / "judged", "eval.oracle.candidates=4", "eval.oracle.tilted=4", "eval.split=validation")
+def _plain_and_judged(tmp_path: Path, seed: int, settings: list[str], oracle: list[str]) -> tuple:
+    """The episode of ``seed`` run without the oracle and with it: both records and the oracle's rows."""
+    plain = EpisodeRunner(experiment_for(settings), tmp_path / "plain")
+    judged = EpisodeRunner(experiment_for([*settings, *oracle, "eval.split=validation"]), tmp_path / "judged")
     try:
-        before, after = plain.run(seed), judged.run(seed)
-        rows = judged.oracle.rows
+        return plain.run(seed), judged.run(seed), judged.oracle.rows
     finally:
         plain.close()
         judged.close()
+
+
+def test_the_oracle_leaves_the_episode_as_it_was_and_judges_each_decision(tmp_path: Path) -> None:
+    seed = split_seeds("validation", 1)[0]
+    settings = ["command=eval", "setup='2'", "heap=10", "eval.max_actions=3"]
+    oracle = ["eval.oracle.candidates=4", "eval.oracle.tilted=4"]
+    before, after, rows = _plain_and_judged(tmp_path, seed, settings, oracle)
     assert outcome_of(before.to_dict()) == outcome_of(after.to_dict())  # the same record, field by field
     assert [row["actions"] for row in rows] == list(range(len(rows)))  # one row per observed scene
     assert len(rows) >= after.n_actions
@@ -66,15 +72,8 @@ def test_judges_that_check_reach_leave_the_episode_as_it_was(tmp_path: Path) -> 
     further.)"""
     seed = split_seeds("validation", 5)[4]
     settings = ["command=eval", "setup='2'", "heap=20", "eval.max_actions=1", "learned_grasp.reach=8"]
-    plain = EpisodeRunner(experiment_for(settings), tmp_path / "plain")
-    oracle = ["eval.oracle.candidates=1", "eval.oracle.tilted=0", "eval.split=validation"]
-    judged = EpisodeRunner(experiment_for([*settings, *oracle]), tmp_path / "judged")
-    try:
-        before, after = plain.run(seed), judged.run(seed)
-        rows = judged.oracle.rows
-    finally:
-        plain.close()
-        judged.close()
+    oracle = ["eval.oracle.candidates=1", "eval.oracle.tilted=0"]
+    before, after, rows = _plain_and_judged(tmp_path, seed, settings, oracle)
     assert outcome_of(before.to_dict()) == outcome_of(after.to_dict())
     assert rows[0]["judged"] and rows[0]["judges"]["learned"]["planned"]
 

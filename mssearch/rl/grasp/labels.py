@@ -33,6 +33,7 @@ import math
 import os
 from dataclasses import replace
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -225,6 +226,14 @@ def _labelling_world(spec: Experiment, source: str) -> World:
     return make_world(replace(spec.world, objects=objects))
 
 
+def _append(manifest: TextIO, entry: dict) -> None:
+    """One manifest line, on disk before the next part is started (its part file is written first): a killed
+    shard resumes after the last line."""
+    manifest.write(json.dumps(entry) + "\n")
+    manifest.flush()
+    os.fsync(manifest.fileno())
+
+
 def collect_shard(spec: Experiment, folder: Path) -> Path:
     """Fill ``folder`` with the ``grasp_data.states`` parts of shard ``grasp_data.shard``, resuming after the parts
     its manifest lists."""
@@ -248,10 +257,7 @@ def collect_shard(spec: Experiment, folder: Path) -> Path:
                 part = collect_part(worlds, spec, planner, rng, proposer)
                 name = f"part_{index:06d}.npz"
                 atomic_savez(folder / name, **part["arrays"])
-                entry = {"part": name, "candidates": len(part["arrays"]["lifted"]), **part["origin"]}
-                manifest.write(json.dumps(entry) + "\n")
-                manifest.flush()
-                os.fsync(manifest.fileno())
+                _append(manifest, {"part": name, "candidates": len(part["arrays"]["lifted"]), **part["origin"]})
     finally:
         for world in worlds.values():
             world.close()
@@ -345,9 +351,7 @@ def unpack_shard(spec: Experiment, packed: Path, folder: Path) -> Path:
                     mismatched.append(entry["part"])
                     continue
                 atomic_savez(folder / entry["part"], crop=crops, poses=poses, **part)
-                manifest.write(json.dumps(entry) + "\n")
-                manifest.flush()
-                os.fsync(manifest.fileno())
+                _append(manifest, entry)
     finally:
         for world in worlds.values():
             world.close()
