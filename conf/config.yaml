@@ -5,7 +5,7 @@ defaults:
   - _self_
   # The setup's components, one group per slot (conf/grasp, conf/push, conf/asp); a setup overrides them in its
   # defaults list, and grasp=NAME / push=NAME / asp=NAME on the command line has the last word.
-  - grasp: analytic
+  - grasp: learned
   - push: fsp
   - asp: heuristic
   - setup: "1"

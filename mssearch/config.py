@@ -139,12 +139,12 @@ class LearnedGraspConfig:
     (``grasp_train.approach``) also scores the tilted candidates its export names (``meta.tilted``). ``reach``
     > 0: the chosen grasp is the best-scored one the grasp primitive would execute, its kinematic pre-check (the
     Panda's reach and the two bins) asked of the candidates in the order of their scores, at most ``reach`` of
-    them (none passing: the best-scored, as with 0)."""
+    them (none passing: the best-scored, as with 0); 8 by default, chosen on validation heaps (docs/results.md)."""
 
     checkpoint: str | None = None
     samples: int = 32
     planned: int = 3
-    reach: int = 0
+    reach: int = 8
 
 
 @dataclass
@@ -206,13 +206,13 @@ class AspEnvConfig:
 @dataclass
 class SetupConfig:
     """One of the paper's four setups (Table IV), or setup 5 (learned selection over all objects, beyond the
-    paper): which action-selection and push policies are plugged in, and the grasp policy (``analytic``, the planner
-    every setup of the paper's table uses here, or ``learned``)."""
+    paper): which action-selection and push policies are plugged in, and the grasp policy (``learned``, the shipped
+    grasp network every setup uses by default, or ``analytic``, the antipodal planner)."""
 
     id: int = 1
     asp: AspKind = AspKind.heuristic
     push: PushKind = PushKind.fsp
-    grasp: GraspKind = GraspKind.analytic
+    grasp: GraspKind = GraspKind.learned
 
 
 @dataclass
