@@ -21,7 +21,8 @@ KINDS = {kind.name: kind for kind in builtin_kinds()}
 
 @pytest.fixture(scope="module")
 def env():
-    built = make_asp_env(experiment_for(["command=train_asp", "asp_env.heap=10"]))
+    # The analytic planner's grasp: it refuses objects, which the infeasible-choice test needs.
+    built = make_asp_env(experiment_for(["command=train_asp", "asp_env.heap=10", "grasp=analytic"]))
     yield built
     built.close()
 

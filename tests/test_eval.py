@@ -159,7 +159,14 @@ def test_two_workers_give_the_same_records_as_one(tmp_path: Path) -> None:
 def test_one_and_two_torch_threads_give_the_same_records_of_the_learned_setup(tmp_path: Path) -> None:
     """Multi-threaded kernels sum in another order than single-threaded ones; what the networks hand on is rounded
     to a grid, so the records must not depend on the thread count."""
-    options = ("setup='4'", "eval.episodes=2", "eval.workers=1", "eval.max_actions=4", "eval.split=validation")
+    options = (
+        "setup='4'",
+        "heap=20",
+        "eval.episodes=2",
+        "eval.workers=1",
+        "eval.max_actions=4",
+        "eval.split=validation",
+    )
     one = _run(tmp_path, "one", *options, "eval.threads=1")
     two = _run(tmp_path, "two", *options, "eval.threads=2")
     assert sum(record.n_actions for record in one) >= 4  # the networks did decide something
@@ -327,12 +334,14 @@ def test_setups_without_their_checkpoints_fail_in_one_line(
 
     monkeypatch.setattr(shipped, "SHIPPED", tmp_path)  # an installation that ships no policies
 
-    for setup, fragment in (("2", "push.checkpoint"), ("3", "asp.checkpoint"), ("4", "push.checkpoint")):
-        assert main(["eval", "--setup", setup]) == 2
+    cases = [(setup, (), "learned_grasp.checkpoint") for setup in "1234"]  # every setup grasps with the network
+    cases += [("2", ("grasp=analytic",), "push.checkpoint"), ("3", ("grasp=analytic",), "asp.checkpoint")]
+    for setup, overrides, fragment in cases:
+        assert main(["eval", "--setup", setup, *overrides]) == 2
         err = capsys.readouterr().err.strip()
         assert f"setup={setup}" in err and fragment in err and "\n" not in err
     missing = tmp_path / "missing.pt"
-    assert main(["eval", "--setup", "2", f"push.checkpoint={missing}"]) == 2
+    assert main(["eval", "--setup", "2", "grasp=analytic", f"push.checkpoint={missing}"]) == 2
     err = capsys.readouterr().err.strip()
     assert str(missing) in err and "does not exist" in err and "\n" not in err
 

@@ -476,10 +476,10 @@ def test_the_registry_names_what_each_setup_composes() -> None:
     from mssearch.policies.setups import episode_settings, make_policy
 
     expected = {
-        "1": ("analytic", "fsp", "heuristic"),
-        "2": ("analytic", "learned", "heuristic"),
-        "3": ("analytic", "fsp", "learned"),
-        "4": ("analytic", "learned", "learned"),
+        "1": ("learned", "fsp", "heuristic"),
+        "2": ("learned", "learned", "heuristic"),
+        "3": ("learned", "fsp", "learned"),
+        "4": ("learned", "learned", "learned"),
         "5": ("learned", "learned", "selection"),
     }
     for setup, (grasp, push, asp) in expected.items():

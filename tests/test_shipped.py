@@ -33,11 +33,12 @@ def test_shipped_policies_load_and_are_the_defaults() -> None:
     policy = make_policy(experiment_for(["setup='4'"]).setup)
     assert isinstance(policy.push_policy, LearnedPushPolicy) and isinstance(policy.asp, LearnedAsp)
     assert make_policy(experiment_for(["setup='2'"]).setup).push_policy.meta["frames"] > 0
-    # The grasp network ships but is not the default (it ties with the analytic planner on validation); asked for,
-    # the shipped file is the one loaded.
-    assert isinstance(make_policy(experiment_for(["setup='2'"]).setup).grasp_policy, AntipodalGraspPlanner)
-    learned = make_policy(experiment_for(["setup='2'", "setup.grasp=learned"]).setup).grasp_policy
+    # The grasp network is every setup's default grasp, with the reach check; the analytic planner on request.
+    learned = make_policy(experiment_for(["setup='2'"]).setup).grasp_policy
     assert isinstance(learned, LearnedGraspPolicy) and learned.meta["candidates"] > 10_000 and learned.planned == 3
+    assert learned.reach == 8 and learned.tilted > 0  # the shipped network takes the approach
+    analytic = make_policy(experiment_for(["setup='1'", "grasp=analytic"]).setup).grasp_policy
+    assert isinstance(analytic, AntipodalGraspPlanner)
     # Setup 5: the learned selection over all objects, with the learned grasp and push.
     five = make_policy(experiment_for(["setup='5'"]).setup)
     assert isinstance(five, PairSelectionPolicy) and isinstance(five.scorer, LearnedSelection)
