@@ -1,0 +1,7 @@
+- setup='3'
+- heap=20
+- eval.episodes=300
+- eval.split=test
+- eval.progress=false
+- eval.workers=1
+- command=eval
