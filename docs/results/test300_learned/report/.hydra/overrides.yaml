@@ -1,0 +1,2 @@
+- report.paths=['docs/results/test300_learned']
+- command=report

@@ -1,0 +1,7 @@
+- setup='1'
+- heap=10
+- eval.episodes=100
+- eval.split=test
+- eval.progress=false
+- eval.workers=1
+- command=eval

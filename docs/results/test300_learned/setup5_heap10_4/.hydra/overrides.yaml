@@ -1,0 +1,7 @@
+- setup='5'
+- heap=10
+- eval.episodes=100
+- eval.split=test
+- eval.progress=false
+- eval.workers=1
+- command=eval
