@@ -1,0 +1,8 @@
+- setup='2'
+- heap=20
+- eval.episodes=200
+- eval.split=validation
+- learned_grasp.reach=0
+- eval.workers=1
+- eval.progress=false
+- command=eval
