@@ -184,13 +184,16 @@ class SelectionConfig:
 class PushEnvConfig:
     """The push sub-POMDP (paper §IV-A, ``mssearch/rl/push/env.py``): heaps of ``heap`` objects, one OOI,
     ``pushes`` pushes per episode; a push the kinematic pre-check refuses earns ``infeasible_penalty``. The camera
-    renders at ``width`` x ``height`` (crops scale with the width)."""
+    renders at ``width`` x ``height`` (crops scale with the width). ``grasp_gain``: the weight (cm of free space per
+    unit of P(lift)) of the layer below's term beside Eq. 1, the gain in the OOI's grasp value (the setup's grasp
+    policy's best executable grasp quality) from before the push to after it; 0 is the paper's reward alone."""
 
     heap: int = 10
     pushes: int = 5
     infeasible_penalty: float = -1.0
     width: int = 320
     height: int = 240
+    grasp_gain: float = 0.0
 
 
 @dataclass

@@ -197,3 +197,75 @@ def test_the_near_baseline_starts_its_clear_pushes_near_the_ooi(env: PushEnv) ->
         action = random_feasible(env, rng, NEAR_TRIES, NEAR_RADIUS)
         assert math.hypot(action[0], action[1]) < NEAR_RADIUS
         assert clear_push_from_action(env._scene, env._centre, action, env.world.config.transit_height, 0.1) is not None
+
+
+@pytest.fixture(scope="module")
+def gain_env():
+    """The push env with the layer below's term (push_env.grasp_gain) and the shipped grasp network."""
+    built = make_push_env(experiment_for(["command=train_push", "push_env.grasp_gain=2"]))
+    yield built
+    built.close()
+
+
+def _scripted(env: PushEnv, items: list) -> float:
+    """Arrange ``items`` (the first is the OOI) as an episode's scene, its grasp value computed as reset does."""
+    env.world.arrange(items)
+    env.ooi = env.world.target
+    env._update(env._observe())
+    env.value, env.pushes = env._grasp_value(env._scene), 0
+    return env.value
+
+
+def _push_body(env: PushEnv, body: int, direction: float, back: float = 0.09) -> tuple[float, dict]:
+    heading = np.array([math.cos(direction), math.sin(direction), 0.0])
+    start = env.world.pose(body)[0] - back * heading
+    start[2] = env.world.bin.floor_top + 0.03
+    _, reward, _, _, info = env.step_push(start, direction, direction + math.pi / 2)
+    assert info["executed"]
+    return reward, info
+
+
+def test_grasp_gain_pays_a_push_that_frees_a_boxed_in_target(gain_env: PushEnv) -> None:
+    """A can boxed in by four standing sugar boxes: the network's best grasp is poor (P < 0.6); sliding one box
+    off along its length frees the can (P > 0.9). The reward is Eq. 1 plus grasp_gain times that gain."""
+    sugar, can = KINDS["sugar_box"], KINDS["tomato_soup_can"]
+    items = [
+        (can, [0.5, 0.0, 0.08], _yaw(0.0)),
+        (sugar, [0.5, 0.085, 0.08], _yaw(0.0)),
+        (sugar, [0.5, -0.085, 0.08], _yaw(0.0)),
+        (sugar, [0.585, 0.0, 0.08], _yaw(math.pi / 2)),
+        (sugar, [0.415, 0.0, 0.08], _yaw(math.pi / 2)),
+    ]
+    before = _scripted(gain_env, items)
+    assert 0.0 < before < 0.6
+    reward, info = _push_body(gain_env, list(gain_env.world.objects)[3], -math.pi / 2)
+    gain = info["grasp_value"] - before
+    assert info["grasp_value"] > 0.9 and gain > 0.3
+    assert reward == pytest.approx(info["eq1"] + 2.0 * gain)
+
+
+def test_grasp_gain_adds_little_for_a_push_that_leaves_the_grasp_as_it_was(gain_env: PushEnv) -> None:
+    """A graspable can pushed into a U of standing sugar boxes: Eq. 1 charges the lost free space, and the grasp
+    value, as graspable after the push as before (the U is open behind it), adds next to nothing."""
+    sugar, can = KINDS["sugar_box"], KINDS["tomato_soup_can"]
+    items = [
+        (can, [0.5, -0.01, 0.08], _yaw(0.0)),
+        (sugar, [0.5, 0.135, 0.08], _yaw(0.0)),
+        (sugar, [0.585, 0.05, 0.08], _yaw(math.pi / 2)),
+        (sugar, [0.415, 0.05, 0.08], _yaw(math.pi / 2)),
+    ]
+    before = _scripted(gain_env, items)
+    assert before > 0.9
+    reward, info = _push_body(gain_env, gain_env.world.target, math.pi / 2, back=0.05)
+    gain = info["grasp_value"] - before
+    assert gain_env.world.pose(gain_env.world.target)[0][1] > 0.05  # it went into the U
+    assert abs(gain) < 0.1 and info["eq1"] < -1.0
+    assert reward == pytest.approx(info["eq1"] + 2.0 * gain)
+
+
+def test_grasp_gain_off_plans_no_grasp(env: PushEnv) -> None:
+    """With grasp_gain 0 (the default) the env has no grasp policy and the reward is Eq. 1's alone."""
+    assert env.settings.grasp_gain == 0.0 and env.grasp is None
+    env.reset(seed=5)
+    _, reward, _, _, info = env.step(np.zeros(6, np.float32))
+    assert info["grasp_value"] == 0.0 and (not info["executed"] or reward == info["eq1"])

@@ -9,7 +9,13 @@ direction a and the gripper yaw phi (the fingers' closing axis), both as image-p
 converted to world angles through the camera; the start is deprojected at the height found there (the closed
 fingertips start just above it, and at least 1.4 cm above the floor). The push is 10 cm long.
 Reward: paper Eq. 1 (weighted change of free space, centimetres); an infeasible push is not executed and costs
-``infeasible_penalty``. The episode terminates when the OOI has left the bin and is truncated after the last
+``infeasible_penalty``. With ``push_env.grasp_gain`` = w > 0 the layer below's value joins it, as the paper's
+hierarchy builds each layer's reward on the values of the layer below (§III): r = Eq. 1 + w (V' - V), where V is
+the OOI's grasp value before the push and V' after it (:func:`grasp_value`: the quality, for the learned grasp a
+calibrated P(lift), of the best grasp of the OOI that the grasp policy of the setup offers and the primitive would
+execute; 0 where there is none or the OOI is not seen). A push that stands a flat box up or frees it from a wall
+earns what it adds to the chance of lifting it, which free space alone does not pay for. ``info`` holds both
+terms (``eq1``, ``grasp_value``). The episode terminates when the OOI has left the bin and is truncated after the last
 push. Scene seeds are drawn from the ``train`` split (``mssearch/seeds.py``), so training never sees a validation
 or test heap; ``reset(options={"scene_seed": s})`` builds a chosen heap instead (evaluation).
 
@@ -30,6 +36,7 @@ from mssearch.config import FspConfig, PushEnvConfig
 from mssearch.perception.crops import OBSERVATION_SIZE, mask_centre
 from mssearch.perception.free_space import free_space, push_reward
 from mssearch.perception.scene import SceneObservation, observe
+from mssearch.policies.hierarchy import GraspPolicy
 from mssearch.policies.learned.observations import (
     PROJECTION_SCALES,
     clear_push_from_action,
@@ -37,6 +44,7 @@ from mssearch.policies.learned.observations import (
     push_from_action,
     push_observation,
 )
+from mssearch.policies.setups import make_component
 from mssearch.seeds import draw_train_seed
 from mssearch.sim import primitives
 from mssearch.sim.factory import make_world
@@ -44,9 +52,24 @@ from mssearch.sim.world import World
 from mssearch.spec import Experiment, WorldSpec
 
 
+def grasp_value(grasp: GraspPolicy, scene: SceneObservation, ooi: int) -> float:
+    """V(s) of the OOI for the push reward (module docstring): the quality of ``grasp``'s plan of ``ooi`` when the
+    grasp primitive would execute it (``scene.reach``, its kinematic pre-check, where the scene has one), else 0;
+    0 too where the OOI is not visible or no grasp is planned."""
+    if ooi not in scene.masks or not scene.masks[ooi].any():
+        return 0.0
+    plan = grasp.plan(scene, ooi)
+    if plan is None:
+        return 0.0
+    if scene.reach is not None and scene.reach(plan.centre, plan.axis_angle, plan.width, plan.depth, plan.tilt) != "ok":
+        return 0.0
+    return float(plan.quality)
+
+
 class PushEnv(gymnasium.Env):
     """See the module docstring. ``world`` renders at ``env.width`` x ``env.height`` (:func:`make_push_env`);
-    the OOI is drawn among the objects with at least ``min_target_pixels`` visible."""
+    the OOI is drawn among the objects with at least ``min_target_pixels`` visible. ``grasp``: the grasp policy of
+    the reward's grasp value (needed when ``env.grasp_gain`` is not 0)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
 
@@ -57,8 +80,12 @@ class PushEnv(gymnasium.Env):
         fsp: FspConfig,
         min_target_pixels: int,
         render_mode: str | None = None,
+        grasp: GraspPolicy | None = None,
     ) -> None:
-        self.settings, self.world, self.fsp = env, world, fsp
+        if env.grasp_gain != 0.0 and grasp is None:
+            raise ValueError(f"push_env.grasp_gain={env.grasp_gain} needs a grasp policy for the grasp value")
+        self.settings, self.world, self.fsp, self.grasp = env, world, fsp, grasp
+        self.value = 0.0  # the OOI's grasp value in the current scene (0 while grasp_gain is 0)
         self.min_target_pixels = min_target_pixels
         self.render_mode = render_mode
         self.observation_space = spaces.Box(0.0, 1.0, (1, OBSERVATION_SIZE, OBSERVATION_SIZE), np.float32)
@@ -86,7 +113,9 @@ class PushEnv(gymnasium.Env):
         self.ooi = int(self._rng.choice(candidates or sorted(self.world.objects)))
         self.pushes = 0
         self._update(scene)
-        return self._observation(), {"scene_seed": scene_seed, "ooi": self.world.objects[self.ooi]}
+        self.value = self._grasp_value(scene)
+        info = {"scene_seed": scene_seed, "ooi": self.world.objects[self.ooi], "grasp_value": self.value}
+        return self._observation(), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         assert self._scene is not None, "call reset() first"
@@ -105,16 +134,26 @@ class PushEnv(gymnasium.Env):
         else:
             outcome = primitives.push(self.world, start, direction, yaw, self.fsp.distance)
         self.pushes += 1
+        eq1 = gain = 0.0
         if outcome.executed:
             scene = self._observe()
             self._update(scene)
             after = self._free_space(scene)
-            reward = push_reward(before, after, self.ooi) if self.ooi in before and self.ooi in after else 0.0
+            eq1 = push_reward(before, after, self.ooi) if self.ooi in before and self.ooi in after else 0.0
+            value = self._grasp_value(scene)
+            gain, self.value = value - self.value, value
+            reward = eq1 + self.settings.grasp_gain * gain
         else:
             reward = self.settings.infeasible_penalty
         terminated = not self.world.in_bin(self.ooi)
         truncated = self.pushes >= self.settings.pushes and not terminated
-        info = {"executed": outcome.executed, "reason": outcome.reason, "bin_collision": outcome.bin_collision}
+        info = {
+            "executed": outcome.executed,
+            "reason": outcome.reason,
+            "bin_collision": outcome.bin_collision,
+            "eq1": eq1,
+            "grasp_value": self.value,
+        }
         return self._observation(), float(reward), terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
@@ -140,6 +179,13 @@ class PushEnv(gymnasium.Env):
         mask = scene.masks.get(self.ooi)
         if mask is not None and mask.any():
             self._centre = mask_centre(mask)
+
+    def _grasp_value(self, scene: SceneObservation) -> float:
+        """:func:`grasp_value` of the OOI in ``scene`` where the reward uses it (0 while ``grasp_gain`` is 0, and no
+        planning is spent on it)."""
+        if self.settings.grasp_gain == 0.0 or self.grasp is None:
+            return 0.0
+        return grasp_value(self.grasp, scene, self.ooi)
 
     def _observation(self) -> np.ndarray:
         assert self._scene is not None
@@ -197,10 +243,13 @@ class WallProjection(gymnasium.Wrapper):
 
 def make_push_env(spec: Experiment | None = None, render_mode: str | None = None) -> PushEnv:
     """The push env of an experiment (none: every default, as ``gymnasium.make("mssearch/Push-v0")`` builds it):
-    ``spec.push_env`` (the schema's defaults where the command has none), the setup's push geometry (``fsp``), and
-    its own world rendering at ``push_env.width`` x ``push_env.height``."""
+    ``spec.push_env`` (the schema's defaults where the command has none), the setup's push geometry (``fsp``), its
+    own world rendering at ``push_env.width`` x ``push_env.height``, and with ``push_env.grasp_gain`` the setup's
+    grasp policy (by default the shipped grasp network; its crops are metric, so it plans at the env's resolution
+    too)."""
     settings = spec.push_env if spec is not None and spec.push_env is not None else PushEnvConfig()
     world = spec.world if spec is not None else WorldSpec()
     push = spec.setup.section("fsp") if spec is not None else FspConfig()
     world = replace(world, cell=world.cell.with_camera(settings.width, settings.height))
-    return PushEnv(settings, make_world(world), push, world.min_target_pixels, render_mode)
+    grasp = make_component(spec.setup.grasp) if spec is not None and settings.grasp_gain != 0.0 else None
+    return PushEnv(settings, make_world(world), push, world.min_target_pixels, render_mode, grasp)
