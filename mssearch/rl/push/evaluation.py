@@ -22,6 +22,7 @@ import pandas as pd
 
 from mssearch.policies.fsp import FreeSpacePushPolicy
 from mssearch.policies.learned.push import LearnedPushPolicy
+from mssearch.policies.setups import GRASP_THRESHOLDS
 from mssearch.rl.push.env import PushEnv, WallProjection
 from mssearch.seeds import Split, split_seeds
 
@@ -32,11 +33,16 @@ def mean_reward_per_push(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], A
 
 
 def push_rewards(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], episodes: int) -> dict[str, list]:
-    """Every push's reward and whether it was executed, over ``episodes`` fixed episodes (see the module)."""
+    """Every push's reward, whether it was executed, its Eq. 1 term and the OOI's grasp value before and after it
+    (``push_env.grasp_gain`` > 0; else 0), over ``episodes`` fixed episodes (see the module)."""
     rewards: list[float] = []
     executed: list[bool] = []
+    eq1: list[float] = []
+    before: list[float] = []
+    after: list[float] = []
     for episode, scene_seed in enumerate(split_seeds(Split.validation, episodes)):
-        observation, _ = env.reset(seed=episode, options={"scene_seed": scene_seed})
+        observation, info = env.reset(seed=episode, options={"scene_seed": scene_seed})
+        value = float(info["grasp_value"])
         done = False
         while not done:
             choice = choose(env, observation)
@@ -50,8 +56,12 @@ def push_rewards(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], epi
                 )
             rewards.append(float(reward))
             executed.append(bool(info["executed"]))
+            eq1.append(float(info["eq1"]))
+            before.append(value)
+            value = float(info["grasp_value"])
+            after.append(value)
             done = terminated or truncated
-    return {"reward": rewards, "executed": executed}
+    return {"reward": rewards, "executed": executed, "eq1": eq1, "value_before": before, "value_after": after}
 
 
 Chooser = Callable[[PushEnv, np.ndarray], Any]
@@ -111,6 +121,9 @@ def random_feasible(env: PushEnv, rng: np.random.Generator, tries: int, radius: 
     return action
 
 
+# The grasp value from which the OOI counts as graspable in :func:`compare`: the heuristic ASP's threshold for the
+# learned grasp.
+GRASPABLE = GRASP_THRESHOLDS["learned"]
 # The critic alone, as a planner: its best of this many uniform draws that clear the walls (fresh draws per push).
 CRITIC_DRAWS = 64
 
@@ -134,8 +147,11 @@ def critic_best(policy: LearnedPushPolicy, rng: np.random.Generator, draws: int 
 
 def compare(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> pd.DataFrame:
     """One row per push policy on the same ``episodes`` evaluation heaps: pushes, executed share, mean reward
-    per push (cm of free space, Eq. 1; an infeasible push costs ``push_env.infeasible_penalty``) and the
-    standard error of that mean."""
+    per push (cm of free space, Eq. 1; an infeasible push costs ``push_env.infeasible_penalty``; with
+    ``push_env.grasp_gain`` its grasp term too) and the standard error of that mean; then per executed push the
+    mean Eq. 1 term and, with ``push_env.grasp_gain``, the mean gain of the OOI's grasp value (the layer below's
+    term before its weight), the share of pushes after which the OOI is graspable at ``GRASPABLE`` that was not
+    before, and the share after which it no longer is."""
     tries = 1 + policy.samples
     projection = WallProjection(env)  # its perturbations seeded at construction
     choosers: dict[str, Chooser] = {
@@ -157,7 +173,8 @@ def compare(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> pd.DataFr
     rows = []
     for name, choose in choosers.items():
         result = push_rewards(env, choose, episodes)
-        reward = np.asarray(result["reward"])
+        reward, done = np.asarray(result["reward"]), np.asarray(result["executed"])
+        before, after = np.asarray(result["value_before"])[done], np.asarray(result["value_after"])[done]
         rows.append(
             {
                 "policy": name,
@@ -166,6 +183,14 @@ def compare(env: PushEnv, policy: LearnedPushPolicy, episodes: int) -> pd.DataFr
                 "executed": float(np.mean(result["executed"])),
                 "reward_per_push": float(reward.mean()),
                 "stderr": float(reward.std(ddof=1) / math.sqrt(len(reward))) if len(reward) > 1 else math.nan,
+                "eq1_per_executed": float(np.mean(np.asarray(result["eq1"])[done])) if done.any() else math.nan,
+                "grasp_gain_per_executed": float(np.mean(after - before)) if done.any() else math.nan,
+                "made_graspable": float(np.mean((before < GRASPABLE) & (after >= GRASPABLE)))
+                if done.any()
+                else math.nan,
+                "made_ungraspable": float(np.mean((before >= GRASPABLE) & (after < GRASPABLE)))
+                if done.any()
+                else math.nan,
             }
         )
     return pd.DataFrame(rows)
