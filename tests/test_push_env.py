@@ -269,3 +269,18 @@ def test_grasp_gain_off_plans_no_grasp(env: PushEnv) -> None:
     env.reset(seed=5)
     _, reward, _, _, info = env.step(np.zeros(6, np.float32))
     assert info["grasp_value"] == 0.0 and (not info["executed"] or reward == info["eq1"])
+
+
+def test_push_rewards_split_the_reward_into_its_two_terms(gain_env: PushEnv) -> None:
+    """evaluation.push_rewards: per push, Eq. 1's term and the grasp value before and after, which add up to the
+    reward of every executed push; each push's value before is the one after the push before it."""
+    from mssearch.rl.push.evaluation import push_rewards
+
+    rng = np.random.default_rng(0)
+    result = push_rewards(gain_env, lambda e, o: rng.uniform(-1, 1, 6).astype(np.float32), 2)
+    rewards, executed = np.asarray(result["reward"]), np.asarray(result["executed"])
+    before, after, eq1 = (np.asarray(result[key]) for key in ("value_before", "value_after", "eq1"))
+    assert len(rewards) == 10 and executed.any()
+    assert np.allclose(rewards[executed], eq1[executed] + 2.0 * (after - before)[executed])
+    assert np.all(after[~executed] == before[~executed])  # a refused push changes nothing
+    assert np.array_equal(before[1:5], after[:4]) and np.array_equal(before[6:], after[5:9])
