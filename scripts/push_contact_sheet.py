@@ -42,9 +42,8 @@ def main() -> None:
     parser.add_argument("out", type=Path)
     parser.add_argument("--heaps", type=int, default=40)
     parser.add_argument("--rows", type=int, default=6)
-    parser.add_argument("overrides", nargs="*")
-    args = parser.parse_args()
-    spec = experiment_for(["command=train_push", "setup='2'", "push_env.grasp_gain=1", *args.overrides])
+    args, overrides = parser.parse_known_args()  # the rest are Hydra overrides (argparse cannot interleave them)
+    spec = experiment_for(["command=train_push", "setup='2'", "push_env.grasp_gain=1", *overrides])
     if spec.setup.push.checkpoint is None:
         raise SystemExit("push_contact_sheet: give push.checkpoint=PATH (this installation ships no push policy)")
     policy = LearnedPushPolicy(
@@ -88,21 +87,26 @@ def main() -> None:
     table["gain"] = table["after"] - table["before"]
     table.to_csv(args.out.with_suffix(".csv"), index=False)
     chosen = pd.concat([table.nlargest(args.rows, "gain"), table.nsmallest(args.rows, "gain")])
-    figure, axes = plt.subplots(len(chosen), 2, figsize=(5, 2.5 * len(chosen)))
-    for row, (_, push) in zip(axes, chosen.iterrows()):
+    pairs = (len(chosen) + 1) // 2  # two pushes a row: before and after, twice
+    figure, axes = plt.subplots(pairs, 4, figsize=(9, 2.4 * pairs), squeeze=False)
+    for index, (_, push) in enumerate(chosen.iterrows()):
+        row = axes[index % pairs, 2 * (index // pairs) : 2 * (index // pairs) + 2]
         first, second, centre, plan = frames[(int(push["heap"]), int(push["step"]))]
-        row[0].imshow(first)
-        row[1].imshow(second)
+        for axis, image in zip(row, (first, second)):
+            axis.imshow(image)
+            axis.plot(HALF, HALF, marker="+", color="cyan", markersize=10, mew=2)  # the OOI's centre before the push
         if plan is not None:  # the push's image start and end pixels, in the crop's frame
             (u0, v0), (u1, v1) = plan.start_uv, plan.end_uv
             u, v = u0 - round(centre[0]) + HALF, v0 - round(centre[1]) + HALF
             row[0].arrow(u, v, u1 - u0, v1 - v0, color="red", width=1.5, length_includes_head=True)
         row[0].set_title(f"heap {int(push['heap'])} push {int(push['step']) + 1}: V {push['before']:.2f}", fontsize=8)
         row[1].set_title(f"after: V {push['after']:.2f}, Eq. 1 {push['eq1']:+.2f} cm", fontsize=8)
-        for axis in row:
-            axis.set_axis_off()
+    for axis in axes.flat:
+        axis.set_axis_off()
     figure.suptitle(
-        f"{args.rows} pushes that raised the OOI's grasp value most, {args.rows} that lowered it most", fontsize=9
+        f"Left: the {args.rows} pushes that raised the OOI's grasp value V most; right: the {args.rows} that lowered "
+        "it most (+: the OOI)",
+        fontsize=9,
     )
     figure.tight_layout()
     figure.savefig(args.out, dpi=110)

@@ -1,0 +1,9 @@
+- setup='2'
+- heap=20
+- eval.split=validation
+- eval.episodes=200
+- eval.workers=2
+- eval.threads=1
+- eval.progress=false
+- push.checkpoint=docs/push_training/run12/push_policy.pt
+- command=eval
