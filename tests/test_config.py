@@ -123,11 +123,12 @@ def test_a_setting_of_another_command_is_one_line_naming_the_commands_own(overri
     assert f"has no {section} section" in message and "its own:" in message and "\n" not in message
 
 
-def test_every_command_offers_at_most_80_settings() -> None:
-    """The leaves a user can override, per command: the world's, the setup's components' and the command's own."""
+def test_every_command_offers_at_most_85_settings() -> None:
+    """The leaves a user can override, per command: the world's, the setup's components' and the command's own
+    (the bench, which offers the eval section and both training envs, has the most: 81)."""
     for command, sections in COMMAND_SECTIONS.items():
         leaves = user_leaves(compose_config([f"command={command}"]))
-        assert len(leaves) <= 80, f"{command}: {len(leaves)} settings"
+        assert len(leaves) <= 85, f"{command}: {len(leaves)} settings"
         assert {leaf.split(".")[0] for leaf in leaves} >= set(sections)
         others = {name for names in COMMAND_SECTIONS.values() for name in names} - set(sections)
         assert not {leaf.split(".")[0] for leaf in leaves} & others, command

@@ -42,7 +42,7 @@ def push_rewards(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], epi
     after: list[float] = []
     for episode, scene_seed in enumerate(split_seeds(Split.validation, episodes)):
         observation, info = env.reset(seed=episode, options={"scene_seed": scene_seed})
-        value = float(info["grasp_value"])
+        value = float(info.get("grasp_value", 0.0))  # a stand-in env without the grasp term: 0
         done = False
         while not done:
             choice = choose(env, observation)
@@ -56,9 +56,9 @@ def push_rewards(env: PushEnv, choose: Callable[[PushEnv, np.ndarray], Any], epi
                 )
             rewards.append(float(reward))
             executed.append(bool(info["executed"]))
-            eq1.append(float(info["eq1"]))
+            eq1.append(float(info.get("eq1", 0.0)))
             before.append(value)
-            value = float(info["grasp_value"])
+            value = float(info.get("grasp_value", 0.0))
             after.append(value)
             done = terminated or truncated
     return {"reward": rewards, "executed": executed, "eq1": eq1, "value_before": before, "value_after": after}
