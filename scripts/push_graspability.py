@@ -19,9 +19,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from mssearch.policies.setups import GRASP_THRESHOLDS
-
-GRASPABLE = GRASP_THRESHOLDS["learned"]
+from mssearch.rl.push.evaluation import GRASPABLE
 
 
 def cell_rows(cell: Path) -> dict:
